@@ -1,0 +1,85 @@
+"""The peers used as oracles: a jaxkin Model as a Pinocchio model, MuJoCo inverse dynamics.
+
+Pinocchio orders spatial vectors [linear; angular] and expresses external forces in each joint's
+local frame; both are converted here. Pinocchio comes with the ``test`` extra.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jaxkin.model import Model
+
+
+def to_pinocchio(model: Model):
+    """A Pinocchio model with the same joints, placements, inertias and gravity."""
+    import pinocchio as pin
+
+    pm = pin.Model()
+    ids = []
+    axis = np.asarray(model.axis, float)
+    for i in range(model.nb):
+        parent = 0 if model.parents[i] < 0 else ids[model.parents[i]]
+        placement = pin.SE3(np.asarray(model.rotation[i], float), np.asarray(model.origin[i], float))
+        ax = axis[i]
+        if model.kinds[i] == "revolute":
+            jm = pin.JointModelRevoluteUnaligned(ax)
+        else:
+            jm = pin.JointModelPrismaticUnaligned(ax)
+        jid = pm.addJoint(parent, jm, placement, f"j{i}")
+        inertia = pin.Inertia(
+            float(model.mass[i]), np.asarray(model.com[i], float), np.asarray(model.inertia[i], float)
+        )
+        pm.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
+        ids.append(jid)
+    pm.gravity = pin.Motion(np.asarray(model.gravity, float), np.zeros(3))
+    return pm
+
+
+def pinocchio_rnea(pm, q, qd, qdd, f_ext_world=None):
+    """Pinocchio's rnea; ``f_ext_world`` (nb, 6) [moment about world origin; force], world frame."""
+    import pinocchio as pin
+
+    data = pm.createData()
+    q, qd, qdd = (np.asarray(x, float) for x in (q, qd, qdd))
+    if f_ext_world is None:
+        return pin.rnea(pm, data, q, qd, qdd)
+    pin.forwardKinematics(pm, data, q)
+    fext = pin.StdVec_Force()
+    fext.append(pin.Force.Zero())
+    for i in range(1, pm.njoints):
+        n_O, F = np.asarray(f_ext_world[i - 1, :3], float), np.asarray(f_ext_world[i - 1, 3:], float)
+        oMi = data.oMi[i]
+        # world wrench about the origin -> local frame about the joint origin
+        f_world = pin.Force(F, n_O)
+        fext.append(oMi.actInv(f_world))
+    return pin.rnea(pm, data, q, qd, qdd, fext)
+
+
+def pinocchio_crba(pm, q):
+    import pinocchio as pin
+
+    data = pm.createData()
+    M = pin.crba(pm, data, np.asarray(q, float))
+    return np.triu(M) + np.triu(M, 1).T
+
+
+def mujoco_inverse(model: Model, q, qd, qdd):
+    """MuJoCo's mj_inverse on the exported MJCF (joint order = body order)."""
+    import mujoco
+
+    from jaxkin.export import to_mjcf
+
+    mm = mujoco.MjModel.from_xml_string(to_mjcf(model))
+    md = mujoco.MjData(mm)
+    dof = mjcf_dof_index(mm, model.nb)
+    md.qpos[dof] = q
+    md.qvel[dof] = qd
+    md.qacc[dof] = qdd
+    mujoco.mj_inverse(mm, md)
+    return md.qfrc_inverse[dof].copy()
+
+
+def mjcf_dof_index(mm, nb: int) -> np.ndarray:
+    """MuJoCo dof index of each jaxkin joint (MuJoCo numbers dofs depth-first)."""
+    return np.array([mm.joint(f"j{i}").dofadr[0] for i in range(nb)])

@@ -1,0 +1,320 @@
+"""The experiment runner: configs, registry, outputs, report.
+
+A study is a function ``run(cfg, out: pathlib.Path) -> dict`` of a frozen dataclass config,
+registered with the :func:`study` decorator::
+
+    @dataclasses.dataclass(frozen=True)
+    class Config:
+        n: int = 100
+        fc_hz: float = 6.0
+
+    @study("my_study", Config)
+    def run(cfg: Config, out: Path) -> dict:
+        ...
+        return {"rms_error_Nm": 0.1}          # written to out/summary.json
+
+The config file ``experiments/configs/<study>.toml`` names the study (``study = "my_study"``),
+may override any field at top level, and has a ``[smoke]`` table of overrides for CI-sized runs.
+An unknown key, a value of the wrong type, or a value that the config's ``validate()`` rejects
+stops the run with a ``ValueError`` naming it. Besides ``summary.json`` a study writes CSV tables,
+PNG figures and optionally ``notes.md`` (a Markdown fragment the report includes verbatim).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import math
+import sys
+import time
+import tomllib
+import types
+import typing
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import numpy as np
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+RESERVED_KEYS = ("study", "module", "smoke", "description")
+
+_REGISTRY: dict[str, tuple[type, Callable]] = {}
+
+
+def study(name: str, config_cls: type):
+    """Register ``run(cfg, out) -> dict`` as the study ``name`` with config dataclass ``config_cls``."""
+    if not dataclasses.is_dataclass(config_cls):
+        raise ValueError(f"config_cls of study {name!r} must be a dataclass")
+
+    def deco(fn):
+        _REGISTRY[name] = (config_cls, fn)
+        fn.study_name = name
+        fn.config_cls = config_cls
+        return fn
+
+    return deco
+
+
+# ----------------------------------------------------------------------------- configs
+
+
+def _check_type(name: str, value, typ):
+    """Coerce and check a TOML value against a dataclass field type; raise ValueError naming it."""
+    origin = typing.get_origin(typ)
+    if typ is typing.Any:
+        return value
+    if origin in (typing.Union, types.UnionType):
+        errors = []
+        for t in typing.get_args(typ):
+            if t is type(None):
+                if value is None:
+                    return None
+                continue
+            try:
+                return _check_type(name, value, t)
+            except ValueError as e:
+                errors.append(str(e))
+        raise ValueError(f"config key {name!r}: {value!r} matches none of {typ}")
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"config key {name!r} must be true or false, got {value!r}")
+        return value
+    if typ is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"config key {name!r} must be an integer, got {value!r}")
+        return value
+    if typ is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ValueError(f"config key {name!r} must be a number, got {value!r}")
+        return float(value)
+    if typ is str:
+        if not isinstance(value, str):
+            raise ValueError(f"config key {name!r} must be a string, got {value!r}")
+        return value
+    if origin in (tuple, list):
+        if not isinstance(value, list | tuple):
+            raise ValueError(f"config key {name!r} must be a list, got {value!r}")
+        args = typing.get_args(typ)
+        if origin is tuple and args and args[-1] is not Ellipsis:
+            if len(args) != len(value):
+                raise ValueError(f"config key {name!r} must have {len(args)} entries, got {value!r}")
+            return tuple(_check_type(f"{name}[{i}]", v, t) for i, (v, t) in enumerate(zip(value, args)))
+        elt = args[0] if args else typing.Any
+        out = [_check_type(f"{name}[{i}]", v, elt) for i, v in enumerate(value)]
+        return tuple(out) if origin is tuple else out
+    return value
+
+
+def make_config(config_cls: type, overrides: dict, where: str = "config"):
+    """Build ``config_cls`` from ``overrides``; unknown keys and bad values raise ValueError."""
+    hints = typing.get_type_hints(config_cls)
+    fields = {f.name for f in dataclasses.fields(config_cls)}
+    kwargs = {}
+    for key, value in overrides.items():
+        if key not in fields:
+            raise ValueError(
+                f"{where}: unknown config key {key!r}; allowed: {', '.join(sorted(fields))}"
+            )
+        kwargs[key] = _check_type(key, value, hints[key])
+    cfg = config_cls(**kwargs)
+    validate = getattr(cfg, "validate", None)
+    if callable(validate):
+        validate()
+    return cfg
+
+
+def config_path(name_or_path: str) -> Path | None:
+    p = Path(name_or_path)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    p = CONFIG_DIR / f"{name_or_path}.toml"
+    return p if p.exists() else None
+
+
+def read_toml(path: Path) -> dict:
+    with open(path, "rb") as f:
+        return tomllib.load(f)
+
+
+def list_studies() -> list[str]:
+    """Study names from the config directory (no module is imported)."""
+    names = []
+    for p in sorted(CONFIG_DIR.glob("*.toml")):
+        names.append(read_toml(p).get("study", p.stem))
+    return names
+
+
+def _import_study(name: str, module: str | None = None):
+    if name in _REGISTRY:
+        return _REGISTRY[name]
+    candidates = [module] if module else [name, name.split("_")[0]]
+    errors = []
+    for mod in candidates:
+        try:
+            importlib.import_module(f"experiments.{mod}")
+        except ModuleNotFoundError as e:
+            if e.name != f"experiments.{mod}":
+                raise
+            errors.append(str(e))
+        if name in _REGISTRY:
+            return _REGISTRY[name]
+    known = ", ".join(list_studies())
+    raise ValueError(f"unknown study {name!r}; known studies: {known}")
+
+
+def load(name_or_path: str, smoke: bool = False, overrides: dict | None = None):
+    """Resolve a study name or a TOML file into ``(name, cfg, run_fn, raw_config)``."""
+    path = config_path(name_or_path)
+    raw: dict = {}
+    if path is not None:
+        raw = read_toml(path)
+        name = raw.get("study")
+        if name is None:
+            raise ValueError(f"{path}: missing top-level key 'study'")
+        # a user file may override a shipped config: start from the shipped one
+        shipped = CONFIG_DIR / f"{name}.toml"
+        if shipped.exists() and shipped.resolve() != path.resolve():
+            base = read_toml(shipped)
+            smoke_tbl = {**base.get("smoke", {}), **raw.get("smoke", {})}
+            raw = {**base, **raw, "smoke": smoke_tbl}
+    else:
+        name = name_or_path
+    config_cls, fn = _import_study(name, raw.get("module"))
+    values = {k: v for k, v in raw.items() if k not in RESERVED_KEYS}
+    if smoke:
+        smoke_tbl = raw.get("smoke", {})
+        if not isinstance(smoke_tbl, dict):
+            raise ValueError(f"config of {name!r}: [smoke] must be a table")
+        values.update(smoke_tbl)
+    if overrides:
+        values.update(overrides)
+    cfg = make_config(config_cls, values, where=f"config of study {name!r}")
+    return name, cfg, fn, raw
+
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def _jsonable(v):
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_jsonable(x) for x in v]
+    if hasattr(v, "shape") and getattr(v, "shape", None) == ():
+        v = v.item()
+    if isinstance(v, np.ndarray):
+        return _jsonable(v.tolist())
+    if isinstance(v, np.bool_ | bool):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, float | np.floating):
+        v = float(v)
+        return v if math.isfinite(v) else None
+    return v
+
+
+def write_summary(out: Path, summary: dict) -> Path:
+    """Write ``summary.json``: a flat object of named scalars (non-finite values become null)."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "summary.json"
+    path.write_text(json.dumps(_jsonable(summary), indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def write_csv(path: Path, columns: dict[str, Iterable], fmt: str = "%.10g") -> Path:
+    """Write equal-length columns to a CSV with a header line."""
+    names = list(columns)
+    arrays = [np.asarray(columns[n]) for n in names]
+    n = {a.shape[0] for a in arrays}
+    if len(n) != 1:
+        raise ValueError(f"columns of {path.name} differ in length: {[a.shape for a in arrays]}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    data = np.column_stack([a.astype(float) for a in arrays])
+    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
+    return path
+
+
+def write_config(out: Path, name: str, cfg) -> Path:
+    import tomli_w
+
+    d = {"study": name}
+    for k, v in dataclasses.asdict(cfg).items():
+        if v is None:
+            continue
+        d[k] = list(v) if isinstance(v, tuple) else v
+    path = out / "config.toml"
+    path.write_text(tomli_w.dumps(d))
+    return path
+
+
+def figure(path: Path, fig) -> Path:
+    """Save a matplotlib figure as PNG and close it."""
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def progress(iterable, desc: str = "", total: int | None = None, **kw):
+    """A tqdm progress bar on stderr (quiet when stderr is not a terminal and CI is set)."""
+    from tqdm.auto import tqdm
+
+    return tqdm(iterable, desc=desc, total=total, file=sys.stderr, leave=False, **kw)
+
+
+def run_study(name_or_path: str, out_root: Path, smoke: bool = False, overrides=None) -> dict:
+    name, cfg, fn, _ = load(name_or_path, smoke=smoke, overrides=overrides)
+    out = Path(out_root) / name
+    out.mkdir(parents=True, exist_ok=True)
+    write_config(out, name, cfg)
+    t0 = time.perf_counter()
+    print(f"[{name}] running{' (smoke)' if smoke else ''} -> {out}", file=sys.stderr, flush=True)
+    summary = fn(cfg, out) or {}
+    elapsed = time.perf_counter() - t0
+    summary = dict(summary)
+    summary.setdefault("wall_time_s", elapsed)
+    write_summary(out, summary)
+    print(f"[{name}] done in {elapsed:.1f} s", file=sys.stderr, flush=True)
+    return summary
+
+
+# ----------------------------------------------------------------------------- report
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def write_report(out_root: Path) -> Path:
+    """Gather ``results/<study>/`` into ``results/REPORT.md`` (summaries, notes, figures)."""
+    out_root = Path(out_root)
+    lines = ["# jaxkin results", "", f"Generated {time.strftime('%Y-%m-%d %H:%M:%S')}.", ""]
+    order = list_studies()
+    dirs = sorted(
+        (d for d in out_root.iterdir() if d.is_dir() and (d / "summary.json").exists()),
+        key=lambda d: (order.index(d.name) if d.name in order else len(order), d.name),
+    )
+    lines += ["## Contents", ""] + [f"- [{d.name}](#{d.name})" for d in dirs] + [""]
+    for d in dirs:
+        summary = json.loads((d / "summary.json").read_text())
+        lines += [f"## {d.name}", ""]
+        notes = d / "notes.md"
+        if notes.exists():
+            lines += [notes.read_text().rstrip(), ""]
+        lines += ["| key | value |", "|---|---|"]
+        lines += [f"| `{k}` | {_fmt(v)} |" for k, v in summary.items()]
+        lines.append("")
+        for png in sorted(d.glob("*.png")):
+            lines += [f"![{png.stem}]({d.name}/{png.name})", ""]
+        csvs = sorted(p.name for p in d.glob("*.csv"))
+        if csvs:
+            lines += ["Tables: " + ", ".join(f"[{c}]({d.name}/{c})" for c in csvs), ""]
+    path = out_root / "REPORT.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,269 @@
+"""Kinematic trees: ``Joint``, ``Body`` and the ``Model`` pytree.
+
+A Model keeps its topology (parents, joint kinds, which joints have a coordinate axis, which
+bodies are massless) as static Python data, hashed into the compiled program, and every number
+(axes, placements, masses, inertias, gravity) as an array leaf, so that ``jax.vmap`` sweeps
+designs and ``jax.grad`` reaches every parameter.
+
+Trace-time structure (see PERFORMANCE.md): when a joint axis is exactly +-x, +-y or +-z at
+build time, the joint rotation is applied as an elementary rotation (two columns mixed by
+cos/sin) instead of a generic Rodrigues product; when a placement rotation is exactly the
+identity the product is skipped; a body whose mass is exactly zero at build time contributes
+no inertia. Values given as tracers (a Model built inside ``jit``/``grad``) take the generic
+path, so derivatives with respect to those values stay exact. Derivatives with respect to an
+axis or a rotation that was folded at build time are not propagated (they are constants of
+the topology); build from traced values when you need them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+__all__ = ["Joint", "Body", "Model", "JOINT_KINDS"]
+
+JOINT_KINDS = ("revolute", "prismatic")
+
+
+def _concrete(x):
+    """x as a numpy array if it is concrete (not a tracer), else None."""
+    try:
+        return np.asarray(x)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
+        return None
+
+
+@dataclasses.dataclass(frozen=True)
+class Joint:
+    """A one-DOF joint.
+
+    Args:
+        kind: "revolute" or "prismatic".
+        axis: unit 3-vector, in the joint frame.
+        parent: index of the parent body (-1 = world); must be smaller than this joint's index.
+        origin: (3,) m, the joint frame's origin in the parent body's frame at q = 0.
+        rotation: (3, 3) or None (identity), the joint frame's orientation in the parent frame.
+        name: optional label.
+    """
+
+    kind: str
+    axis: Sequence[float]
+    parent: int = -1
+    origin: Sequence[float] = (0.0, 0.0, 0.0)
+    rotation: object = None
+    name: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class Body:
+    """A rigid body: mass (kg), centre of mass (m, body frame), inertia about the COM (kg m^2,
+    body frame)."""
+
+    mass: float
+    com: Sequence[float] = (0.0, 0.0, 0.0)
+    inertia: object = None
+    name: str = ""
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Model:
+    """A kinematic tree; body i moves with joint i. Build with :meth:`Model.from_tree`.
+
+    Leaves (arrays): ``axis (nb, 3)``, ``origin (nb, 3)``, ``rotation (nb, 3, 3)``, ``mass (nb,)``,
+    ``com (nb, 3)``, ``inertia (nb, 3, 3)``, ``gravity (3,)``.
+    Static: ``parents``, ``kinds``, ``axis_code`` (0/1/2 = x/y/z, -1 generic), ``axis_sign``,
+    ``rot_identity``, ``massless``, ``names``.
+    """
+
+    axis: jax.Array
+    origin: jax.Array
+    rotation: jax.Array
+    mass: jax.Array
+    com: jax.Array
+    inertia: jax.Array
+    gravity: jax.Array
+    parents: tuple = dataclasses.field(metadata=dict(static=True), default=())
+    kinds: tuple = dataclasses.field(metadata=dict(static=True), default=())
+    axis_code: tuple = dataclasses.field(metadata=dict(static=True), default=())
+    axis_sign: tuple = dataclasses.field(metadata=dict(static=True), default=())
+    rot_identity: tuple = dataclasses.field(metadata=dict(static=True), default=())
+    massless: tuple = dataclasses.field(metadata=dict(static=True), default=())
+    names: tuple = dataclasses.field(metadata=dict(static=True), default=())
+
+    @property
+    def nb(self) -> int:
+        """Number of bodies (= joints = coordinates)."""
+        return len(self.parents)
+
+    @property
+    def children(self) -> tuple:
+        return tuple(tuple(j for j, p in enumerate(self.parents) if p == i) for i in range(self.nb))
+
+    def ancestors(self, i: int) -> tuple:
+        """Indices of i and its ancestors, from i up to the root."""
+        out = []
+        while i >= 0:
+            out.append(i)
+            i = self.parents[i]
+        return tuple(out)
+
+    def subtree(self, i: int) -> tuple:
+        return tuple(j for j in range(self.nb) if i in self.ancestors(j))
+
+    def replace(self, **kw) -> Model:
+        return dataclasses.replace(self, **kw)
+
+    @staticmethod
+    def from_tree(
+        joints: Sequence[Joint],
+        bodies: Sequence[Body],
+        gravity=(0.0, 0.0, -9.81),
+        dtype=None,
+        exploit_structure: bool = True,
+    ) -> Model:
+        """Build a Model from joints and bodies (body i moves with joint i).
+
+        Args:
+            joints: sequence of :class:`Joint`, parents before children.
+            bodies: sequence of :class:`Body`, same length.
+            gravity: (3,) m/s^2, world frame.
+            dtype: float dtype of the leaves (default: JAX's default float).
+            exploit_structure: fold coordinate axes, identity placements and zero masses at
+                build time (see the module docstring).
+        Raises:
+            ValueError: mismatched lengths, a bad parent index, an unknown joint kind, a
+                non-unit axis, a negative mass, a non-symmetric or non-PSD inertia, bad shapes.
+        """
+        joints, bodies = list(joints), list(bodies)
+        nb = len(joints)
+        if nb == 0:
+            raise ValueError("joints must not be empty")
+        if len(bodies) != nb:
+            raise ValueError(f"bodies must have one entry per joint ({nb}), got {len(bodies)}")
+        dtype = dtype or jnp.zeros(()).dtype
+        parents, kinds, codes, signs, rid, massless, names = [], [], [], [], [], [], []
+        axes, origins, rots, masses, coms, inertias = [], [], [], [], [], []
+        for i, (jt, bd) in enumerate(zip(joints, bodies)):
+            if not isinstance(jt, Joint):
+                raise ValueError(f"joints[{i}] must be a jaxkin.Joint, got {type(jt).__name__}")
+            if not isinstance(bd, Body):
+                raise ValueError(f"bodies[{i}] must be a jaxkin.Body, got {type(bd).__name__}")
+            if jt.kind not in JOINT_KINDS:
+                raise ValueError(f"joints[{i}].kind must be one of {JOINT_KINDS}, got {jt.kind!r}")
+            p = int(jt.parent)
+            if not -1 <= p < i:
+                raise ValueError(
+                    f"joints[{i}].parent must be -1 (world) or an earlier body index < {i}, got {p}"
+                )
+            ax = jnp.asarray(jt.axis, dtype=dtype)
+            if ax.shape != (3,):
+                raise ValueError(f"joints[{i}].axis must have shape (3,), got {ax.shape}")
+            code, sign = -1, 1
+            axc = _concrete(jt.axis)
+            if axc is not None:
+                axc = axc.astype(float)
+                if abs(np.linalg.norm(axc) - 1.0) > 1e-6:
+                    raise ValueError(
+                        f"joints[{i}].axis must be a unit vector, got {axc.tolist()} "
+                        f"(norm {np.linalg.norm(axc):.6g})"
+                    )
+                nz = np.flatnonzero(axc)
+                if exploit_structure and len(nz) == 1 and abs(abs(axc[nz[0]]) - 1.0) == 0.0:
+                    code, sign = int(nz[0]), int(np.sign(axc[nz[0]]))
+            org = jnp.asarray(jt.origin, dtype=dtype)
+            if org.shape != (3,):
+                raise ValueError(f"joints[{i}].origin must have shape (3,), got {org.shape}")
+            if jt.rotation is None:
+                rmat = jnp.eye(3, dtype=dtype)
+                ident = exploit_structure
+            else:
+                rmat = jnp.asarray(jt.rotation, dtype=dtype)
+                if rmat.shape != (3, 3):
+                    raise ValueError(f"joints[{i}].rotation must have shape (3, 3), got {rmat.shape}")
+                rc = _concrete(jt.rotation)
+                ident = False
+                if rc is not None:
+                    rc = rc.astype(float)
+                    if np.abs(rc.T @ rc - np.eye(3)).max() > 1e-6 or np.linalg.det(rc) < 0:
+                        raise ValueError(f"joints[{i}].rotation must be a proper rotation matrix")
+                    ident = exploit_structure and bool(np.all(rc == np.eye(3)))
+            m = jnp.asarray(bd.mass, dtype=dtype)
+            if m.shape != ():
+                raise ValueError(f"bodies[{i}].mass must be a scalar, got shape {m.shape}")
+            mc = _concrete(bd.mass)
+            zero_mass = False
+            if mc is not None:
+                if float(mc) < 0 or not np.isfinite(float(mc)):
+                    raise ValueError(f"bodies[{i}].mass must be >= 0, got {float(mc)}")
+                zero_mass = exploit_structure and float(mc) == 0.0
+            c = jnp.asarray(bd.com, dtype=dtype)
+            if c.shape != (3,):
+                raise ValueError(f"bodies[{i}].com must have shape (3,), got {c.shape}")
+            inert = jnp.zeros((3, 3), dtype) if bd.inertia is None else jnp.asarray(bd.inertia, dtype)
+            if inert.shape == (3,):
+                inert = jnp.diag(inert)
+            if inert.shape != (3, 3):
+                raise ValueError(
+                    f"bodies[{i}].inertia must have shape (3, 3) or (3,) (diagonal), got {inert.shape}"
+                )
+            ic = _concrete(inert)
+            if ic is not None:
+                ic = ic.astype(float)
+                if np.abs(ic - ic.T).max() > 1e-9 * max(1.0, np.abs(ic).max()):
+                    raise ValueError(f"bodies[{i}].inertia must be symmetric")
+                if np.linalg.eigvalsh(0.5 * (ic + ic.T)).min() < -1e-12 * max(1.0, np.abs(ic).max()):
+                    raise ValueError(f"bodies[{i}].inertia must be positive semi-definite")
+                if zero_mass and np.abs(ic).max() > 0:
+                    zero_mass = False
+            parents.append(p)
+            kinds.append(jt.kind)
+            codes.append(code)
+            signs.append(sign)
+            rid.append(bool(ident))
+            massless.append(bool(zero_mass))
+            names.append(jt.name or bd.name or f"body{i}")
+            axes.append(ax)
+            origins.append(org)
+            rots.append(rmat)
+            masses.append(m)
+            coms.append(c)
+            inertias.append(inert)
+        g = jnp.asarray(gravity, dtype=dtype)
+        if g.shape != (3,):
+            raise ValueError(f"gravity must have shape (3,), got {g.shape}")
+        return Model(
+            axis=jnp.stack(axes),
+            origin=jnp.stack(origins),
+            rotation=jnp.stack(rots),
+            mass=jnp.stack(masses),
+            com=jnp.stack(coms),
+            inertia=jnp.stack(inertias),
+            gravity=g,
+            parents=tuple(parents),
+            kinds=tuple(kinds),
+            axis_code=tuple(codes),
+            axis_sign=tuple(signs),
+            rot_identity=tuple(rid),
+            massless=tuple(massless),
+            names=tuple(names),
+        )
+
+    def astype(self, dtype) -> Model:
+        """The same model with every leaf cast to ``dtype``."""
+        return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
+
+
+def check_q(model: Model, x, name: str = "q"):
+    """x as an array of shape (nb,); ValueError naming ``name`` otherwise."""
+    x = jnp.asarray(x)
+    if x.shape != (model.nb,):
+        raise ValueError(
+            f"{name} must have shape ({model.nb},) for this model (no batch axis: use jax.vmap), "
+            f"got {x.shape}"
+        )
+    return x

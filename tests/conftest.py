@@ -1,0 +1,12 @@
+"""Test configuration: float64 on for every test (never on import of the library), fixed seeds."""
+
+import jax
+import numpy as np
+import pytest
+
+jax.config.update("jax_enable_x64", True)
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(20261214)
