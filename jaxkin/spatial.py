@@ -301,10 +301,10 @@ def planar_plux(theta, r):
     x, z = r[0], r[1]
     o = jnp.ones_like(theta)
     zz = jnp.zeros_like(theta)
-    # v_B = E (v_A - w x r), with w = w_y e_y: w x r (x, z) = (w z, -w x)
+    # v_B = E (v_A - r x w), with w = w_y e_y: r x w = (-w z, w x) in (x, z)
     top = jnp.stack([o, zz, zz])
-    rows = jnp.stack([-(E[0, 0] * z - E[0, 1] * x), E[0, 0], E[0, 1]]), jnp.stack(
-        [-(E[1, 0] * z - E[1, 1] * x), E[1, 0], E[1, 1]]
+    rows = jnp.stack([E[0, 0] * z - E[0, 1] * x, E[0, 0], E[0, 1]]), jnp.stack(
+        [E[1, 0] * z - E[1, 1] * x, E[1, 0], E[1, 1]]
     )
     return jnp.stack([top, rows[0], rows[1]])
 
@@ -318,8 +318,8 @@ def planar_crm(v):
     """Planar motion cross product: crm(v) @ m = v x m for v = (w, vx, vz)."""
     w, vx, vz = v[0], v[1], v[2]
     z = jnp.zeros_like(w)
-    # omega = w e_y; e_y x e_x = -e_z, e_y x e_z = e_x
-    return jnp.stack([jnp.stack([z, z, z]), jnp.stack([vz, z, w]), jnp.stack([-vx, -w, z])])
+    # omega = w e_y; e_y x e_x = -e_z, e_y x e_z = e_x; (vx, 0, vz) x e_y = (-vz, 0, vx)
+    return jnp.stack([jnp.stack([z, z, z]), jnp.stack([-vz, z, w]), jnp.stack([vx, -w, z])])
 
 
 def planar_crf(v):

@@ -31,6 +31,8 @@ def random_tree(
     chain: bool = False,
     gravity=(0.0, 0.0, -9.81),
     depth_first: bool = True,
+    parents: tuple | None = None,
+    kinds: tuple | None = None,
     **kw,
 ) -> Model:
     """A random tree: random parents, joint kinds, axes, placements, masses and inertias.
@@ -43,9 +45,14 @@ def random_tree(
         chain: a serial chain instead of a random tree.
         depth_first: number the bodies in depth-first order (each subtree contiguous), as
             Pinocchio's CRBA and MuJoCo's dof order assume; False keeps random numbering.
+        parents, kinds: a fixed topology (then only the numbers are random), e.g. to stack
+            many random designs of one topology and vmap over them with one compilation.
     """
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     raw_parents = [i - 1 if chain else int(rng.integers(-1, i)) for i in range(nb)]
+    if parents is not None:
+        raw_parents = list(parents)
+        depth_first = False
     order = list(range(nb))
     if depth_first:
         kids = {i: [j for j in range(nb) if raw_parents[j] == i] for i in range(-1, nb)}
@@ -60,6 +67,8 @@ def random_tree(
         rp = raw_parents[order[i]]
         parent = -1 if rp < 0 else new_index[rp]
         kind = "prismatic" if rng.random() < p_prismatic else "revolute"
+        if kinds is not None:
+            kind = kinds[i]
         if rng.random() < p_coordinate_axis:
             axis = np.zeros(3)
             axis[rng.integers(3)] = rng.choice([-1.0, 1.0])
