@@ -1,0 +1,103 @@
+"""The experiment runner: configs (unknown keys, bad values), registry, outputs, report."""
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from experiments import runner
+
+
+@dataclasses.dataclass(frozen=True)
+class _Cfg:
+    n: int = 3
+    fc_hz: float = 6.0
+    name: str = "a"
+    flag: bool = False
+    cutoffs: tuple[float, ...] = (4.0, 6.0)
+
+    def validate(self):
+        if self.n < 1:
+            raise ValueError(f"n must be >= 1, got {self.n}")
+
+
+def test_make_config_types_and_errors():
+    cfg = runner.make_config(_Cfg, {"n": 5, "fc_hz": 8, "cutoffs": [1, 2.5]})
+    assert cfg.n == 5 and cfg.fc_hz == 8.0 and cfg.cutoffs == (1.0, 2.5)
+    with pytest.raises(ValueError, match="unknown config key 'bogus'"):
+        runner.make_config(_Cfg, {"bogus": 1})
+    with pytest.raises(ValueError, match="'n' must be an integer"):
+        runner.make_config(_Cfg, {"n": 2.5})
+    with pytest.raises(ValueError, match="'flag' must be true or false"):
+        runner.make_config(_Cfg, {"flag": 1})
+    with pytest.raises(ValueError, match="'fc_hz' must be a number"):
+        runner.make_config(_Cfg, {"fc_hz": "six"})
+    with pytest.raises(ValueError, match="n must be >= 1"):
+        runner.make_config(_Cfg, {"n": 0})
+
+
+def _register_tmp_study():
+    @runner.study("tmp_runner_study", _Cfg)
+    def run(cfg, out: Path):
+        runner.write_csv(out / "t.csv", {"a": [1, 2, 3], "b": [4.0, 5.0, 6.0]})
+        (out / "notes.md").write_text("tmp notes\n")
+        return {"n_times_two": 2 * cfg.n, "nan_is_null": float("nan")}
+
+    return run
+
+
+def test_run_study_writes_outputs_and_report(tmp_path):
+    _register_tmp_study()
+    cfg_file = tmp_path / "c.toml"
+    cfg_file.write_text('study = "tmp_runner_study"\nn = 4\n[smoke]\nn = 1\n')
+    s = runner.run_study(str(cfg_file), tmp_path / "res")
+    assert s["n_times_two"] == 8
+    s = runner.run_study(str(cfg_file), tmp_path / "res", smoke=True)
+    assert s["n_times_two"] == 2
+    out = tmp_path / "res" / "tmp_runner_study"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["n_times_two"] == 2 and summary["nan_is_null"] is None
+    assert 'n = 1' in (out / "config.toml").read_text()
+    report = runner.write_report(tmp_path / "res").read_text()
+    assert "tmp notes" in report and "`n_times_two` | 2" in report
+    bad = tmp_path / "bad.toml"
+    bad.write_text('study = "tmp_runner_study"\nnn = 4\n')
+    with pytest.raises(ValueError, match="unknown config key 'nn'"):
+        runner.run_study(str(bad), tmp_path / "res")
+
+
+def test_unknown_study_and_shipped_configs_parse():
+    with pytest.raises(ValueError, match="unknown study 'no_such_study'"):
+        runner.load("no_such_study")
+    names = runner.list_studies()
+    assert "rnea_validation" in names
+    for p in runner.CONFIG_DIR.glob("*.toml"):
+        raw = runner.read_toml(p)
+        assert raw.get("study") == p.stem, f"{p.name}: study key must equal the file name"
+        assert isinstance(raw.get("smoke", {}), dict)
+
+
+def test_cli_list_and_bad_key(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "experiments", "list"], capture_output=True, text=True, check=True
+    )
+    assert "rnea_validation" in out.stdout.split()
+    bad = tmp_path / "bad.toml"
+    bad.write_text('study = "rnea_validation"\nmax_bodys = 3\n')
+    r = subprocess.run(
+        [sys.executable, "-m", "experiments", "run", str(bad), "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 2 and "max_bodys" in r.stderr
+
+
+def test_rnea_validation_smoke(tmp_path):
+    s = runner.run_study("rnea_validation", tmp_path, smoke=True, overrides={"max_bodies": 3})
+    assert s["all_within_tolerance"] is True
+    for k in ("rnea_pin", "rnea_fext_pin", "crba_pin", "rnea_mujoco"):
+        assert s[f"max_abs_err_{k}"] < 1e-9
+    assert (tmp_path / "rnea_validation" / "errors_vs_size.png").exists()

@@ -1,0 +1,56 @@
+"""optax loops: convergence on a known problem, multistart, non-finite robustness, helpers."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxkin import optimize
+from tests.helpers import TraceCounter
+
+# Adam at lr 0.05 for 400 steps on a quadratic bowl: converges to ~1e-6
+TOL_OPT = 1e-3
+
+
+def test_minimize_and_multistart_find_minimum():
+    target = jnp.array([1.0, -2.0])
+
+    def loss(x):
+        return jnp.sum((x - target) ** 2) + 0.1 * jnp.sum((x - target) ** 4)
+
+    r = optimize.minimize(loss, jnp.zeros(2), optax.adam(0.05), steps=400)
+    np.testing.assert_allclose(r.best_params, target, atol=TOL_OPT)
+    assert r.history.shape == (400,) and float(r.history[-1]) < float(r.history[0])
+    # multistart of a double well: the best start finds the deeper well at x = -1
+    def well(x):
+        return (x[0] ** 2 - 1.0) ** 2 + 0.3 * x[0]
+
+    counter = TraceCounter(well)
+    starts = jnp.linspace(-2.0, 2.0, 9)[:, None]
+    res = jax.jit(lambda s: optimize.multistart(counter, s, optax.adam(0.05), steps=300))(starts)
+    p, lval, k = optimize.best_of(res)
+    assert abs(float(p[0]) + 1.04) < 0.02
+    assert float(lval) <= float(jnp.min(res.best_loss)) + 1e-12
+    assert counter.count <= 3  # traced for value_and_grad and the final loss, not per start
+
+
+def test_nonfinite_steps_are_skipped():
+    def loss(x):
+        return jnp.where(x[0] > 0.5, jnp.nan, jnp.sum((x - 1.0) ** 2))
+
+    r = optimize.minimize(loss, jnp.zeros(1), optax.sgd(0.3), steps=20)
+    assert np.isfinite(float(r.best_loss))
+    assert float(r.best_params[0]) <= 0.5
+
+
+def test_soft_min_max_box():
+    x = jnp.array([3.0, 1.0, 2.0])
+    assert abs(float(optimize.soft_min(x, 1e-3)) - 1.0) < 2e-3
+    assert abs(float(optimize.soft_max(x, 1e-3)) - 3.0) < 2e-3
+    assert float(optimize.soft_min(x, 1.0)) < 1.0 + 1e-9 + np.log(3)
+    u = jnp.array([-3.0, 0.0, 4.0])
+    b = optimize.box(u, 1.0, 2.0)
+    assert jnp.all((b > 1.0) & (b < 2.0))
+    np.testing.assert_allclose(optimize.unbox(b, 1.0, 2.0), u, atol=1e-9)
+    assert float(optimize.hinge_penalty(jnp.array(3.0), 2.0, 10.0)) == 10.0
+    assert float(optimize.hinge_penalty(jnp.array(1.0), 2.0)) == 0.0
