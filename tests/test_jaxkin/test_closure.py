@@ -1,0 +1,198 @@
+"""jaxkin.closure: dependent-coordinate solve of closed chains, implicit derivatives.
+
+References: closed-form circle intersections of the four-bar and five-bar (closure_linkages.py),
+central finite differences, jax autodiff of the closed form.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from closure_linkages import (
+    FIVEBAR,
+    FIVEBAR_CF,
+    FIVEBAR_PARAMS,
+    FOURBAR,
+    FOURBAR_CF,
+    FOURBAR_PARAMS,
+    fivebar_closed,
+    fourbar_closed,
+)
+from helpers import check_jit_vmap
+
+from jaxkin import closure, kic
+
+# Newton to convergence in float64: the solution agrees with the closed form to round-off
+TOL_SOLVE = 1e-12
+# implicit derivatives vs autodiff of the closed form: same quantity, different operation order
+TOL_AD = 1e-10
+# central differences h = 1e-5: O(h^2) truncation ~ 1e-10 plus O(eps/h) round-off ~ 1e-11
+TOL_FD1 = 1e-8
+H_FD1 = 1e-5
+# second differences h = 1e-4: O(h^2) ~ 1e-8 plus O(eps/h^2) ~ 1e-8
+TOL_FD2 = 1e-6
+H_FD2 = 1e-4
+# float32 vs float64 of the same solve: ~1e-7 relative round-off amplified by the conditioning
+TOL_F32 = 1e-4
+
+CASES = {
+    "fourbar": (FOURBAR, FOURBAR_CF, FOURBAR_PARAMS, fourbar_closed, np.array([0.7])),
+    "fivebar": (FIVEBAR, FIVEBAR_CF, FIVEBAR_PARAMS, fivebar_closed, np.array([1.9, 1.2])),
+}
+
+
+def _guess(cf, q, p, shift=0.15):
+    """A start close to, but not at, the closed-form branch."""
+    return cf(jnp.asarray(q), p) + shift
+
+
+def _newton_x(chain, cf, p):
+    def f(q):
+        return closure.solve(chain, q, p, guess=_guess(cf, jax.lax.stop_gradient(q), p)).x
+
+    return f
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_newton_matches_closed_form(name):
+    chain, _, p, cf, q = CASES[name]
+    sol = jax.jit(lambda q: closure.solve(chain, q, p, guess=_guess(cf, q, p)))(q)
+    assert bool(sol.converged)
+    assert float(sol.residual) < TOL_SOLVE
+    np.testing.assert_allclose(sol.x, cf(jnp.asarray(q), p), atol=TOL_SOLVE)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_implicit_derivatives_equal_autodiff(name):
+    """G, H by the implicit-function theorem = jacfwd / hessian of the Newton solution (custom_jvp)
+    = jacfwd / hessian of the closed form; jacrev agrees with jacfwd."""
+    chain, _, p, cf, q = CASES[name]
+    f = _newton_x(chain, cf, p)
+    G_ad, H_ad, G_rev = jax.jit(lambda q: (jax.jacfwd(f)(q), jax.hessian(f)(q), jax.jacrev(f)(q)))(
+        q
+    )
+    G_cf, H_cf = jax.jit(lambda q: (jax.jacfwd(cf)(q, p), jax.hessian(cf)(q, p)))(jnp.asarray(q))
+    res = jax.jit(lambda q: kic.closure_kic(chain, q, p, guess=_guess(cf, q, p)))(q)
+    assert bool(res.converged)
+    np.testing.assert_allclose(res.G, G_ad, atol=TOL_AD)
+    np.testing.assert_allclose(res.H, H_ad, atol=TOL_AD)
+    np.testing.assert_allclose(G_rev, G_ad, atol=TOL_AD)
+    np.testing.assert_allclose(res.G, G_cf, atol=TOL_AD)
+    np.testing.assert_allclose(res.H, H_cf, atol=TOL_AD)
+    # the closed-form chain gives the same KICs through the same interface
+    chain_cf = FOURBAR_CF if name == "fourbar" else FIVEBAR_CF
+    res_cf = jax.jit(lambda q: kic.closure_kic(chain_cf, q, p))(q)
+    np.testing.assert_allclose(res_cf.G, res.G, atol=TOL_AD)
+    np.testing.assert_allclose(res_cf.H, res.H, atol=TOL_AD)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_derivatives_vs_finite_differences(name):
+    chain, _, p, cf, q = CASES[name]
+    guess = _guess(cf, q, p)
+    fx = jax.jit(lambda q: closure.solve(chain, q, p, guess=guess).x)
+    res = jax.jit(lambda q: kic.closure_kic(chain, q, p, guess=guess))(q)
+    n = q.shape[0]
+    G_fd = np.stack(
+        [
+            (fx(q + H_FD1 * np.eye(n)[j]) - fx(q - H_FD1 * np.eye(n)[j])) / (2 * H_FD1)
+            for j in range(n)
+        ],
+        axis=1,
+    )
+    np.testing.assert_allclose(res.G, G_fd, atol=TOL_FD1)
+    h = H_FD2
+    H_fd = np.zeros((2, n, n))
+    for j in range(n):
+        for k in range(n):
+            ej, ek = h * np.eye(n)[j], h * np.eye(n)[k]
+            H_fd[:, j, k] = (
+                fx(q + ej + ek) - fx(q + ej - ek) - fx(q - ej + ek) + fx(q - ej - ek)
+            ) / (4 * h * h)
+    np.testing.assert_allclose(res.H, H_fd, atol=TOL_FD2)
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_parameter_gradients(name):
+    """d x / d params through the implicit rule = autodiff of the closed form."""
+    chain, _, p, cf, q = CASES[name]
+    guess = _guess(cf, q, p)
+    fx = lambda pp: closure.solve(chain, q, pp, guess=guess).x
+    dx_dp, dx_dp_rev = jax.jit(lambda pp: (jax.jacfwd(fx)(pp), jax.jacrev(fx)(pp)))(p)
+    ref = jax.jit(jax.jacfwd(lambda pp: cf(jnp.asarray(q), pp)))(p)
+    np.testing.assert_allclose(dx_dp, ref, atol=TOL_AD)
+    np.testing.assert_allclose(dx_dp_rev, ref, atol=TOL_AD)
+
+
+def test_unreachable_returns_flag_inside_jit():
+    """A four-bar that cannot close (coupler + rocker too short): converged False, finite, no raise."""
+    p = jnp.array([0.3, 0.2, 0.2, 1.0])
+    q = jnp.array([0.0])
+    sol = jax.jit(lambda q: closure.solve(FOURBAR, q, p, guess=jnp.array([0.5, 2.0])))(q)
+    assert not bool(sol.converged)
+    assert np.isfinite(float(sol.residual)) and float(sol.residual) > 0.1
+    assert np.all(np.isfinite(sol.x))
+    res = jax.jit(lambda q: kic.closure_kic(FOURBAR, q, p, guess=jnp.array([0.5, 2.0])))(q)
+    assert not bool(res.converged)
+    assert np.all(np.isfinite(res.G)) and np.all(np.isfinite(res.H))
+    g = jax.jit(
+        jax.grad(lambda q: jnp.sum(kic.closure_kic(FOURBAR, q, p, guess=jnp.array([0.5, 2.0])).G))
+    )(q)
+    assert np.all(np.isfinite(g))
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_jit_vmap_one_trace(name, rng):
+    chain, _, p, cf, q0 = CASES[name]
+    qs = q0 + 0.05 * rng.standard_normal((3, q0.shape[0]))
+    guesses = np.stack([np.asarray(_guess(cf, q, p)) for q in qs])
+
+    def fn(q, guess):
+        r = kic.closure_kic(chain, q, p, guess=guess)
+        return r.x, r.G, r.H, r.converged, r.residual
+
+    out = check_jit_vmap(fn, (qs, guesses), (0, 0))
+    assert np.all(out[3])
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_float32(name):
+    chain, _, p, cf, q = CASES[name]
+    q32 = jnp.asarray(q, jnp.float32)
+    p32 = p.astype(jnp.float32)
+    g32 = _guess(cf, q32, p32).astype(jnp.float32)
+    res = jax.jit(lambda q: kic.closure_kic(chain, q, p32, guess=g32))(q32)
+    assert res.x.dtype == jnp.float32 and res.G.dtype == jnp.float32 and res.H.dtype == jnp.float32
+    assert bool(res.converged)
+    ref = jax.jit(lambda q: kic.closure_kic(chain, q, p, guess=_guess(cf, q, p)))(q)
+    np.testing.assert_allclose(res.x, ref.x, atol=TOL_F32)
+    np.testing.assert_allclose(res.G, ref.G, atol=TOL_F32)
+    np.testing.assert_allclose(res.H, ref.H, atol=10 * TOL_F32)
+
+
+def test_tree_coordinates_order():
+    chain = closure.ClosedChain(FOURBAR.residual, n_q=1, n_x=2, independent=(1,))
+    phi = closure.tree_coordinates(chain, jnp.array([5.0]), jnp.array([1.0, 2.0]))
+    np.testing.assert_array_equal(phi, [1.0, 5.0, 2.0])
+    assert chain.dependent == (0, 2)
+
+
+def test_value_errors():
+    p = FOURBAR_PARAMS
+    with pytest.raises(ValueError, match="q must have shape"):
+        closure.solve(FOURBAR, jnp.zeros(2), p)
+    with pytest.raises(ValueError, match="guess must have shape"):
+        closure.solve(FOURBAR, jnp.zeros(1), p, guess=jnp.zeros(3))
+    with pytest.raises(ValueError, match="n_q and n_x"):
+        closure.ClosedChain(FOURBAR.residual, n_q=0, n_x=2)
+    with pytest.raises(ValueError, match="independent"):
+        closure.ClosedChain(FOURBAR.residual, n_q=1, n_x=2, independent=(3,))
+    with pytest.raises(ValueError, match="n_steps"):
+        closure.ClosedChain(FOURBAR.residual, n_q=1, n_x=2, n_steps=-1)
+    bad = closure.ClosedChain(lambda q, x, p: jnp.zeros(3), n_q=1, n_x=2)
+    with pytest.raises(ValueError, match="residual must return shape"):
+        closure.solve(bad, jnp.zeros(1), p)
+    with pytest.raises(ValueError, match="chain must be"):
+        closure.solve("fourbar", jnp.zeros(1), p)
