@@ -1,0 +1,646 @@
+"""Sweeps: evaluate a pure function over a grid or a sample of many configurations, in chunks.
+
+A *space* (:class:`Grid`, :class:`Sample`, :class:`Points`, :class:`Product`) knows its size and
+produces any range of its points on demand, deterministically, so nothing but the current chunk
+is ever held in memory and a chunk can be regenerated anywhere (another process, another
+machine, a resumed run). :func:`run` evaluates ``fn`` (a pure function of ONE point, vmapped
+here; or of a batch with ``batched=True``) chunk by chunk:
+
+- **both cores**: each chunk is split over the local devices (two host devices when the entry
+  point set ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` before JAX started; the
+  library never sets flags) and works with one device too;
+- **bounded memory**: one chunk in flight per worker, results streamed to disk;
+- **resumable**: with ``out_dir`` every finished chunk is written atomically as
+  ``chunk_<k>.npz`` (outputs if ``keep=True`` and the reduction partials) beside a
+  ``manifest.json``; a rerun with the same space, chunk size and function name skips the chunks
+  already on disk, so an interrupted sweep loses and redoes nothing;
+- **streamed reductions**: per output leaf and per element, count of finite values, min, max,
+  mean (float64 sums), and percentiles from a mergeable log-bucket sketch (DDSketch-style:
+  bucket k holds (g^(k-1), g^k] for |x|, g = (1 + a) / (1 - a), separately for each sign, plus
+  exact zeros; stored sparse). A percentile is within relative accuracy ``a`` (default 1e-3) of
+  the order statistic of rank round(p/100 (n - 1)), clamped to the exact min/max; no range has
+  to be known in advance. Partials are merged in chunk order, so the reductions are
+  bit-identical however the chunks were scheduled or interrupted;
+- **any executor**: ``executor`` may be any ``concurrent.futures.Executor`` (threads, a process
+  pool with the ``spawn`` context) or a Dask ``distributed.Client`` (the ``dist`` extra), which
+  spreads the chunks over processes or machines. Workers generate their own inputs and return
+  outputs; only the driver writes files.
+
+Deviation from ARCHITECTURE.md: this module calls ``jax.jit`` (it is the batching edge).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import jax
+import numpy as np
+
+__all__ = [
+    "Grid",
+    "Sample",
+    "Points",
+    "Product",
+    "SweepResult",
+    "run",
+    "load_outputs",
+    "percentiles_from_sketch",
+]
+
+MANIFEST = "manifest.json"
+FORMAT_VERSION = 1
+
+
+# ----------------------------------------------------------------------------- spaces
+
+
+class Space:
+    """A finite, indexable set of points. Subclasses define ``size``, ``points`` and ``describe``."""
+
+    size: int
+
+    def points(self, start: int, stop: int):
+        """Points ``start..stop-1`` as a pytree of numpy arrays with a leading batch axis."""
+        raise NotImplementedError
+
+    def describe(self) -> dict:
+        """A JSON-able description; its hash guards a resumed sweep against a changed space."""
+        raise NotImplementedError
+
+
+def _digest(arrays) -> str:
+    h = hashlib.sha256()
+    for a in jax.tree_util.tree_leaves(arrays):
+        a = np.ascontiguousarray(np.asarray(a))
+        h.update(str((a.dtype.str, a.shape)).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()[:16]
+
+
+class Grid(Space):
+    """The Cartesian product of named 1-D axes, last axis fastest (C order).
+
+    Example: ``Grid(q1=np.linspace(-1, 1, 1000), length=np.linspace(0.2, 0.4, 100))``; a point
+    is ``{"q1": scalar, "length": scalar}``.
+    """
+
+    def __init__(self, **axes):
+        if not axes:
+            raise ValueError("Grid needs at least one named axis")
+        self.names = tuple(axes)
+        self.axes = {}
+        for k, v in axes.items():
+            a = np.asarray(v)
+            if a.ndim != 1 or a.size == 0:
+                raise ValueError(
+                    f"Grid axis {k!r} must be a non-empty 1-D array, got shape {a.shape}"
+                )
+            self.axes[k] = a
+        self.shape = tuple(self.axes[k].size for k in self.names)
+        self.size = int(np.prod(self.shape, dtype=np.int64))
+
+    def points(self, start, stop):
+        idx = np.unravel_index(np.arange(start, stop, dtype=np.int64), self.shape)
+        return {k: self.axes[k][i] for k, i in zip(self.names, idx)}
+
+    def describe(self):
+        return {"type": "Grid", "shape": list(self.shape), "digest": _digest(self.axes)}
+
+
+class Sample(Space):
+    """``size`` random points from ``draw(rng, count) -> pytree of (count, ...) arrays``.
+
+    Points are generated in blocks of ``block`` points, block b from
+    ``np.random.default_rng([seed, b])``, so any range is reproducible in any process and in
+    any order (the chunk size does not change the points).
+    """
+
+    def __init__(self, size: int, draw: Callable, seed: int = 0, block: int = 4096, name: str = ""):
+        if int(size) < 1:
+            raise ValueError(f"Sample size must be >= 1, got {size}")
+        if int(block) < 1:
+            raise ValueError(f"Sample block must be >= 1, got {block}")
+        self.size, self.draw, self.seed, self.block = int(size), draw, int(seed), int(block)
+        self.name = name or getattr(draw, "__qualname__", "draw")
+
+    def _block(self, b):
+        n = min(self.block, self.size - b * self.block)
+        return self.draw(np.random.default_rng([self.seed, b]), n)
+
+    def points(self, start, stop):
+        b0, b1 = start // self.block, (stop - 1) // self.block
+        parts = [self._block(b) for b in range(b0, b1 + 1)]
+        cat = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *parts)
+        off = start - b0 * self.block
+        return jax.tree_util.tree_map(lambda x: x[off : off + stop - start], cat)
+
+    def describe(self):
+        probe = self.draw(np.random.default_rng([self.seed, 0]), 1)
+        return {
+            "type": "Sample",
+            "size": self.size,
+            "seed": self.seed,
+            "block": self.block,
+            "draw": self.name,
+            "digest": _digest(probe),
+        }
+
+
+class Points(Space):
+    """Explicit points: a pytree of arrays sharing a leading axis."""
+
+    def __init__(self, data):
+        leaves = jax.tree_util.tree_leaves(data)
+        if not leaves:
+            raise ValueError("Points needs at least one array")
+        n = {np.shape(x)[0] if np.ndim(x) else None for x in leaves}
+        if len(n) != 1 or None in n:
+            raise ValueError(
+                f"Points arrays must share a leading axis, got sizes {sorted(map(str, n))}"
+            )
+        self.data = jax.tree_util.tree_map(np.asarray, data)
+        self.size = int(n.pop())
+
+    def points(self, start, stop):
+        return jax.tree_util.tree_map(lambda x: x[start:stop], self.data)
+
+    def describe(self):
+        return {"type": "Points", "size": self.size, "digest": _digest(self.data)}
+
+
+class Product(Space):
+    """All pairs (a, b) of two spaces, e.g. poses x designs; b varies fastest. A point is (a, b)."""
+
+    def __init__(self, a: Space, b: Space):
+        self.a, self.b = a, b
+        self.size = a.size * b.size
+
+    def points(self, start, stop):
+        idx = np.arange(start, stop, dtype=np.int64)
+        ia, ib = idx // self.b.size, idx % self.b.size
+        pa = _gather(self.a, ia)
+        pb = _gather(self.b, ib)
+        return (pa, pb)
+
+    def describe(self):
+        return {"type": "Product", "a": self.a.describe(), "b": self.b.describe()}
+
+
+def _gather(space: Space, idx: np.ndarray):
+    """Points of ``space`` at sorted-with-repeats indices ``idx`` (a contiguous range, repeated)."""
+    lo, hi = int(idx.min()), int(idx.max()) + 1
+    pts = space.points(lo, hi)
+    return jax.tree_util.tree_map(lambda x: x[idx - lo], pts)
+
+
+# ----------------------------------------------------------------------------- reductions
+
+
+def _leaf_names(tree) -> list[str]:
+    paths = jax.tree_util.tree_flatten_with_path(tree)[0]
+    names = []
+    for path, _ in paths:
+        s = jax.tree_util.keystr(path) or "out"
+        s = "".join(ch if ch.isalnum() or ch in "_." else "_" for ch in s).strip("_") or "out"
+        names.append(s)
+    if len(set(names)) != len(names):
+        names = [f"{n}_{i}" for i, n in enumerate(names)]
+    return names
+
+
+_KEY_OFFSET = 1 << 20  # > |log_gamma(x)| for every finite nonzero float64 at gamma >= 1 + 2e-4
+
+
+def _sketch_gamma(rel_accuracy: float) -> float:
+    return (1.0 + rel_accuracy) / (1.0 - rel_accuracy)
+
+
+def _sketch_codes(v: np.ndarray, gamma: float) -> np.ndarray:
+    """Log-bucket codes, monotone in the value: 0 for 0, +-(ceil(log_gamma |v|) + offset)."""
+    mag = np.abs(v)
+    with np.errstate(divide="ignore"):
+        k = np.ceil(np.log(np.where(mag > 0, mag, 1.0)) / np.log(gamma)).astype(np.int64)
+    code = k + _KEY_OFFSET
+    return np.where(mag > 0, np.where(v > 0, code, -code), 0)
+
+
+def _partials(x: np.ndarray, gamma: float | None) -> dict:
+    """Per-element partial reductions of x (B, ...) over its batch axis.
+
+    count/sum/min/max of the finite values; with ``gamma`` a sparse log-bucket sketch
+    (DDSketch-style): for each element the (element, bucket code, count) triples.
+    """
+    x = np.asarray(x)
+    xf = x.astype(np.float64)
+    fin = np.isfinite(xf)
+    big = np.finfo(np.float64).max
+    out = {
+        "count": fin.sum(axis=0).astype(np.int64),
+        "sum": np.where(fin, xf, 0.0).sum(axis=0),
+        "min": np.where(fin, xf, big).min(axis=0),
+        "max": np.where(fin, xf, -big).max(axis=0),
+    }
+    if gamma is not None:
+        flat = xf.reshape(xf.shape[0], -1)
+        ff = fin.reshape(flat.shape)
+        elem = np.broadcast_to(np.arange(flat.shape[1]), flat.shape)[ff]
+        code = _sketch_codes(flat[ff], gamma)
+        out["sketch"] = _sketch_compact(elem, code, np.ones_like(code))
+    return out
+
+
+def _sketch_compact(elem, code, count) -> np.ndarray:
+    """(3, n) int64 rows (element, code, count), unique (element, code), sorted."""
+    if elem.size == 0:
+        return np.zeros((3, 0), np.int64)
+    keys = np.stack([np.asarray(elem, np.int64), np.asarray(code, np.int64)], axis=1)
+    uk, inv = np.unique(keys, axis=0, return_inverse=True)
+    cnt = np.bincount(inv.reshape(-1), weights=None, minlength=len(uk)).astype(np.int64)
+    if not np.all(np.asarray(count) == 1):
+        cnt = np.zeros(len(uk), np.int64)
+        np.add.at(cnt, inv.reshape(-1), np.asarray(count, np.int64))
+    return np.stack([uk[:, 0], uk[:, 1], cnt])
+
+
+def _merge(acc: dict | None, p: dict) -> dict:
+    if acc is None:
+        return {k: np.array(v) for k, v in p.items()}
+    out = {
+        "count": acc["count"] + p["count"],
+        "sum": acc["sum"] + p["sum"],
+        "min": np.minimum(acc["min"], p["min"]),
+        "max": np.maximum(acc["max"], p["max"]),
+    }
+    if "sketch" in acc:
+        both = np.concatenate([acc["sketch"], p["sketch"]], axis=1)
+        out["sketch"] = _sketch_compact(both[0], both[1], both[2])
+    return out
+
+
+def percentiles_from_sketch(sketch, shape, lo, hi, percentiles, rel_accuracy) -> np.ndarray:
+    """Percentiles (in %) from a log-bucket sketch; each within ``rel_accuracy`` (relative) of
+    the order statistic of rank round(p/100 (n - 1)), clamped to the exact [lo, hi].
+
+    Returns (len(percentiles), *shape); NaN where no finite value was seen.
+    """
+    gamma = _sketch_gamma(rel_accuracy)
+    size = int(np.prod(shape, dtype=np.int64))
+    lo_f = np.broadcast_to(np.asarray(lo, np.float64), shape).reshape(-1)
+    hi_f = np.broadcast_to(np.asarray(hi, np.float64), shape).reshape(-1)
+    out = np.full((len(percentiles), size), np.nan)
+    elem, code, cnt = sketch
+    for j in range(size):
+        sel = elem == j
+        c, n = code[sel], cnt[sel]
+        total = int(n.sum())
+        if total == 0:
+            continue
+        order = np.argsort(c, kind="stable")
+        c, cum = c[order], np.cumsum(n[order])
+        for r, pc in enumerate(percentiles):
+            rank = int(round(pc / 100.0 * (total - 1)))  # 0-based
+            b = int(np.searchsorted(cum, rank + 1, side="left"))
+            cb = int(c[b])
+            if cb == 0:
+                v = 0.0
+            else:
+                k = abs(cb) - _KEY_OFFSET
+                v = np.sign(cb) * 2.0 * gamma**k / (gamma + 1.0)  # bucket (g^(k-1), g^k] centre
+            out[r, j] = min(max(v, lo_f[j]), hi_f[j])
+    return out.reshape((len(percentiles),) + tuple(shape))
+
+
+def _finalise(acc: dict, percentiles, rel_accuracy) -> dict:
+    cnt = acc["count"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = np.where(cnt > 0, acc["sum"] / np.maximum(cnt, 1), np.nan)
+    mn = np.where(cnt > 0, acc["min"], np.nan)
+    mx = np.where(cnt > 0, acc["max"], np.nan)
+    out = {"count": cnt, "min": mn, "max": mx, "mean": mean}
+    if "sketch" in acc:
+        P = percentiles_from_sketch(acc["sketch"], np.shape(cnt), mn, mx, percentiles, rel_accuracy)
+        for r, pc in enumerate(percentiles):
+            out[f"p{pc:g}"] = P[r]
+    return out
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+_JIT_CACHE: dict = {}
+
+
+def _evaluator(fn, batched: bool):
+    """jit(vmap(fn)) (or jit(fn)), cached per process, split over the local devices."""
+    key = (id(fn), batched)
+    hit = _JIT_CACHE.get(key)
+    if hit is not None and hit[0] is fn:
+        return hit[1]
+    f = fn if batched else jax.vmap(fn)
+    jf = jax.jit(f)
+    _JIT_CACHE[key] = (fn, jf)
+    return jf
+
+
+def _evaluate(fn, batched: bool, pts, n_real: int, size: int):
+    """Dispatch one chunk on all local devices (padded to ``size`` points: one compilation)."""
+    devs = jax.local_devices()
+    nd = len(devs)
+    n = jax.tree_util.tree_leaves(pts)[0].shape[0]
+    n_pad = math.ceil(max(size, n) / nd) * nd
+    if n_pad != n:
+        pts = jax.tree_util.tree_map(
+            lambda x: np.concatenate([x, np.repeat(x[-1:], n_pad - n, axis=0)]), pts
+        )
+    if nd > 1:
+        mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
+        sh = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch"))
+        pts = jax.device_put(pts, sh)
+    out = _evaluator(fn, batched)(pts)
+    return out, n_real
+
+
+def _to_numpy(out, n_real):
+    return jax.tree_util.tree_map(lambda x: np.asarray(x)[:n_real], out)
+
+
+def _chunk_task(fn, batched, space, start, stop, size):
+    """Run one chunk (in a worker): returns numpy outputs."""
+    out, n_real = _evaluate(fn, batched, space.points(start, stop), stop - start, size)
+    return _to_numpy(out, n_real)
+
+
+# ----------------------------------------------------------------------------- files
+
+
+def _atomic_savez(path: Path, arrays: dict):
+    tmp = path.with_name(path.name + ".tmp.npz")
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def _atomic_json(path: Path, obj):
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True))
+    os.replace(tmp, path)
+
+
+def _chunk_path(out_dir: Path, k: int) -> Path:
+    return out_dir / f"chunk_{k:06d}.npz"
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """What :func:`run` returns.
+
+    Attributes:
+        reductions: {output name: {"count", "min", "max", "mean", "p<x>"...: arrays}}.
+        names: output leaf names (the keys in the chunk files, prefixed ``out/``).
+        n: number of points; chunk: points per chunk; n_chunks.
+        computed: chunks computed in this call (the others were on disk).
+        out_dir: where the chunks are (None: in memory).
+        outputs: the outputs as one pytree (only when ``keep`` and no ``out_dir``).
+    """
+
+    reductions: dict
+    names: list
+    n: int
+    chunk: int
+    n_chunks: int
+    computed: list
+    out_dir: Path | None = None
+    outputs: object = None
+
+
+def load_outputs(out_dir, names: Sequence[str] | None = None) -> dict:
+    """Concatenate the kept outputs of a finished sweep: {name: (n, ...) array} (fits in memory?)."""
+    out_dir = Path(out_dir)
+    man = json.loads((out_dir / MANIFEST).read_text())
+    names = list(names or man["names"])
+    parts: dict = {k: [] for k in names}
+    for k in range(man["spec"]["n_chunks"]):
+        with np.load(_chunk_path(out_dir, k)) as z:
+            for nm in names:
+                parts[nm].append(z[f"out/{nm}"])
+    return {nm: np.concatenate(v) for nm, v in parts.items()}
+
+
+def _progress(total, initial, enabled, desc):
+    if not enabled:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, desc=desc, file=sys.stderr, leave=False)
+
+
+def run(
+    fn: Callable,
+    space: Space,
+    chunk: int = 65536,
+    out_dir: str | os.PathLike | None = None,
+    keep: bool = True,
+    executor=None,
+    batched: bool = False,
+    percentiles: Sequence[float] = (1, 5, 50, 95, 99),
+    rel_accuracy: float = 1e-3,
+    max_in_flight: int | None = None,
+    progress: bool = True,
+    name: str | None = None,
+) -> SweepResult:
+    """Evaluate ``fn`` at every point of ``space``, chunk by chunk; stream reductions; resume.
+
+    Args:
+        fn: pure function of one point (a pytree as ``space`` yields it) returning a pytree of
+            arrays; with ``batched=True`` a function of a batch (leading axis) instead.
+        space: a :class:`Grid`, :class:`Sample`, :class:`Points` or :class:`Product`.
+        chunk: points per chunk (bounds the memory: inputs, outputs and temporaries of one chunk
+            per worker).
+        out_dir: folder for ``manifest.json`` and ``chunk_<k>.npz``; a rerun resumes. None: keep
+            everything in memory (no resume).
+        keep: store the outputs (else only the reduction partials).
+        executor: None (this process, all local devices), a ``concurrent.futures.Executor``, or a
+            Dask ``distributed.Client``.
+        percentiles: in %, from the log-bucket sketch (see the module docstring); () for none.
+        rel_accuracy: relative accuracy of the percentile sketch (bucket ratio
+            (1 + a) / (1 - a)); between 2e-4 and 0.5.
+        max_in_flight: chunks submitted at once to an executor (default 2 + its workers, or 4).
+        progress: a tqdm bar on stderr.
+        name: the function's name in the manifest (default ``fn.__qualname__``).
+    Returns:
+        :class:`SweepResult`.
+    Raises:
+        ValueError: a bad chunk/percentile/rel_accuracy, or an ``out_dir`` holding a different
+            sweep.
+    """
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    if not 2e-4 <= float(rel_accuracy) <= 0.5:
+        raise ValueError(f"rel_accuracy must lie in [2e-4, 0.5], got {rel_accuracy}")
+    for p in percentiles:
+        if not 0 <= p <= 100:
+            raise ValueError(f"percentiles must lie in [0, 100], got {p}")
+    n = int(space.size)
+    n_chunks = math.ceil(n / chunk)
+    name = name or getattr(fn, "__qualname__", type(fn).__name__)
+    spec = {
+        "version": FORMAT_VERSION,
+        "space": space.describe(),
+        "n": n,
+        "chunk": chunk,
+        "n_chunks": n_chunks,
+        "fn": name,
+        "keep": bool(keep),
+        "rel_accuracy": float(rel_accuracy),
+        "percentiles": [float(p) for p in percentiles],
+    }
+    csize = min(chunk, n)  # every chunk is padded to this size: one compilation
+    bounds = [(k * chunk, min(n, (k + 1) * chunk)) for k in range(n_chunks)]
+    out_path = None if out_dir is None else Path(out_dir)
+    man = None
+    if out_path is not None:
+        out_path.mkdir(parents=True, exist_ok=True)
+        mp = out_path / MANIFEST
+        if mp.exists():
+            man = json.loads(mp.read_text())
+            if man.get("spec") != spec:
+                raise ValueError(
+                    f"out_dir {out_path} holds a different sweep (manifest spec {man.get('spec')}); "
+                    "use a new out_dir or delete it"
+                )
+    pool = executor.get_executor() if hasattr(executor, "get_executor") else executor
+    # state shared by the three paths
+    names: list | None = man["names"] if man else None
+    sketched: dict | None = man.get("sketched") if man else None
+    gamma = _sketch_gamma(float(rel_accuracy))
+    partials: dict[int, dict] = {}
+    kept: dict[int, dict] = {}
+    done = set()
+    if out_path is not None:
+        done = {k for k in range(n_chunks) if _chunk_path(out_path, k).exists()}
+    computed = []
+    bar = _progress(n_chunks, len(done), progress, desc=f"sweep {name}")
+
+    def setup(outputs):
+        """Fix the output names and which are sketched from chunk 0; write the manifest."""
+        nonlocal names, sketched
+        leaves = jax.tree_util.tree_leaves(outputs)
+        names = _leaf_names(outputs)
+        sketched = {
+            nm: bool(percentiles) and np.issubdtype(np.asarray(x).dtype, np.floating)
+            for nm, x in zip(names, leaves)
+        }
+        if out_path is not None:
+            _atomic_json(out_path / MANIFEST, {"spec": spec, "names": names, "sketched": sketched})
+
+    def finish(k, outputs):
+        """Reduce, store (file or memory), tick."""
+        leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(outputs)]
+        p = {nm: _partials(x, gamma if sketched[nm] else None) for nm, x in zip(names, leaves)}
+        if out_path is not None:
+            arrays = {}
+            for nm, d in p.items():
+                for s, v in d.items():
+                    arrays[f"red/{nm}/{s}"] = v
+            if keep:
+                for nm, x in zip(names, leaves):
+                    arrays[f"out/{nm}"] = x
+            _atomic_savez(_chunk_path(out_path, k), arrays)
+        else:
+            partials[k] = p
+            if keep:
+                kept[k] = outputs
+        computed.append(k)
+        if bar is not None:
+            bar.update(1)
+
+    todo = [k for k in range(n_chunks) if k not in done]
+    # chunk 0 fixes the names: compute it first if it is not on disk
+    if names is None:
+        if 0 in done:
+            raise ValueError(f"out_dir {out_path}: chunk 0 exists but the manifest has no names")
+        s0, e0 = bounds[0]
+        if pool is None:
+            out0 = _to_numpy(*_evaluate(fn, batched, space.points(s0, e0), e0 - s0, csize))
+        else:
+            out0 = pool.submit(_chunk_task, fn, batched, space, s0, e0, csize).result()
+        setup(out0)
+        finish(0, out0)
+        todo = [k for k in todo if k != 0]
+    if pool is None:
+        # local: dispatch chunk k + 1 (asynchronous) before reducing/writing chunk k
+        pending = None
+        for k in todo:
+            s, e = bounds[k]
+            try:
+                cur = (k, _evaluate(fn, batched, space.points(s, e), e - s, csize))
+            except BaseException:
+                if pending is not None:  # keep the finished chunk, then stop
+                    finish(pending[0], _to_numpy(*pending[1]))
+                raise
+            if pending is not None:
+                finish(pending[0], _to_numpy(*pending[1]))
+            pending = cur
+        if pending is not None:
+            finish(pending[0], _to_numpy(*pending[1]))
+    else:
+        import concurrent.futures as cf
+
+        limit = max_in_flight or 4
+        it = iter(todo)
+        inflight = {}
+        for k in it:
+            inflight[pool.submit(_chunk_task, fn, batched, space, *bounds[k], csize)] = k
+            if len(inflight) >= limit:
+                break
+        while inflight:
+            fin, _ = cf.wait(list(inflight), return_when=cf.FIRST_COMPLETED)
+            for f in fin:
+                k = inflight.pop(f)
+                finish(k, f.result())
+                nxt = next(it, None)
+                if nxt is not None:
+                    inflight[pool.submit(_chunk_task, fn, batched, space, *bounds[nxt], csize)] = (
+                        nxt
+                    )
+    if bar is not None:
+        bar.close()
+
+    # merge the partials in chunk order (bit-identical however the chunks were scheduled)
+    acc: dict = {nm: None for nm in names}
+    for k in range(n_chunks):
+        if out_path is not None:
+            with np.load(_chunk_path(out_path, k)) as z:
+                p = {
+                    nm: {
+                        s: z[f"red/{nm}/{s}"]
+                        for s in ("count", "sum", "min", "max", "sketch")
+                        if f"red/{nm}/{s}" in z.files
+                    }
+                    for nm in names
+                }
+        else:
+            p = partials[k]
+        for nm in names:
+            acc[nm] = _merge(acc[nm], p[nm])
+    reductions = {nm: _finalise(acc[nm], tuple(percentiles), float(rel_accuracy)) for nm in names}
+    outputs = None
+    if out_path is None and keep:
+        outputs = jax.tree_util.tree_map(
+            lambda *xs: np.concatenate(xs), *[kept[k] for k in range(n_chunks)]
+        )
+    return SweepResult(
+        reductions=reductions,
+        names=list(names),
+        n=n,
+        chunk=chunk,
+        n_chunks=n_chunks,
+        computed=sorted(computed),
+        out_dir=out_path,
+        outputs=outputs,
+    )
