@@ -22,6 +22,12 @@ __all__ = [
     "manipulability",
     "global_average",
     "global_min_max",
+    "split_jacobian",
+    "payload_split",
+    "isotropy_split",
+    "gpi",
+    "gci",
+    "sensitivity",
 ]
 
 
@@ -70,3 +76,107 @@ def global_min_max(values, mask=None):
     if mask is None:
         return jnp.min(values), jnp.max(values)
     return jnp.min(jnp.where(mask, values, jnp.inf)), jnp.max(jnp.where(mask, values, -jnp.inf))
+
+
+# ----------------------------------------------------------------------------- haptic split indices
+# GPI (force / torque split), GCI (position / orientation split) and sensitivity, as used for the
+# pantograph haptic device (Yoon and Ryu 2001, (P31)-(P34); spec pantograph_haptic.md section 8).
+# Convention: J maps the twist x = (v_P; omega) to joint rates, so J[:, :n_lin] multiplies the
+# linear velocity and J[:, n_lin:] the angular velocity; the wrench (f; m_P) = J^T tau.
+
+
+def split_jacobian(J, n_lin: int = 3):
+    """(J_v, J_w) = (J[:, :n_lin], J[:, n_lin:]): the columns multiplying v_P and omega."""
+    J = jnp.asarray(J)
+    if J.ndim != 2 or not 0 < n_lin < J.shape[1]:
+        raise ValueError(f"J must be 2-D with more than n_lin={n_lin!r} columns, got {J.shape}")
+    return J[:, :n_lin], J[:, n_lin:]
+
+
+def payload_split(J, n_lin: int = 3) -> dict:
+    """Local payload gains (Ozaki et al.; (P33)) of one Jacobian.
+
+    Returns:
+        dict: ``max``/``min`` singular values of J; ``force_max``/``force_min`` of J_v (N per
+        N m with lengths in m); ``torque_max``/``torque_min`` of J_w (dimensionless).
+    """
+    Jv, Jw = split_jacobian(J, n_lin)
+    s, sv, sw = singular_values(J), singular_values(Jv), singular_values(Jw)
+    return {"max": s[0], "min": s[-1], "force_max": sv[0], "force_min": sv[-1],
+            "torque_max": sw[0], "torque_min": sw[-1]}
+
+
+def _ratio(s):
+    return jnp.where(s[0] > 0, s[-1] / jnp.where(s[0] > 0, s[0], 1.0), 0.0)
+
+
+def isotropy_split(J, n_lin: int = 3) -> dict:
+    """Local isotropy 1/CN of J (``full``), of J_v (``pos``) and of J_w (``ori``), each in [0, 1]."""
+    Jv, Jw = split_jacobian(J, n_lin)
+    return {"full": _ratio(singular_values(J)), "pos": _ratio(singular_values(Jv)),
+            "ori": _ratio(singular_values(Jw))}
+
+
+def _batched(Js):
+    Js = jnp.asarray(Js)
+    if Js.ndim != 3:
+        raise ValueError(f"Js must be a stack of Jacobians (n, m, k), got shape {Js.shape}")
+    return Js
+
+
+def gpi(Js, mask=None, weights=None, n_lin: int = 3) -> dict:
+    """Global payload index (P31) with the force / torque split (P33).
+
+    GPI = integral of a singular value over the workspace / its volume, as the (weighted) mean
+    over the workspace samples.
+
+    Args:
+        Js: (n, m, k) Jacobians at n samples.
+        mask: (n,) bool, the feasible samples (default all). weights: (n,) volume elements.
+
+    Returns:
+        dict with the keys of :func:`payload_split` (NaN where no sample is feasible).
+    """
+    import jax
+
+    loc = jax.vmap(lambda J: payload_split(J, n_lin))(_batched(Js))
+    return {k: global_average(v, weights, mask) for k, v in loc.items()}
+
+
+def gci(Js, mask=None, weights=None, n_lin: int = 3) -> dict:
+    """Global conditioning index (P32; Gosselin and Angeles) with the position / orientation split.
+
+    Returns:
+        dict ``full``, ``pos``, ``ori``: workspace means of 1/CN of J, J_v, J_w.
+    """
+    import jax
+
+    loc = jax.vmap(lambda J: isotropy_split(J, n_lin))(_batched(Js))
+    return {k: global_average(v, weights, mask) for k, v in loc.items()}
+
+
+def sensitivity(J, E=None, n_lin: int = 3):
+    """Sensitivity (P34; Grace and Colgate): worst-case output error per unit joint error.
+
+    K = J^-1 maps joint increments to the twist increment; S_r = sum_j |K_rj| for each output r
+    (m/rad for the n_lin linear rows, rad/rad for the rotational ones). With ``E`` (the Euler
+    rate matrix, omega = E angle_rates) the rotational rows are those of E^-1 K.
+
+    Returns:
+        (n,) row sums; +inf where J is singular (never NaN).
+    """
+    J = jnp.asarray(J)
+    if J.ndim != 2 or J.shape[0] != J.shape[1]:
+        raise ValueError(f"J must be square, got shape {J.shape}")
+    n = J.shape[0]
+    sv = singular_values(J)
+    ok = sv[-1] > 1e-13 * jnp.maximum(sv[0], 1e-300)
+    Js = jnp.where(ok, J, jnp.eye(n, dtype=J.dtype))
+    K = jnp.linalg.inv(Js)
+    if E is not None:
+        E = jnp.asarray(E, J.dtype)
+        if E.shape != (n - n_lin, n - n_lin):
+            raise ValueError(f"E must have shape {(n - n_lin, n - n_lin)}, got {E.shape}")
+        K = jnp.concatenate([K[:n_lin], jnp.linalg.solve(E, K[n_lin:])], axis=0)
+    S = jnp.sum(jnp.abs(K), axis=1)
+    return jnp.where(ok, S, jnp.inf)
