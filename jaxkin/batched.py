@@ -1,0 +1,593 @@
+"""Structure-exploiting batched kernels: many states at once, as fast as XLA:CPU allows.
+
+``jaxkin.rnea`` is the readable reference (world coordinates, spatial vectors at the world
+origin, one state, ``jax.vmap`` at the edge). This module evaluates the same inverse dynamics on
+a batch with the optimisations measured in PERFORMANCE.md:
+
+1. **Scalar columns, folded at trace time.** Every quantity is a Python tuple of per-component
+   columns (arrays over the batch). A model number that is concrete at trace time (a Model
+   closed over, not passed as a traced argument) becomes a Python float, and products with an
+   exact 0 or +-1 are folded away, so coordinate axes, identity placements, zero offsets and
+   massless bodies cost nothing. Traced model numbers take the same code without folding.
+2. **Body-frame recursion** (Craig's outward/inward iteration): a child's angular velocity and
+   accelerations come from its parent's by one relative rotation, which is an elementary
+   rotation for a coordinate axis (4 products), instead of world-frame 6-vectors at the origin.
+3. **Batch-last chunks**: the batch-first input is cut into chunks of ``chunk`` states
+   (``lax.map``), transposed in cache, and each chunk runs as straight-line column code.
+4. **Both cores**: with several local devices (``XLA_FLAGS=--xla_force_host_platform_device_count=2``
+   set by the entry point before JAX starts; the library never sets flags), the chunks are split
+   over the devices with ``jax.shard_map``; with one device it runs there.
+5. **Materialisation** between stages (see :func:`_stage_loop`): XLA:CPU otherwise duplicates
+   shared producers into each of the outputs of a straight-line kernel.
+
+The results equal ``jaxkin.rnea`` to round-off (tests: 1e-12 relative in float64).
+
+Deviation from ARCHITECTURE.md ("no batch axis inside algorithms"): the functions here take a
+leading batch axis by design; they are the fast path for sweeps and benchmarks. They do not call
+``jax.jit``: wrap them (``jax.jit(lambda Q, QD, QDD: batched.rnea(model, Q, QD, QDD))``) and close
+over the model so that its numbers fold.
+
+References:
+    J. J. Craig, Introduction to Robotics (2005), sec. 6.5 (iterative Newton-Euler).
+    R. Featherstone, Rigid Body Dynamics Algorithms (2008), ch. 5.
+"""
+
+from __future__ import annotations
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from jaxkin.model import Model, _concrete
+
+__all__ = ["rnea", "rnea_columns", "rnea_flop_count", "local_mesh", "shard_batch"]
+
+
+# ----------------------------------------------------------------------------- folded scalars
+# A "scalar" is a Python float (a constant known at trace time) or an array (a column over the
+# batch, or a traced model number). The helpers fold exact zeros and ones and count the array
+# operations they emit (the hand count of the algorithm as written, see rnea_flop_count).
+
+
+class _Counter:
+    def __init__(self):
+        self.flops = 0
+        self.sincos = 0
+
+
+_COUNT: list[_Counter] = []
+
+
+def _tick(n=1):
+    if _COUNT:
+        _COUNT[-1].flops += n
+
+
+def _const(x):
+    return isinstance(x, float)
+
+
+def _add(a, b):
+    if _const(a) and _const(b):
+        return a + b
+    if _const(a) and a == 0.0:
+        return b
+    if _const(b) and b == 0.0:
+        return a
+    _tick()
+    return a + b
+
+
+def _neg(a):
+    if _const(a):
+        return -a
+    _tick()
+    return -a
+
+
+def _sub(a, b):
+    if _const(a) and _const(b):
+        return a - b
+    if _const(b) and b == 0.0:
+        return a
+    if _const(a) and a == 0.0:
+        return _neg(b)
+    _tick()
+    return a - b
+
+
+def _mul(a, b):
+    if _const(a) and _const(b):
+        return a * b
+    if (_const(a) and a == 0.0) or (_const(b) and b == 0.0):
+        return 0.0
+    if _const(a) and a == 1.0:
+        return b
+    if _const(b) and b == 1.0:
+        return a
+    if _const(a) and a == -1.0:
+        return _neg(b)
+    if _const(b) and b == -1.0:
+        return _neg(a)
+    _tick()
+    return a * b
+
+
+def _sum(terms):
+    out = 0.0
+    for t in terms:
+        out = _add(out, t)
+    return out
+
+
+def _dot(a, b):
+    return _sum(_mul(x, y) for x, y in zip(a, b))
+
+
+def _vadd(a, b):
+    return tuple(_add(x, y) for x, y in zip(a, b))
+
+
+def _vsub(a, b):
+    return tuple(_sub(x, y) for x, y in zip(a, b))
+
+
+def _vscale(s, a):
+    return tuple(_mul(s, x) for x in a)
+
+
+def _cross(a, b):
+    return (
+        _sub(_mul(a[1], b[2]), _mul(a[2], b[1])),
+        _sub(_mul(a[2], b[0]), _mul(a[0], b[2])),
+        _sub(_mul(a[0], b[1]), _mul(a[1], b[0])),
+    )
+
+
+def _matvec(M, v):
+    """M v, M a tuple of rows."""
+    return tuple(_dot(row, v) for row in M)
+
+
+def _matTvec(M, v):
+    """M^T v."""
+    return tuple(_dot((M[0][j], M[1][j], M[2][j]), v) for j in range(3))
+
+
+def _matmul(A, B):
+    return tuple(tuple(_dot(A[i], (B[0][j], B[1][j], B[2][j])) for j in range(3)) for i in range(3))
+
+
+_ZERO3 = (0.0, 0.0, 0.0)
+_EYE3 = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+
+
+def _leaf(x):
+    """A model leaf as nested tuples of Python floats (concrete) or of 0-d arrays (traced)."""
+    c = _concrete(x)
+    if c is not None:
+        return np.asarray(c, dtype=float).tolist()
+    if x.ndim == 0:
+        return x
+    return [_leaf(x[i]) for i in range(x.shape[0])]
+
+
+def _tuplify(x):
+    if isinstance(x, list):
+        return tuple(_tuplify(e) for e in x)
+    return x
+
+
+# ----------------------------------------------------------------------------- the kernel
+
+
+def _elementary(code: int, sign: int, c, s):
+    """Rot(sign * e_code, angle) from c = cos(angle), s = sin(angle)."""
+    if sign < 0:
+        s = _neg(s)
+    ms = _neg(s)
+    if code == 0:
+        return ((1.0, 0.0, 0.0), (0.0, c, ms), (0.0, s, c))
+    if code == 1:
+        return ((c, 0.0, s), (0.0, 1.0, 0.0), (ms, 0.0, c))
+    return ((c, ms, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+
+
+def _rodrigues(a, c, s):
+    """Rot(a, angle) = c I + s [a]x + (1 - c) a a^T, a a unit 3-vector of scalars."""
+    omc = _sub(1.0, c)
+    K = ((0.0, _neg(a[2]), a[1]), (a[2], 0.0, _neg(a[0])), (_neg(a[1]), a[0], 0.0))
+    rows = []
+    for i in range(3):
+        row = []
+        for j in range(3):
+            e = _add(_mul(s, K[i][j]), _mul(omc, _mul(a[i], a[j])))
+            if i == j:
+                e = _add(e, c)
+            row.append(e)
+        rows.append(tuple(row))
+    return tuple(rows)
+
+
+def _sincos(x):
+    if _COUNT:
+        _COUNT[-1].sincos += 1
+    return jnp.cos(x), jnp.sin(x)
+
+
+def _direct(fn, inputs):
+    return fn(inputs)
+
+
+def _body_constants(model: Model):
+    """Per-body constants as folded scalars: axis (body frame), origin, rotation, m, c, I_c."""
+    leaves = {
+        k: _tuplify(_leaf(getattr(model, k)))
+        for k in ("axis", "origin", "rotation", "mass", "com", "inertia", "gravity")
+    }
+    axes = []
+    for i in range(model.nb):
+        code, sign = model.axis_code[i], model.axis_sign[i]
+        if code >= 0:  # folded coordinate axis
+            axes.append(tuple(float(sign) if j == code else 0.0 for j in range(3)))
+        else:
+            axes.append(leaves["axis"][i])
+    leaves["axis"] = tuple(axes)
+    return leaves
+
+
+def _joint_transform(model: Model, K: dict, i: int, cs, qi):
+    """(E, P): body i's axes in its parent's frame (columns) and its origin there."""
+    ax = K["axis"][i]
+    code, sign = model.axis_code[i], model.axis_sign[i]
+    Rot = _EYE3 if model.rot_identity[i] else K["rotation"][i]
+    if model.kinds[i] == "revolute":
+        c, s = cs
+        Rj = _elementary(code, sign, c, s) if code >= 0 else _rodrigues(ax, c, s)
+        E = Rj if model.rot_identity[i] else _matmul(Rot, Rj)
+        P = K["origin"][i]
+    else:
+        E = Rot
+        P = _vadd(K["origin"][i], _vscale(qi, _matvec(Rot, ax)))
+    return E, P
+
+
+def _ranges(nb: int, group: int):
+    return [tuple(range(i, min(nb, i + group))) for i in range(0, nb, group)]
+
+
+def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | None = None):
+    """Inverse dynamics on columns: the same torques as :func:`jaxkin.rnea`, structure folded.
+
+    Craig's iteration in body frames. Outward, for body i with parent k, relative rotation
+    E_i (columns: body i's axes in k's frame) and origin P_i (in k's frame):
+    w_i = E^T w_k (+ qd a), wd_i = E^T wd_k (+ E^T w_k x qd a + qdd a),
+    a_i = E^T (wd_k x P + w_k x (w_k x P) + a_k) (+ 2 w_i x qd a + qdd a, prismatic),
+    with a_root = -g. Body force, moments about the body origin: F = m (wd x c + w x (w x c) + a),
+    N = I_c wd + w x I_c w + c x F. Inward: f_i = F + sum_j E_j f_j - f_ext,
+    n_i = N + sum_j (E_j n_j + P_j x E_j f_j) - n_ext, tau_i = a . n_i (revolute) or
+    a . f_i (prismatic).
+
+    Args:
+        model: the tree (concrete leaves fold at trace time; traced leaves work unfolded).
+        q, qd, qdd: sequences of nb arrays of one common shape (e.g. (chunk,)), per joint.
+        f_ext: None or a nested sequence [nb][6] of arrays, [moment about the world origin;
+            force], world coordinates.
+        stage: ``stage(fn, inputs) -> fn(inputs)``, called once per group of bodies in each
+            pass; :func:`rnea` passes one that materialises the outputs (see
+            :func:`_stage_loop`). Default: call ``fn`` directly.
+        group: bodies per stage (default: all in one).
+    Returns:
+        list of nb arrays: tau per joint.
+    References:
+        J. J. Craig, Introduction to Robotics (2005), eqs. (6.45)-(6.55).
+    """
+    nb = model.nb
+    run = stage or _direct
+    K = _body_constants(model)
+    ranges = _ranges(nb, group or nb)
+    revolute = [i for i in range(nb) if model.kinds[i] == "revolute"]
+    with_f = f_ext is not None
+
+    cs_list = run(lambda qs: [_sincos(x) for x in qs], [q[i] for i in revolute])
+    CS = dict(zip(revolute, cs_list))
+
+    a_root = tuple(_neg(g) for g in K["gravity"])
+    # state[i] = (w, wd, a[, Rw, pw]) in body i's frame; force[i] = (F, N) about body i's origin
+    state, force = {}, {}
+    for rng_ in ranges:
+        needed = sorted({model.parents[i] for i in rng_ if model.parents[i] >= 0} - set(rng_))
+        inputs = {
+            "parent": {k: state[k] for k in needed},
+            "cs": {i: CS[i] for i in rng_ if i in CS},
+            "q": {i: q[i] for i in rng_ if model.kinds[i] != "revolute"},
+            "qd": {i: qd[i] for i in rng_},
+            "qdd": {i: qdd[i] for i in rng_},
+            "fext": {i: tuple(f_ext[i]) for i in rng_} if with_f else {},
+        }
+
+        def outward(inp, rng_=rng_):
+            st = dict(inp["parent"])
+            out_state, out_force = {}, {}
+            for i in rng_:
+                k = model.parents[i]
+                if k < 0:
+                    w_k, wd_k, a_k = _ZERO3, _ZERO3, a_root
+                    R_k, p_k = _EYE3, _ZERO3
+                else:
+                    w_k, wd_k, a_k = st[k][:3]
+                    R_k, p_k = st[k][3:] if with_f else (None, None)
+                ax = K["axis"][i]
+                E, P = _joint_transform(model, K, i, inp["cs"].get(i), inp["q"].get(i))
+                # outward: eqs. (6.45)-(6.47) revolute, (6.49)-(6.51) prismatic
+                w_in = _matTvec(E, w_k)
+                wd_in = _matTvec(E, wd_k)
+                lin = _vadd(_cross(wd_k, P), _cross(w_k, _cross(w_k, P)))
+                a_i = _matTvec(E, _vadd(lin, a_k))
+                qd_i, qdd_i = inp["qd"][i], inp["qdd"][i]
+                if model.kinds[i] == "revolute":
+                    wJ = _vscale(qd_i, ax)
+                    w_i = _vadd(w_in, wJ)
+                    wd_i = _vadd(_vadd(wd_in, _cross(w_in, wJ)), _vscale(qdd_i, ax))
+                else:
+                    w_i, wd_i = w_in, wd_in
+                    dJ = _vscale(qd_i, ax)
+                    a_i = _vadd(a_i, _vadd(_vscale(2.0, _cross(w_i, dJ)), _vscale(qdd_i, ax)))
+                s_i = (w_i, wd_i, a_i)
+                if with_f:
+                    R_i = E if k < 0 else _matmul(R_k, E)
+                    p_i = P if k < 0 else _vadd(p_k, _matvec(R_k, P))
+                    s_i = s_i + (R_i, p_i)
+                st[i] = out_state[i] = s_i
+                if model.massless[i]:
+                    F_i, N_i = _ZERO3, _ZERO3
+                else:
+                    # eqs. (6.48)/(6.52)-(6.53), moment about the body origin
+                    c_i, I_c = K["com"][i], K["inertia"][i]
+                    a_c = _vadd(_vadd(_cross(wd_i, c_i), _cross(w_i, _cross(w_i, c_i))), a_i)
+                    F_i = _vscale(K["mass"][i], a_c)
+                    N_i = _vadd(_matvec(I_c, wd_i), _cross(w_i, _matvec(I_c, w_i)))
+                    N_i = _vadd(N_i, _cross(c_i, F_i))
+                if with_f:
+                    # world wrench about the world origin -> body frame, about the body origin
+                    fe = inp["fext"][i]
+                    n_O, F_w = fe[:3], fe[3:]
+                    R_i, p_i = s_i[3], s_i[4]
+                    F_i = _vsub(F_i, _matTvec(R_i, F_w))
+                    N_i = _vsub(N_i, _matTvec(R_i, _vsub(n_O, _cross(p_i, F_w))))
+                out_force[i] = (F_i, N_i)
+            return out_state, out_force
+
+        o_state, o_force = run(outward, inputs)
+        state.update(o_state)
+        force.update(o_force)
+
+    # inward: eqs. (6.54)-(6.55); pend[k] = sum over processed children of (E f, E n + P x E f)
+    tau, pend = {}, {}
+    for rng_ in reversed(ranges):
+        outside = sorted({model.parents[i] for i in rng_ if model.parents[i] >= 0} - set(rng_))
+        inputs = {
+            "force": {i: force[i] for i in rng_},
+            "pend": {k: pend[k] for k in list(rng_) + outside if k in pend},
+            "cs": {i: CS[i] for i in rng_ if i in CS},
+            "q": {i: q[i] for i in rng_ if model.kinds[i] != "revolute"},
+        }
+
+        def inward(inp, rng_=rng_, outside=outside):
+            acc = {i: inp["force"][i] for i in rng_}
+            for k, v in inp["pend"].items():
+                if k in acc:
+                    acc[k] = (_vadd(acc[k][0], v[0]), _vadd(acc[k][1], v[1]))
+            up = {k: inp["pend"][k] for k in outside if k in inp["pend"]}
+            t_out = {}
+            for i in reversed(rng_):
+                F_i, N_i = acc[i]
+                ax = K["axis"][i]
+                t_out[i] = _dot(ax, N_i if model.kinds[i] == "revolute" else F_i)
+                k = model.parents[i]
+                if k < 0:
+                    continue
+                E, P = _joint_transform(model, K, i, inp["cs"].get(i), inp["q"].get(i))
+                fk = _matvec(E, F_i)
+                nk = _vadd(_matvec(E, N_i), _cross(P, fk))
+                tgt = acc if k in acc else up
+                if k in tgt:
+                    tgt[k] = (_vadd(tgt[k][0], fk), _vadd(tgt[k][1], nk))
+                else:
+                    tgt[k] = (fk, nk)
+            return t_out, up
+
+        t_out, up = run(inward, inputs)
+        tau.update(t_out)
+        pend.update(up)
+    return [tau[i] for i in range(nb)]
+
+
+def rnea_flop_count(model: Model, dtype=jnp.float64) -> dict:
+    """The arithmetic :func:`rnea_columns` emits per state for ``model`` (trace-time count).
+
+    Returns:
+        {"flops": adds + subtracts + negations + products on columns, "sincos": sin/cos pairs}.
+    """
+    counter = _Counter()
+    _COUNT.append(counter)
+    try:
+        nb = model.nb
+
+        def f(q, qd, qdd):
+            return jnp.stack(rnea_columns(model, list(q), list(qd), list(qdd)))
+
+        z = jax.ShapeDtypeStruct((nb, 1), dtype)
+        jax.eval_shape(f, z, z, z)
+    finally:
+        _COUNT.pop()
+    return {"flops": counter.flops, "sincos": counter.sincos}
+
+
+# ----------------------------------------------------------------------------- batching
+
+
+def _stage_loop(n_sub: int):
+    """A ``stage(fn, inputs)`` that materialises ``fn``'s outputs: XLA:CPU cannot fuse through it.
+
+    XLA:CPU fuses every output of a straight-line kernel with its whole producer graph, so a
+    15-output RNEA ran ~10x its arithmetic (PERFORMANCE.md, item 1); ``optimization_barrier`` is
+    removed on CPU and JAX forwards an identity scan. Here each stage does its real work inside a
+    ``lax.map`` over ``n_sub`` sub-blocks of the columns: the loop's outputs are buffers, so the
+    next stage reads them instead of recomputing them. Python-float outputs (folded constants)
+    stay constants; 0-d inputs (traced model numbers) are closed over.
+    """
+
+    def stage(fn, inputs):
+        leaves, treedef = jax.tree_util.tree_flatten(inputs)
+        cols = [j for j, x in enumerate(leaves) if not _const(x) and jnp.ndim(x) >= 1]
+        if not cols:
+            return fn(inputs)
+        n = leaves[cols[0]].shape[0]
+        if n % n_sub:
+            return fn(inputs)
+        X = jnp.stack([leaves[j] for j in cols])  # (K, n)
+        X = X.reshape(len(cols), n_sub, n // n_sub).transpose(1, 0, 2)
+        meta = {}
+
+        def body(blk):
+            lv = list(leaves)
+            for r, j in enumerate(cols):
+                lv[j] = blk[r]
+            out = fn(jax.tree_util.tree_unflatten(treedef, lv))
+            ol, otd = jax.tree_util.tree_flatten(out)
+            meta["treedef"], meta["leaves"] = otd, ol
+            arr = [x for x in ol if not _const(x)]
+            if not arr:
+                return jnp.zeros((0, blk.shape[1]), blk.dtype)
+            return jnp.stack([jnp.broadcast_to(x, blk.shape[1:]).astype(blk.dtype) for x in arr])
+
+        Y = lax.map(body, X)  # (n_sub, K_out, n / n_sub)
+        Y = Y.transpose(1, 0, 2).reshape(Y.shape[1], n)
+        ol, r = list(meta["leaves"]), 0
+        for j, x in enumerate(ol):
+            if not _const(x):
+                ol[j] = Y[r]
+                r += 1
+        return jax.tree_util.tree_unflatten(meta["treedef"], ol)
+
+    return stage
+
+
+def _chunk_kernel(model: Model, with_fext: bool, group: int, n_sub: int):
+    nb = model.nb
+    stage = _stage_loop(n_sub) if n_sub > 1 else None
+
+    def kernel(Qc, QDc, QDDc, Fc):
+        # (chunk, nb) -> (nb, chunk): transpose in cache
+        q, qd, qdd = (list(jnp.transpose(X)) for X in (Qc, QDc, QDDc))
+        fe = None
+        if with_fext:
+            Ft = jnp.transpose(Fc, (1, 2, 0))  # (nb, 6, chunk)
+            fe = [[Ft[i, j] for j in range(6)] for i in range(nb)]
+        tau = rnea_columns(model, q, qd, qdd, fe, stage=stage, group=group)
+        tau = [jnp.broadcast_to(jnp.asarray(t, Qc.dtype), Qc.shape[:1]) for t in tau]
+        return jnp.stack(tau, axis=1)  # (chunk, nb)
+
+    return kernel
+
+
+def local_mesh(devices=None):
+    """A 1-D mesh ``("batch",)`` over ``devices`` (default: all local devices)."""
+    devs = list(jax.local_devices() if devices is None else devices)
+    return jax.sharding.Mesh(np.array(devs), ("batch",))
+
+
+def shard_batch(x, devices=None):
+    """Place ``x`` with its leading (batch) axis split over ``devices`` (what :func:`rnea` uses)."""
+    mesh = local_mesh(devices)
+    spec = jax.sharding.PartitionSpec("batch")
+    return jax.device_put(x, jax.sharding.NamedSharding(mesh, spec))
+
+
+def rnea(
+    model: Model,
+    Q,
+    QD,
+    QDD,
+    f_ext=None,
+    chunk: int = 1024,
+    devices=None,
+    group: int = 1,
+    n_sub: int = 2,
+):
+    """Batched inverse dynamics: ``jax.vmap(jaxkin.rnea)`` to round-off, several times faster.
+
+    Args:
+        model: the tree; close over it (do not pass it traced) so that its numbers fold.
+        Q, QD, QDD: (N, nb) joint positions, velocities, accelerations (batch first).
+        f_ext: None or (N, nb, 6) external spatial forces [moment about the world origin; force],
+            world coordinates.
+        chunk: states per chunk (the batch is processed ``chunk`` states at a time, batch-last
+            inside; ~1000 keeps temporaries in cache).
+        devices: the local devices to split the batch over (default: all; one works too).
+        group: bodies per materialised stage (1: every body's outputs are buffers; larger
+            groups fuse more and duplicate more, see :func:`_stage_loop`).
+        n_sub: sub-blocks per stage loop (>= 2 keeps the loop; 1 disables materialisation).
+    Returns:
+        tau (N, nb).
+    Raises:
+        ValueError: shapes that do not match the model, a non-positive chunk.
+    """
+    nb = model.nb
+    Q, QD, QDD = (jnp.asarray(x) for x in (Q, QD, QDD))
+    dtype = jnp.result_type(Q, QD, QDD)
+    for name, X in (("Q", Q), ("QD", QD), ("QDD", QDD)):
+        if X.ndim != 2 or X.shape[1] != nb:
+            raise ValueError(f"{name} must have shape (N, {nb}) (batch first), got {X.shape}")
+    n = Q.shape[0]
+    if QD.shape[0] != n or QDD.shape[0] != n:
+        raise ValueError(
+            f"Q, QD, QDD must share the batch size, got {Q.shape, QD.shape, QDD.shape}"
+        )
+    if f_ext is not None:
+        f_ext = jnp.asarray(f_ext, dtype)
+        if f_ext.shape != (n, nb, 6):
+            raise ValueError(
+                f"f_ext must have shape ({n}, {nb}, 6) [moment about the world origin; force], "
+                f"got {f_ext.shape}"
+            )
+    for name, v in (("chunk", chunk), ("group", group), ("n_sub", n_sub)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    devs = list(jax.local_devices() if devices is None else devices)
+    nd = len(devs)
+    chunk = min(chunk, max(n_sub, math.ceil(n / nd)))
+    chunk = math.ceil(chunk / n_sub) * n_sub  # whole sub-blocks
+    per = nd * chunk
+    n_pad = math.ceil(n / per) * per
+    Q, QD, QDD = (X.astype(dtype) for X in (Q, QD, QDD))
+    args = [Q, QD, QDD] + ([f_ext] if f_ext is not None else [])
+    if n_pad != n:
+        args = [jnp.concatenate([X, jnp.zeros((n_pad - n,) + X.shape[1:], dtype)]) for X in args]
+    m = n_pad // per  # chunks per device
+    args = [X.reshape((nd, m, chunk) + X.shape[1:]) for X in args]
+    kernel = _chunk_kernel(model, f_ext is not None, group, n_sub)
+
+    def per_device(*xs):
+        xs = [x[0] for x in xs]  # this device's (m, chunk, ...) block
+
+        def body(c):
+            Fc = c[3] if len(c) > 3 else None
+            return kernel(c[0], c[1], c[2], Fc)
+
+        out = lax.map(body, tuple(xs))
+        return out[None]
+
+    if nd == 1:
+        out = per_device(*args)
+    else:
+        mesh = jax.sharding.Mesh(np.array(devs), ("batch",))
+        spec = jax.sharding.PartitionSpec("batch")
+        out = jax.shard_map(
+            per_device, mesh=mesh, in_specs=(spec,) * len(args), out_specs=spec, check_vma=False
+        )(*args)
+    return out.reshape(n_pad, nb)[:n]
