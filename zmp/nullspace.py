@@ -1,0 +1,95 @@
+"""Projectors, damped pseudo-inverses and redundancy resolution with a ZMP or COM constraint.
+
+Task acceleration (So, Yi, Kim eq. 31-32):
+
+    u'' = J phi'' + phi'^T H phi',      phi'' = J^+ (u'' - phi'^T H phi') + N eps,  N = I - J^+ J.
+
+A secondary linear condition ``A phi'' = y`` (1 or more rows) is met as well as the null space
+allows it with the damped solution
+
+    eps = (A N)^+_lambda (y - A phi''_0),   phi''_0 = J^+ (u'' - phi'^T H phi'),
+
+(landing_body spec section 6, [correction] of eq. 33), ``(B)^+_lambda = B^T (B B^T + lambda^2)^-1``.
+For the ZMP-at-MSP condition ``A = J_m``, ``y = -b`` (:func:`zmp_constraint`); for the COM servo
+``A = J_c``, ``y = x_c''_des - phi'^T H_c phi'``.
+
+References:
+    Y. Nakamura, Advanced Robotics: Redundancy and Optimization, 1991 (damped least squares).
+    So, Yi, Kim 2005, eq. (25-33).
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+__all__ = ["damped_pinv", "nullspace_projector", "resolve", "zmp_constraint"]
+
+
+def damped_pinv(A, damping=0.0):
+    """Right damped pseudo-inverse A^T (A A^T + damping^2 I)^-1 of a wide (m, n) matrix A.
+
+    With damping = 0 and A of full row rank it is the Moore-Penrose inverse.
+    """
+    A = jnp.asarray(A)
+    if A.ndim != 2:
+        raise ValueError(f"A must be a 2-D (m, n) matrix, got shape {A.shape}")
+    m = A.shape[0]
+    G = A @ A.T + jnp.square(jnp.asarray(damping, A.dtype)) * jnp.eye(m, dtype=A.dtype)
+    return jnp.linalg.solve(G, A).T
+
+
+def nullspace_projector(J, damping=0.0):
+    """N = I - J^+ J (n, n): projects joint accelerations onto motions that leave the task still."""
+    J = jnp.asarray(J)
+    return jnp.eye(J.shape[1], dtype=J.dtype) - damped_pinv(J, damping) @ J
+
+
+def resolve(J, Jdot_qd, udd, A=None, y=None, damping=1e-3, task_damping=0.0):
+    """Redundancy resolution at the acceleration level with a secondary linear condition.
+
+    Args:
+        J: (m, n) task Jacobian, m < n.
+        Jdot_qd: (m,) the task's bias acceleration phi'^T H phi'.
+        udd: (m,) desired task acceleration.
+        A: optional (r, n) secondary condition rows (``A phi'' = y``).
+        y: (r,) its right-hand side.
+        damping: lambda of the null-space damped inverse ``(A N)^+_lambda``.
+        task_damping: damping of the task inverse J^+ (0: the exact pseudo-inverse).
+    Returns:
+        (qdd (n,), eps (n,) the null-space vector, N (n, n)).
+    """
+    J = jnp.asarray(J)
+    Jp = damped_pinv(J, task_damping)
+    N = jnp.eye(J.shape[1], dtype=J.dtype) - Jp @ J
+    qdd0 = Jp @ (jnp.asarray(udd) - jnp.asarray(Jdot_qd))  # eq. (32), particular part
+    if A is None:
+        return qdd0, jnp.zeros_like(qdd0), N
+    A = jnp.atleast_2d(jnp.asarray(A, dtype=J.dtype))
+    y = jnp.atleast_1d(jnp.asarray(y, dtype=J.dtype))
+    if A.shape[1] != J.shape[1] or y.shape != (A.shape[0],):
+        raise ValueError(
+            f"A must have shape (r, {J.shape[1]}) and y shape (r,), got {A.shape} and {y.shape}"
+        )
+    eps = damped_pinv(A @ N, damping) @ (y - A @ qdd0)  # corrected eq. (33)
+    return qdd0 + N @ eps, eps, N
+
+
+def zmp_constraint(mass, inertia, com_x, com_z, Jx, Jz, hx, hz, Jpsi, x_msp, g):
+    """The ZMP-at-MSP condition r = J_m phi'' + b = 0 of a planar chain (source eq. 25-30).
+
+    ``r = sum m (z'' + g)(x - x_msp) - sum m x'' z + sum I psi''`` with the COM accelerations
+    ``x'' = Jx phi'' + hx``, ``z'' = Jz phi'' + hz`` and ``psi'' = Jpsi phi''``.
+
+    Args:
+        mass, inertia: (K,) link masses (kg) and inertias (kg m^2).
+        com_x, com_z: (K,) COM positions (m).
+        Jx, Jz: (K, n) COM Jacobians; hx, hz: (K,) their bias accelerations.
+        Jpsi: (K, n) link-angle Jacobians (CCW).
+        x_msp: m; g: m/s^2 (magnitude).
+    Returns:
+        (J_m (n,), b ()).
+    """
+    dx = com_x - x_msp
+    J_m = (mass * dx) @ Jz - (mass * com_z) @ Jx + inertia @ Jpsi
+    b = jnp.sum(mass * (hz + g) * dx) - jnp.sum(mass * hx * com_z)
+    return J_m, b
