@@ -33,9 +33,16 @@ share the factorisation) and work under ``jax.jit``/``jax.vmap``/``jax.grad`` in
 float64. Parameters that set shapes or the filter design (``order``, ``fc_hz`` of the Butterworth
 filter, ``cutoff_definition``) are static Python values.
 
-Missing data: give the affected samples weight ``w_k = 0`` (and any finite value of ``y``); the
-spline then bridges them. Nothing here replaces NaN silently: a NaN in ``y`` with a non-zero
-weight propagates to the output.
+Missing data: give the affected samples weight ``w_k = 0``; their values (NaN for a gap) are then
+ignored and the spline bridges them. Nothing here replaces NaN silently: a NaN in ``y`` with a
+non-zero weight propagates to the output.
+
+Numerical range: the normal equations are formed and factored in the working precision, and
+their rounding grows with ``p' = (2 pi fc T)^(-2m)`` (the smoothing parameter in sample units).
+In float64 the relative error of the smoothed values is about ``3e-15 p'``: < 1e-7 for fs/fc up
+to ~100 with the quintic (gait data: fs/fc = 20 at 120 Hz and 6 Hz), but ~1e-3 at fs/fc = 500
+(10 kHz, 20 Hz). Decimate, or use a higher cut-off, for such ratios. In float32 keep
+fs/fc below ~20.
 
 References:
     H. J. Woltring, "A Fortran package for generalized, cross-validatory spline smoothing and
@@ -377,6 +384,8 @@ def spline_fit(t, y, p, order: int = 5, w=None, refine: int = 2):
         w = jnp.asarray(w, t.dtype)
         if w.shape != (n,):
             raise ValueError(f"w must have shape ({n},) (one weight per sample), got {w.shape}")
+    # a sample with zero weight does not enter the fit: its value (NaN for a gap) is ignored
+    y = jnp.where(w[:, None] > 0, y, 0.0)
     tau, T = _scaled_time(t)
     # p * int (d^m s/dt^m)^2 dt = p T^(1 - 2m) int (d^m s/dtau^m)^2 dtau
     p_scaled = jnp.asarray(p, t.dtype) * T ** (1 - 2 * m)
