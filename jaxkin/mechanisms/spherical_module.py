@@ -8,7 +8,7 @@ The actuated inputs are the three base joints ``theta1^(m)``. Conventions (spec 
 * Twist angles alpha0 (base cone about -Z), alpha1 (s1-s2), alpha2 (s2-s3), alpha3 (plate cone
   about a); dyad placement angles gamma = (0, 2 pi/3, 4 pi/3).
 * Joint angles follow Craig's modified DH table of the spec (section 2.3); ``ik`` returns
-  ``theta[m] = (theta1, theta2, theta3)`` of dyad m, each wrapped to [-pi, pi).
+  ``theta[m] = (theta1, theta2, theta3)`` of dyad m, each in (-pi, pi].
 * Working modes: ``sigma_m = sign(D_m)``, ``D_m = (s1 x s2) . s3``; the +arccos root of the
   closure equation is sigma = +1. ``branch`` is either an int 0..7 or an explicit tuple
   ``(s1, s2, s3)`` of +-1. Mapping: bit m of the int (m = 0, 1, 2 for dyads 1, 2, 3) set means
@@ -362,8 +362,8 @@ def ik(design, R, branch=0):
         branch: working mode, int 0..7 or a tuple of three +-1 (see module docstring).
 
     Returns:
-        (theta (3, 3), valid): theta[m] = (theta1, theta2, theta3) of dyad m+1 (rad, wrapped to
-        [-pi, pi)); valid is False when some dyad cannot reach R (|W| > rho, paper eq. 7) or sits
+        (theta (3, 3), valid): theta[m] = (theta1, theta2, theta3) of dyad m+1 (rad, in
+        (-pi, pi]); valid is False when some dyad cannot reach R (|W| > rho, paper eq. 7) or sits
         exactly on its leg boundary (rho = 0). Invalid rows are finite but meaningless.
 
     References:
@@ -389,23 +389,32 @@ def ik(design, R, branch=0):
         rho2 = P * P + Q * Q
         ok = (rho2 > tiny * tiny) & (W * W <= rho2 * (1.0 + 8 * tiny))
         rho = _safe_sqrt(rho2, tiny * tiny)
-        rho_s = jnp.where(rho > 0, rho, 1.0)
-        th1 = _safe_atan2(P, Q, tiny) + sigma[m] * _safe_arccos(-W / rho_s, tiny * tiny)
-        c1, s1 = jnp.cos(th1), jnp.sin(th1)
+        nz = rho > 0
+        rho_s = jnp.where(nz, rho, 1.0)
+        # theta1 = atan2(P, Q) + sigma arccos(-W / rho), composed without evaluating the angles:
+        # sin/cos of phi = atan2(P, Q) and of psi = arccos(-W / rho)
+        sphi, cphi = jnp.where(nz, P / rho_s, 0.0), jnp.where(nz, Q / rho_s, 1.0)
+        cpsi = jnp.clip(-W / rho_s, -1.0, 1.0)
+        spsi = _safe_sqrt(1.0 - cpsi * cpsi, tiny * tiny)
+        s1 = sphi * cpsi + sigma[m] * cphi * spsi
+        c1 = cphi * cpsi - sigma[m] * sphi * spsi
+        th1 = _safe_atan2(s1, c1, tiny)
         # eq. 9
         s2 = (-c1 * z3x - s1 * z3y) / sa2
         c2 = (ca1 * ca2 - z3z) / (sa1 * sa2)
         th2 = _safe_atan2(s2, c2, tiny)
+        n2 = _safe_sqrt(s2 * s2 + c2 * c2, tiny * tiny)
+        n2 = jnp.where(n2 > 0, n2, 1.0)
         # section 3.4: r^T x3 with r = Rz(th1 + pi) Rx(a1) Rz(th2)
         y0 = -c1 * x3[0] - s1 * x3[1]
         y1 = s1 * x3[0] - c1 * x3[1]
         y2 = x3[2]
-        c2n, s2n = jnp.cos(th2), jnp.sin(th2)
+        c2n, s2n = c2 / n2, s2 / n2
         r1x = c2n * y0 + ca1 * s2n * y1 + sa1 * s2n * y2
         r2x = -s2n * y0 + ca1 * c2n * y1 + sa1 * c2n * y2
         r3x = -sa1 * y1 + ca1 * y2
         th3 = _safe_atan2(ca2 * r2x + sa2 * r3x, r1x, tiny)
-        thetas.append(jnp.stack([_wrap(th1), th2, th3]))
+        thetas.append(jnp.stack([th1, th2, th3]))
         oks.append(ok)
     return jnp.stack(thetas), oks[0] & oks[1] & oks[2]
 
