@@ -69,6 +69,7 @@ __all__ = [
     "DEFAULT_TORQUE_LIMITS",
     "quintic",
     "locked_mask",
+    "toe_impact",
 ]
 
 ZMP_MODES = ("com_servo", "exact", "weighted")
@@ -743,6 +744,34 @@ def _landing(
         durations=durations,
         toe_slip_speed=jnp.abs(toe_slip),
         task_error=acc4["task_err"],
+    )
+
+
+def toe_impact(
+    design,
+    posture,
+    drop_height=1.0,
+    locked=None,
+    contact="frictionless",
+    restitution=0.0,
+    mu=0.8,
+):
+    """The toe impact at the end of a free fall from ``drop_height`` (closed form, no scan).
+
+    The body falls from rest without rotating, so it touches down in ``posture`` with every
+    point moving at (0, -sqrt(2 g h)).
+
+    Returns:
+        (:class:`ImpactReport`, :class:`impact.ImpactResult`).
+    """
+    if contact not in TOE_CONTACTS:
+        raise ValueError(f"contact must be one of {TOE_CONTACTS}, got {contact!r}")
+    q = lb.posture(design, posture)
+    design = design.astype(q.dtype)
+    v = jnp.sqrt(2.0 * design.gravity * jnp.asarray(drop_height, q.dtype))
+    qd = jnp.zeros(6, q.dtype).at[1].set(-v)
+    return _impact_report(
+        design, lb.build(design), q, qd, contact, locked_mask(locked), restitution, mu
     )
 
 
