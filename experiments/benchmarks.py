@@ -57,6 +57,8 @@ class Config:
     mjx_batch: int = 131072
     mechanisms: bool = True  # spherical and pantograph pipelines
     mechanism_batch: int = 131072
+    sweep_n: int = 4_000_000  # jaxkin.sweep of the fast RNEA over a random sample (0: skip)
+    sweep_chunk: int = 262144
     landing: bool = True
     landing_postures: int = 1000
     landing_steps: tuple[int, int, int, int] = (450, 50, 200, 800)
@@ -301,7 +303,7 @@ def run(cfg: Config, out: Path) -> dict:
         loop_rate = nl / best
         summary["rnea_gait.states_per_s_pinocchio_loop"] = loop_rate
         summary["rnea_gait.max_abs_diff_vs_pinocchio"] = float(
-            np.abs(tau_pin[:k] - tau_fast[:k]).max()
+            np.abs(tau_pin[: min(k, nl)] - tau_fast[: min(k, nl)]).max()
         )
         for n in sizes:
             rows.append(("pinocchio loop", n, loop_rate))
@@ -376,6 +378,48 @@ def run(cfg: Config, out: Path) -> dict:
     summary["rnea_gait.ratio_vs_mjx"] = ratio("rnea_gait.states_per_s_mjx")
     summary["rnea_gait.ratio_vs_textbook_jax"] = ratio("rnea_gait.states_per_s_textbook_jax")
     summary["rnea_gait.fraction_of_arith_limit"] = f64 / PEAK["arith_limit_states_per_s"]
+
+    # --- the sweep machinery around the fast kernel: chunks on disk, streamed reductions
+    summary["sweep.states_per_s"] = None
+    if cfg.sweep_n > 0:
+        import tempfile
+
+        from jaxkin import sweep
+
+        def draw(r, n):
+            return {
+                "q": r.uniform(-1.0, 1.0, (n, nb)),
+                "qd": r.normal(size=(n, nb)),
+                "qdd": r.normal(size=(n, nb)),
+            }
+
+        def tau_batch(p):
+            return batched.rnea(model, p["q"], p["qd"], p["qdd"], chunk=cfg.chunk)
+
+        space = sweep.Sample(cfg.sweep_n, draw, seed=cfg.seed, block=min(65536, cfg.sweep_chunk))
+        with tempfile.TemporaryDirectory(dir=out) as d:
+            t0 = time.perf_counter()
+            res = sweep.run(
+                tau_batch,
+                space,
+                chunk=cfg.sweep_chunk,
+                out_dir=d,
+                keep=False,
+                batched=True,
+                percentiles=(),
+                progress=False,
+            )
+            t = time.perf_counter() - t0
+        summary["sweep.states_per_s"] = cfg.sweep_n / t
+        summary["sweep.n"] = cfg.sweep_n
+        summary["sweep.chunks"] = res.n_chunks
+        summary["sweep.seconds_incl_compile"] = t
+        summary["sweep.max_abs_tau"] = float(
+            max(
+                np.abs(res.reductions["out"]["min"]).max(),
+                np.abs(res.reductions["out"]["max"]).max(),
+            )
+        )
 
     # --- mechanism pipelines
     summary["spherical.configs_per_s_f64"] = None
@@ -549,6 +593,7 @@ def _notes(out: Path, s: dict, notes: list[str], cfg: Config):
         "rnea_gait.flops_per_state_xla_unmaterialised": "~9500 (the duplication)",
         "spherical.configs_per_s_f64": ">= 3e6",
         "pantograph.configs_per_s_f64": ">= 5e5",
+        "sweep.states_per_s": "(sweep machinery: inputs drawn, kernel, reductions, files)",
         "landing.seconds_per_batch": "< 10 s for 1000 postures",
         "landing.grad_seconds_per_batch": "< 30 s for 1000 postures",
     }

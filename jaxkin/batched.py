@@ -311,7 +311,7 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
 
         def outward(inp, rng_=rng_):
             st = dict(inp["parent"])
-            out_state, out_force = {}, {}
+            out_state = {}
             for i in rng_:
                 k = model.parents[i]
                 if k < 0:
@@ -342,6 +342,13 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
                     p_i = P if k < 0 else _vadd(p_k, _matvec(R_k, P))
                     s_i = s_i + (R_i, p_i)
                 st[i] = out_state[i] = s_i
+            return out_state
+
+        def body_forces(inp, rng_=rng_):
+            out_force = {}
+            for i in rng_:
+                s_i = inp["state"][i]
+                w_i, wd_i, a_i = s_i[:3]
                 if model.massless[i]:
                     F_i, N_i = _ZERO3, _ZERO3
                 else:
@@ -359,11 +366,16 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
                     F_i = _vsub(F_i, _matTvec(R_i, F_w))
                     N_i = _vsub(N_i, _matTvec(R_i, _vsub(n_O, _cross(p_i, F_w))))
                 out_force[i] = (F_i, N_i)
-            return out_state, out_force
+            return out_force
 
-        o_state, o_force = run(outward, inputs)
+        o_state = run(outward, inputs)
         state.update(o_state)
-        force.update(o_force)
+        # a separate stage: the body forces read the materialised kinematics
+        if with_f or not all(model.massless[i] for i in rng_):
+            f_in = {"state": {i: o_state[i] for i in rng_}, "fext": inputs["fext"]}
+            force.update(run(body_forces, f_in))
+        else:
+            force.update({i: (_ZERO3, _ZERO3) for i in rng_})
 
     # inward: eqs. (6.54)-(6.55); pend[k] = sum over processed children of (E f, E n + P x E f)
     tau, pend = {}, {}

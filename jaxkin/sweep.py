@@ -256,17 +256,42 @@ def _partials(x: np.ndarray, gamma: float | None) -> dict:
     return out
 
 
+def _compact_keys(elem, code, count):
+    """Unique (elem, code) with summed counts, by a dense bincount over the span when small."""
+    cmin = int(code.min())
+    width = int(code.max()) - cmin + 1
+    key = elem * width + (code - cmin)
+    kmin = int(key.min())
+    span = int(key.max()) - kmin + 1
+    if span <= max(1 << 22, 8 * key.size):
+        cnt = np.bincount(key - kmin, weights=count, minlength=span)
+        uk = np.flatnonzero(cnt) + kmin
+        cnt = np.rint(cnt[uk - kmin]).astype(np.int64)
+    else:
+        uk, inv = np.unique(key, return_inverse=True)
+        cnt = np.zeros(len(uk), np.int64)
+        np.add.at(cnt, inv.reshape(-1), count)
+    return uk // width, uk % width + cmin, cnt
+
+
 def _sketch_compact(elem, code, count) -> np.ndarray:
-    """(3, n) int64 rows (element, code, count), unique (element, code), sorted."""
+    """(3, n) int64 rows (element, code, count), unique (element, code), sorted by both.
+
+    Positive, negative and zero codes are compacted separately (each spans a few decades of
+    buckets, so a dense ``bincount`` does it; a sort otherwise).
+    """
+    elem = np.asarray(elem, np.int64).reshape(-1)
     if elem.size == 0:
         return np.zeros((3, 0), np.int64)
-    keys = np.stack([np.asarray(elem, np.int64), np.asarray(code, np.int64)], axis=1)
-    uk, inv = np.unique(keys, axis=0, return_inverse=True)
-    cnt = np.bincount(inv.reshape(-1), weights=None, minlength=len(uk)).astype(np.int64)
-    if not np.all(np.asarray(count) == 1):
-        cnt = np.zeros(len(uk), np.int64)
-        np.add.at(cnt, inv.reshape(-1), np.asarray(count, np.int64))
-    return np.stack([uk[:, 0], uk[:, 1], cnt])
+    code = np.asarray(code, np.int64).reshape(-1)
+    count = np.broadcast_to(np.asarray(count, np.int64), elem.shape)
+    parts = []
+    for sel in (code < 0, code == 0, code > 0):
+        if np.any(sel):
+            parts.append(_compact_keys(elem[sel], code[sel], count[sel]))
+    e, c, n = (np.concatenate(x) for x in zip(*parts))
+    order = np.lexsort((c, e))
+    return np.stack([e[order], c[order], n[order]])
 
 
 def _merge(acc: dict | None, p: dict) -> dict:
