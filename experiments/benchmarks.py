@@ -213,6 +213,8 @@ def run(cfg: Config, out: Path) -> dict:
         "devices": jax.local_device_count(),
         "xla_flags": os.environ.get("XLA_FLAGS", ""),
         "batch": cfg.batch,
+        "load_avg_1min_start": os.getloadavg()[0],
+        "cpu_count": os.cpu_count(),
     }
     notes: list[str] = []
     rows: list[tuple[str, int, float]] = []  # (method, batch, states/s) for the curve
@@ -512,6 +514,9 @@ def run(cfg: Config, out: Path) -> dict:
             summary["landing.postures_per_s"] = npost / t
             summary["landing.seconds_per_batch"] = t
             fgrad = jax.jit(jax.vmap(jax.grad(obj)))
+            t0 = time.perf_counter()
+            jax.block_until_ready(fgrad(P))
+            summary["landing.grad_compile_and_first_s"] = time.perf_counter() - t0
             t = _best_time(lambda: fgrad(P), max(1, min(cfg.repeats, 2)))
             summary["landing.grad_postures_per_s"] = npost / t
             summary["landing.grad_seconds_per_batch"] = t
@@ -521,6 +526,7 @@ def run(cfg: Config, out: Path) -> dict:
         except ImportError as e:
             notes.append(f"- landing pipeline skipped: {e}")
 
+    summary["load_avg_1min_end"] = os.getloadavg()[0]
     # --- outputs
     write_csv(
         out / "throughput.csv",
@@ -600,6 +606,34 @@ def _notes(out: Path, s: dict, notes: list[str], cfg: Config):
     for k, r in ref.items():
         lines.append(f"| `{k}` | {_fmt(s.get(k))} | {r} |")
     lines += [""]
+    load = max(s.get("load_avg_1min_start", 0.0), s.get("load_avg_1min_end", 0.0))
+    if load > 1.5 * (s.get("cpu_count") or 1):
+        lines += [
+            f"**Warning:** the 1-minute load average reached {load:.1f} on {s.get('cpu_count')} "
+            "cores during this run: other jobs shared the CPUs, so every throughput here is low "
+            "by an unknown factor (ratios between methods are less affected). Rerun on an idle "
+            "machine (`make bench`).",
+            "",
+        ]
+    hand, xla = s.get("rnea_gait.flops_per_state_hand"), s.get("rnea_gait.flops_per_state_xla")
+    if hand and xla:
+        lines += [
+            f"XLA's flops per state of the fast RNEA: {xla:.0f} against {hand} emitted "
+            f"({xla / hand:.2f}x; without the materialised stages: "
+            f"{_fmt(s.get('rnea_gait.flops_per_state_xla_unmaterialised'))}).",
+            "",
+        ]
+    pl, pp = (
+        s.get("rnea_gait.states_per_s_pinocchio_loop"),
+        s.get("rnea_gait.states_per_s_pinocchio_parallel"),
+    )
+    if pl and pp and pp < pl:
+        lines += [
+            "Pinocchio's `rneaInParallel` ran slower than its own Python loop here: its OpenMP "
+            "threads wait on each other when the cores are oversubscribed, so the "
+            "`ratio_vs_pinocchio_parallel` of this run flatters jaxkin.",
+            "",
+        ]
     missed = [k for k, v in TARGETS.items() if s.get(k) is not None and s.get(k) < v]
     if missed:
         lines += [
