@@ -21,6 +21,9 @@ TOL_BRUTE = 1e-7
 TOL_ZONO = 1e-3
 TOL_EIG = 1e-10
 W_ND = np.array([[1.0, 0.3], [0.3, 2.5]])
+LOAD = jax.jit(indices.load_capacity)
+ACC = jax.jit(indices.acceleration_capacity)
+VEL = jax.jit(indices.velocity_capacity)
 
 
 def _dirs(W):
@@ -51,9 +54,9 @@ def test_indices_vs_brute_force(rng, W, n_a):
     E = _dirs(W)
     f = jax.jit(
         lambda G, tg, P: (
-            indices.load_capacity(G, tg, lim, W),
-            indices.acceleration_capacity(G.T, tg, lim, W),
-            indices.velocity_capacity(P, tg, lim, W),
+            LOAD(G, tg, lim, W),
+            ACC(G.T, tg, lim, W),
+            VEL(P, tg, lim, W),
         )
     )
     load, acc, vel = f(G, tg, P)
@@ -81,9 +84,9 @@ def test_pencil_eigen_vs_scipy(rng):
             np.testing.assert_allclose(S @ x, lam * W @ x, atol=1e-9)
             np.testing.assert_allclose(x @ W @ x, 1.0, rtol=1e-10)
     # repeated eigenvalue: finite, orthogonal directions, finite gradient
-    lo, hi, x_lo, x_hi = indices.pencil_eigen(2.0 * np.eye(2), np.eye(2))
+    lo, hi, x_lo, x_hi = jax.jit(indices.pencil_eigen)(2.0 * np.eye(2), np.eye(2))
     assert float(lo) == float(hi) == 2.0 and abs(float(x_lo @ x_hi)) < 1e-12
-    g = jax.grad(lambda s: indices.pencil_eigen(s * jnp.eye(2), jnp.eye(2))[1])(2.0)
+    g = jax.jit(jax.grad(lambda s: indices.pencil_eigen(s * jnp.eye(2), jnp.eye(2))[1]))(2.0)
     assert np.isfinite(g)
 
 
@@ -91,25 +94,23 @@ def test_infeasible_invalid_and_degenerate(rng):
     G, tg, lim, P = _case(rng, 3)
     tg = tg.copy()
     tg[1] = 1.5 * lim[1]  # gravity alone exceeds actuator 1
-    for fn, arr in ((indices.load_capacity, G), (indices.acceleration_capacity, G.T)):
+    for fn, arr in ((LOAD, G), (ACC, G.T)):
         r = fn(arr, tg, lim)
         assert float(r.value) == 0.0 and not bool(r.feasible[1]) and int(r.limiting) == 1
-    assert float(indices.velocity_capacity(P, tg, lim).value) == 0.0
+    assert float(VEL(P, tg, lim).value) == 0.0
     G2, tg2, lim2, P2 = _case(rng, 3)
-    assert float(indices.load_capacity(G2, tg2, lim2, valid=False).value) == 0.0
+    assert float(LOAD(G2, tg2, lim2, valid=False).value) == 0.0
     # an actuator with no influence never binds, gradients stay finite
     G2 = G2.copy()
     G2[:, 0] = 0.0
-    r = indices.load_capacity(G2, tg2, lim2)
+    r = LOAD(G2, tg2, lim2)
     assert np.isinf(float(r.per_actuator[0])) and np.isfinite(float(r.value))
-    gr = jax.grad(lambda G: indices.load_capacity(G, tg2, lim2).value)(jnp.asarray(G2))
+    gr = jax.jit(jax.grad(lambda G: LOAD(G, tg2, lim2).value))(jnp.asarray(G2))
     assert np.all(np.isfinite(gr))
     Pz = np.zeros((3, 2, 2))
-    v = indices.velocity_capacity(Pz, tg2, lim2)
+    v = VEL(Pz, tg2, lim2)
     assert np.isinf(float(v.value))  # no velocity-dependent load: unbounded, not NaN
-    gv = jax.grad(lambda P: indices.velocity_capacity(P, tg2, lim2).per_actuator[0])(
-        jnp.asarray(P2)
-    )
+    gv = jax.jit(jax.grad(lambda P: VEL(P, tg2, lim2).per_actuator[0]))(jnp.asarray(P2))
     assert np.all(np.isfinite(gv))
 
 
@@ -118,19 +119,13 @@ def test_sizing_round_trip(rng, W):
     G, tg, _, P = _case(rng, 5)
     F, V, A = 3.0, 1.5, 2.0
     cap = indices.size_load(G, tg, F, W)
-    np.testing.assert_allclose(indices.load_capacity(G, tg, cap, W).per_actuator, F, rtol=1e-12)
+    np.testing.assert_allclose(LOAD(G, tg, cap, W).per_actuator, F, rtol=1e-12)
     cap = indices.size_acceleration(G.T, tg, A, W)
-    np.testing.assert_allclose(
-        indices.acceleration_capacity(G.T, tg, cap, W).per_actuator, A, rtol=1e-12
-    )
+    np.testing.assert_allclose(ACC(G.T, tg, cap, W).per_actuator, A, rtol=1e-12)
     tight = indices.size_velocity(P, tg, V, W, "tight")
     paper = indices.size_velocity(P, tg, V, W, "paper")
-    np.testing.assert_allclose(
-        indices.velocity_capacity(P, tg, tight, W).per_actuator, V, rtol=1e-12
-    )
-    assert np.all(
-        np.asarray(indices.velocity_capacity(P, tg, paper, W).per_actuator) >= V * (1 - 1e-12)
-    )
+    np.testing.assert_allclose(VEL(P, tg, tight, W).per_actuator, V, rtol=1e-12)
+    assert np.all(np.asarray(VEL(P, tg, paper, W).per_actuator) >= V * (1 - 1e-12))
     assert np.all(np.asarray(paper) >= np.asarray(tight) - 1e-12)
     np.testing.assert_allclose(indices.size_gravity(tg), np.abs(tg))
 
@@ -145,7 +140,7 @@ def test_zonogon_exact_load_capacity(rng, W):
         exact, _ = jax.jit(indices.zonogon_load_capacity)(G_uA, T_min, T_max, W)
         # min-norm distribution: G_Au = (G_uA^T G_uA)^-1 G_uA^T
         G_Au = np.linalg.solve(G_uA.T @ G_uA, G_uA.T)
-        mn = indices.load_capacity(G_Au, tg, lim, W).value
+        mn = LOAD(G_Au, tg, lim, W).value
         t = np.linspace(0, 2 * np.pi, N_DIR, endpoint=False)
         nrm = np.stack([np.cos(t), np.sin(t)], 1)
         c0 = G_uA.T @ (0.5 * (T_min + T_max))
@@ -168,13 +163,13 @@ def test_smooth_min():
 def test_value_errors():
     G = np.zeros((2, 3))
     with pytest.raises(ValueError, match="W must be"):
-        indices.load_capacity(G, np.zeros(3), 1.0, W=np.eye(3))
+        LOAD(G, np.zeros(3), 1.0, W=np.eye(3))
     with pytest.raises(ValueError, match="tau_g must have shape"):
-        indices.load_capacity(G, np.zeros(4), 1.0)
+        LOAD(G, np.zeros(4), 1.0)
     with pytest.raises(ValueError, match="G_Au must have shape"):
-        indices.load_capacity(np.zeros(3), np.zeros(3), 1.0)
+        LOAD(np.zeros(3), np.zeros(3), 1.0)
     with pytest.raises(ValueError, match="P_Auu must have shape"):
-        indices.velocity_capacity(np.zeros((3, 2)), np.zeros(3), 1.0)
+        VEL(np.zeros((3, 2)), np.zeros(3), 1.0)
     with pytest.raises(ValueError, match="mode must be"):
         indices.size_velocity(np.zeros((3, 2, 2)), np.zeros(3), 1.0, mode="loose")
     with pytest.raises(ValueError, match="G_uA must have shape"):
