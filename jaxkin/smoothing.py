@@ -30,7 +30,9 @@ at 6 Hz) of the ends of a record: analyse a cycle that sits inside a longer reco
 
 All functions are pure JAX (no jit inside), take ``y`` of shape ``(T,)`` or ``(T, C)`` (channels
 share the factorisation) and work under ``jax.jit``/``jax.vmap``/``jax.grad`` in float32 and
-float64. Parameters that set shapes or the filter design (``order``, ``fc_hz`` of the Butterworth
+float64. Call them under ``jax.jit``: eager (op-by-op) dispatch compiles each of the many small
+operations separately, which costs seconds to tens of seconds per new shape. Parameters that set
+shapes or the filter design (``order``, ``fc_hz`` of the Butterworth
 filter, ``cutoff_definition``) are static Python values.
 
 Missing data: give the affected samples weight ``w_k = 0``; their values (NaN for a gap) are then
@@ -644,13 +646,19 @@ def butterworth_smooth(
         (y_f, yd, ydd) like :func:`smooth`.
     """
     _check_cutoff_definition(cutoff_definition)
+    try:
+        t_np = np.asarray(t, dtype=float)  # concrete sample times: they set the filter design
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError) as e:
+        raise ValueError(
+            "t must be concrete for butterworth_smooth (it sets the filter design)"
+        ) from e
     t_arr, y_arr, squeeze = _prep_y(t, y)
     n = t_arr.shape[0]
     if n < 4:
         raise ValueError(f"t: need at least 4 samples, got {n}")
     try:
-        dt = float((t_arr[-1] - t_arr[0]) / (n - 1))
-    except jax.errors.ConcretizationTypeError as e:
+        dt = float((t_np[-1] - t_np[0]) / (n - 1))
+    except (TypeError, ValueError) as e:
         raise ValueError(
             "t must be concrete for butterworth_smooth (it sets the filter design)"
         ) from e
