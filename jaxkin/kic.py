@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxkin import closure as _closure
-from jaxkin.dynamics import mass_matrix, rnea
+from jaxkin.dynamics import rnea
 from jaxkin.model import Model, check_q
 
 __all__ = [
@@ -276,8 +276,9 @@ def closure_kic(chain, q, params=None, guess=None) -> ClosureKIC:
 def power_from_rnea(model: Model, phi):
     """Power array P (n, n, n) of an open tree: P_i = 1/2 d2/dphid2 rnea_i(phi, phid, 0), g off.
 
-    Exact: the velocity-dependent part of the inverse dynamics is quadratic in phid. The result
-    is the symmetric (Christoffel) form, P[i, j, k] = P[i, k, j].
+    By autodiff (a Hessian in phid; exact because the velocity-dependent part of the inverse
+    dynamics is quadratic in phid). Symmetric (Christoffel) form, P[i, j, k] = P[i, k, j].
+    :func:`tree_arrays` gets the same array more cheaply by polarization.
     """
     phi = check_q(model, phi, "phi")
     m0 = model.replace(gravity=jnp.zeros_like(model.gravity))
@@ -289,12 +290,38 @@ def power_from_rnea(model: Model, phi):
 def tree_arrays(model: Model, phi):
     """Open-tree arrays from the single RNEA: (I_phiphi, P_phiphiphi, tau_g_phi).
 
-    I = mass_matrix, tau_g = rnea(phi, 0, 0) (with the model's gravity), P as
-    :func:`power_from_rnea`, so that rnea(phi, phid, phidd) = I phidd + phid^T P phid + tau_g.
+    One ``vmap``-ed RNEA over a batch of unit motions (exact for an inverse dynamics that is
+    linear in phidd and quadratic in phid):
+
+        tau_g = rnea(phi, 0, 0),   I[:, j] = rnea(phi, 0, e_j) - tau_g,
+        P[:, j, j] = rnea(phi, e_j, 0) - tau_g,
+        P[:, j, k] = (rnea(phi, e_j + e_k, 0) - rnea(phi, e_j, 0) - rnea(phi, e_k, 0) + tau_g) / 2,
+
+    so that rnea(phi, phid, phidd) = I phidd + phid^T P phid + tau_g, with P in the symmetric
+    (Christoffel) form. I equals ``mass_matrix`` and P equals :func:`power_from_rnea` (tests).
     """
     phi = check_q(model, phi, "phi")
-    z = jnp.zeros_like(phi)
-    return mass_matrix(model, phi), power_from_rnea(model, phi), rnea(model, phi, z, z)
+    n = phi.shape[0]
+    eye = jnp.eye(n, dtype=phi.dtype)
+    zn = jnp.zeros((1, n), phi.dtype)
+    pairs = [(j, k) for j in range(n) for k in range(j + 1, n)]
+    vel = [zn, zn * jnp.ones((n, 1), phi.dtype), eye]
+    if pairs:
+        vel.append(jnp.stack([eye[j] + eye[k] for j, k in pairs]))
+    vel = jnp.concatenate(vel)
+    acc = jnp.concatenate([zn, eye, jnp.zeros((vel.shape[0] - n - 1, n), phi.dtype)])
+    out = jax.vmap(lambda v, a: rnea(model, phi, v, a))(vel, acc)
+    tg = out[0]
+    I = (out[1 : n + 1] - tg).T
+    d = out[n + 1 : 2 * n + 1] - tg  # (j, i): P[i, j, j]
+    P = jnp.zeros((n, n, n), phi.dtype)
+    P = P.at[:, jnp.arange(n), jnp.arange(n)].set(d.T)
+    if pairs:
+        jj = jnp.array([j for j, _ in pairs])
+        kk = jnp.array([k for _, k in pairs])
+        off = 0.5 * (out[2 * n + 1 :] - d[jj] - d[kk] - tg)  # (pair, i)
+        P = P.at[:, jj, kk].set(off.T).at[:, kk, jj].set(off.T)
+    return 0.5 * (I + I.T), P, tg
 
 
 def embed(I, P, tau_g, G, H):

@@ -132,6 +132,10 @@ def test_tree_arrays_reproduce_rnea(rng):
     ref = I @ phidd + kic.quadratic(P, phid) + tg
     np.testing.assert_allclose(ref, tau, rtol=TOL_DYN_REL, atol=TOL_DYN_REL * np.abs(tau).max())
     np.testing.assert_allclose(P, np.swapaxes(P, 1, 2), atol=1e-12)
+    # the same arrays by the CRBA and by a Hessian of the RNEA in phid
+    np.testing.assert_allclose(I, jk.mass_matrix(model, phi), atol=TOL_DYN_REL * np.abs(I).max())
+    P_hess = jax.jit(kic.power_from_rnea)(model, phi)
+    np.testing.assert_allclose(P, P_hess, atol=TOL_DYN_REL * np.abs(P).max())
 
 
 # ----------------------------------------------------------------------------- a massive four-bar
