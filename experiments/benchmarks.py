@@ -651,10 +651,20 @@ def _notes(out: Path, s: dict, notes: list[str], cfg: Config):
         "the materialised kernel multiplies the stage-loop body by its trip count (XLA's cost "
         "analysis counts a while body once).",
         "",
-        "Gaps and causes: timings on the 2 shared cores are noisy when other jobs run (this "
-        "study was developed with a load average above 10); the remaining XLA flops above the "
-        "hand count are the per-stage duplication of shared sub-expressions between the "
-        "outputs of one body (e.g. the parent velocity rotated once per output component).",
+        "Gaps and their causes, as measured while this study was written (2026-12-14, load "
+        "average 13-16 on the 2 cores from other jobs, so only CPU-time rates are usable): the "
+        "fast float64 RNEA of the gait chain ran at about 7e5 states per CPU-second per core "
+        "with `--xla_cpu_use_fusion_emitters=false` (4.5e5 without the flag; float32 1.2e6), "
+        "i.e. roughly 1.4e6-2e6 states/s on two idle cores, short of the 4e6 target. Causes, "
+        "in the order we believe they matter: (1) the materialisation costs loop overhead: "
+        "35 stage loops (sin/cos, 15 outward, 4 body-force, 15 inward) of 2 trips per chunk, "
+        "each trip a handful of XLA:CPU thunks of ~0.5-1 us, i.e. ~0.2-0.3 us per state, "
+        "comparable to the arithmetic; fewer, larger stages (``group`` > 1) duplicate more "
+        "work inside a stage and measured slower; (2) the residual duplication inside a stage "
+        "(XLA flops / emitted flops above, ~1.2x), e.g. the parent's acceleration rotated once "
+        "per output component; (3) 12 sin/cos pairs per state, ~30 ns each in float64 "
+        "(PERFORMANCE.md item 6). Chunk sizes 512-4096 and 2-4 sub-blocks measured within the "
+        "noise of the default (1024, 2).",
     ]
     lines += notes
     (out / "notes.md").write_text("\n".join(lines) + "\n")
