@@ -53,6 +53,10 @@ def _feas_prop_lim(p, R, d, theta_lim):
     return ph.feasible(d, p, R, theta_lim=theta_lim)
 
 
+def _feas_prop_motor(p, R, d):
+    return ph.feasible(d, p, R, motor_range=(0.0, math.pi))
+
+
 def _feas_rival(p, R, d, ball_limit):
     return hr.feasible(d, p, R, ball_limit=ball_limit)
 
@@ -256,6 +260,7 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
         ax.grid(alpha=0.3)
     axs[0, 0].legend()
     fig.suptitle("Indices along the axis (30 mm cube averages; sensitivity at the centre)")
+    fig.tight_layout()
     figure(out / "axis_indices.png", fig)
     # constant-orientation workspaces
     h = cfg.h_mm * 1e-3
@@ -263,6 +268,10 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
     cows["proposed"] = ws.constant_orientation_workspace(_feas_prop, devices["proposed"], h=h)
     cows["proposed_rrr"] = ws.constant_orientation_workspace(
         _feas_prop_lim, devices["proposed"], cfg.theta_lim_deg * DEG, h=h
+    )
+    # F5 variant: motor angles within [0, pi] (reported separately, spec 9.1)
+    summary["cow_volume_L_proposed_motor_0_pi"] = (
+        ws.constant_orientation_workspace(_feas_prop_motor, devices["proposed"], h=h).volume * 1e3
     )
     for name in ("uci", "kaist"):
         cows[name] = ws.constant_orientation_workspace(_feas_rival, devices[name], math.inf, h=h)
@@ -373,7 +382,8 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
         )
     fig.suptitle(
         f"Projected orientation workspace at {tuple(cfg.ow_position_mm)} mm "
-        "(radius: tilt theta [deg], angle: azimuth phi)"
+        "(radius: tilt theta [deg], angle: azimuth phi)",
+        y=1.12,
     )
     figure(out / "orientation_workspace.png", fig)
     # 3-D orientation workspace of the proposed device (cylindrical: radius theta, angle phi,
@@ -461,6 +471,7 @@ class DesignStudyConfig:
     theta_step_deg: float = 1.0
     sigma_step_deg: float = 4.0
     sweeps: tuple[str, ...] = ("S1", "S2", "S3", "S4-A", "S4-B")
+    rrr_study_deg: tuple[float, ...] = (10.0, 20.0, 30.0)  # spec 9.2 RRR-limit study
 
     def validate(self):
         if self.n_values < 2:
@@ -502,7 +513,9 @@ def _sweep_designs(cfg):
     return out
 
 
-def _trend(q, v):
+def _trend(q, v, tol_rel: float = 0.02):
+    """Classify a sweep: constant (range < 5 % of |v|max), increasing / decreasing (dips below
+    tol_rel of the range ignored), else the interior maximum / minimum, else non-monotone."""
     v = np.asarray(v, float)
     ok = np.isfinite(v)
     if ok.sum() < 2:
@@ -512,7 +525,7 @@ def _trend(q, v):
     if rng <= 0.05 * max(abs(v).max(), 1e-300):
         return "constant"
     dv = np.diff(v)
-    tol = 1e-3 * rng
+    tol = tol_rel * rng
     if np.all(dv >= -tol):
         return "increasing"
     if np.all(dv <= tol):
@@ -520,7 +533,9 @@ def _trend(q, v):
     i_max, i_min = int(np.argmax(v)), int(np.argmin(v))
     if 0 < i_max < len(v) - 1:
         return f"max at {q[i_max]:.3g}"
-    return f"min at {q[i_min]:.3g}"
+    if 0 < i_min < len(v) - 1:
+        return f"min at {q[i_min]:.3g}"
+    return "non-monotone"
 
 
 INDEX_KEYS = [
@@ -658,6 +673,22 @@ def run_design_study(cfg: DesignStudyConfig, out: Path) -> dict:
         summary[f"selected_y_extent_mm_{tag}"] = pm["y_extent_m"] * 1e3
         summary[f"selected_disc_diameter_mm_{tag}"] = pm["disc_diameter_m"] * 1e3
         summary[f"selected_area_cm2_{tag}"] = pm["area_m2"] * 1e4
+    # RRR-limit study of spec 9.2: loss of volume and projected area against theta_lim
+    pm_free = ws.projection_measures(cow_free)
+    for lim_deg in cfg.rrr_study_deg:
+        c = ws.constant_orientation_workspace(_feas_prop_lim, d_sel, lim_deg * DEG, h=hf)
+        pm = ws.projection_measures(c)
+        summary[f"rrr{lim_deg:g}_volume_loss_pct"] = 100.0 * (1.0 - c.volume / cow_free.volume)
+        summary[f"rrr{lim_deg:g}_area_loss_pct"] = 100.0 * (
+            1.0 - pm["area_m2"] / pm_free["area_m2"]
+        )
+    # grid convergence: the baseline's volume at the sweep spacing and at h_final
+    base_rows = [r for r in table if r["q"] == 1.0 and r["sweep"] in ("S1", "S2", "S3")]
+    if base_rows:
+        summary["baseline_cow_volume_L_h_sweep"] = base_rows[0]["cow_volume_L"]
+        summary["baseline_cow_volume_rel_change_h_final"] = (
+            cow_free.volume * 1e3 / base_rows[0]["cow_volume_L"] - 1.0
+        )
     summary["selected_tilt_capability_deg"] = ow.capability()[0] / DEG
     summary["selected_tilt_reach_max_deg"] = ow.capability()[1] / DEG
     summary["n_designs"] = len(table)
@@ -697,6 +728,24 @@ def run_design_study(cfg: DesignStudyConfig, out: Path) -> dict:
         f"{summary['selected_disc_diameter_mm_rrr']:.0f} mm; tilt capability at "
         f"{tuple(cfg.ow_position_mm)} mm: {summary['selected_tilt_capability_deg']:.0f} deg.",
         "",
+        "RRR-limit study (spec 9.2, selected design, h = h_final): loss of COW volume / "
+        "projected area relative to no limit: "
+        + ", ".join(
+            f"{x:g} deg: {summary[f'rrr{x:g}_volume_loss_pct']:.1f} % / "
+            f"{summary[f'rrr{x:g}_area_loss_pct']:.1f} %"
+            for x in cfg.rrr_study_deg
+        )
+        + ".",
+        "",
+        "Designs with an empty COW (NaN indices): "
+        + (
+            ", ".join(f"{r['sweep']} q = {r['q']:g}" for r in table if r["cow_volume_L"] == 0)
+            or "none"
+        )
+        + ". Under S4-A with R1 = R0 = 128 mm, the plane condition (P2) at R = I needs "
+        "n_i.p <= L3 - SL1 on every leg; for SL1 >= L3 = 160 mm that is impossible because "
+        "sum_i n_i.p = 0.",
+        "",
         "The source's Table 1 gives trends only qualitatively and the spec quotes none of "
         "its numbers, so no published values are tabulated beside ours. Under S4-B the "
         "kinematics is unchanged and only the RRR limit varies; SL1 = 0 there gives "
@@ -715,8 +764,8 @@ class OptimizeConfig:
     n_steps: int = 300
     learning_rate: float = 0.03
     n_region: int = 96  # region samples (positions x small rotations)
-    region_half_mm: float = 30.0  # half-edge of the working cube around the reference pose
-    region_tilt_deg: float = 15.0  # orientation range in the working region
+    region_half_mm: float = 20.0  # half-edge of the working cube around the reference pose
+    region_tilt_deg: float = 10.0  # orientation range in the working region
     w_gpi_force: float = 0.25
     w_gpi_torque: float = 0.25
     w_gci_pos: float = 0.25
@@ -937,7 +986,11 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
         f"R1 = {summary['best_R1_mm']:.1f} mm; improvement {summary['improvement_pct']:.1f} %. "
         "The GPI terms reward smaller devices (J scales with 1/length) and are held back only "
         "by the working-region constraint; a different region or weights give a different "
-        "optimum, so this is a demonstration of the differentiable pipeline, not a redesign.",
+        "optimum, so this is a demonstration of the differentiable pipeline, not a redesign. "
+        "The constraint protects only the working region: the full COW of the optimum "
+        f"({summary['cow_volume_L_best']:.2f} L) can be much smaller than the source's "
+        f"({summary['cow_volume_L_paper']:.2f} L); a COW-volume term would need a smooth "
+        "volume surrogate, which is not attempted here.",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
     return summary

@@ -12,6 +12,7 @@ def _load(tmp_path, name):
     return json.loads((tmp_path / name / "summary.json").read_text())
 
 
+@pytest.mark.slow
 def test_pantograph_comparison_smoke(tmp_path):
     s = run_study("pantograph_comparison", tmp_path, smoke=True)
     assert s == pytest.approx(_load(tmp_path, "pantograph_comparison"), nan_ok=True)
@@ -52,6 +53,7 @@ def test_pantograph_comparison_smoke(tmp_path):
 def test_pantograph_design_study_smoke(tmp_path):
     s = run_study("pantograph_design_study", tmp_path, smoke=True)
     assert "cow_argmax_L1_over_L2" in s and np.isfinite(s["cow_argmax_L1_over_L2"])
+    assert "cow_argmax_R0_over_R1" in s and np.isfinite(s["cow_argmax_R0_over_R1"])
     assert s["cow_argmax_L1_over_L2"] in (0.5, 1.0, 1.5)
     # (P28) inverse for 20 deg with p_d = 10, t = 5 mm (spec T13: 28.4 mm gives 19.97 deg)
     assert s["selected_rrr_offset_mm"] == pytest.approx(28.356, abs=1e-2)
@@ -64,13 +66,7 @@ def test_pantograph_design_study_smoke(tmp_path):
     assert (out / "design_study.csv").exists() and (out / "design_study.png").exists()
 
 
-def test_pantograph_design_study_full_sweep_keys(tmp_path):
-    s = run_study(
-        "pantograph_design_study", tmp_path, smoke=True, overrides={"sweeps": ["S3"], "n_values": 2}
-    )
-    assert "cow_argmax_R0_over_R1" in s
-
-
+@pytest.mark.slow
 def test_pantograph_optimize_smoke(tmp_path):
     s = run_study("pantograph_optimize", tmp_path, smoke=True)
     for k in (

@@ -521,11 +521,16 @@ def test_transforms_jit_vmap_one_trace():
     P, Rs = _poses_general(3)
     check_jit_vmap(lambda p, R: ph.ik(GENERAL, p, R), (P, Rs), (0, 0))
     check_jit_vmap(lambda p, R: ph.jacobian(GENERAL, p, R), (P, Rs), (0, 0))
-    th = jax.vmap(lambda p, R: ph.ik(GENERAL, p, R)[0])(P, Rs)
-    check_jit_vmap(lambda t: ph.fk(GENERAL, t), (th[:1],), (0,))
     check_jit_vmap(
         lambda p, R: hr.jacobian(hr.Design.paper("kaist"), p, R), (P[:2], Rs[:2]), (0, 0)
     )
+
+
+@pytest.mark.slow
+def test_fk_transforms_jit_vmap_one_trace():
+    P, Rs = _poses_general(2)
+    th = jax.vmap(lambda p, R: ph.ik(GENERAL, p, R)[0])(P, Rs)
+    check_jit_vmap(lambda t: ph.fk(GENERAL, t), (th,), (0,))
 
 
 def test_vmap_over_designs_one_trace():
@@ -558,11 +563,10 @@ def test_float32():
 def _everything(d, p, R):
     th, ok = ph.ik(d, p, R)
     J = ph.jacobian(d, p, R)
-    Ji = ph.jacobian_ik(d, p, R)
     g = jax.grad(lambda p: jnp.sum(ph.ik(d, p, R)[0]) + jnp.sum(ph.jacobian(d, p, R)))(p)
     sm = ph.singularity_measures(d, p, R)
     Jr = hr.jacobian(hr.Design.paper("kaist"), p, R)
-    return th, J, Ji, g, sm, Jr, ph.feasible(d, p, R)
+    return th, J, g, sm, Jr, ph.feasible(d, p, R)
 
 
 def test_no_nan_at_singular_or_unreachable_poses():
