@@ -302,7 +302,7 @@ def test_fk_reports_non_convergence_instead_of_a_wrong_pose():
 
 def test_fk_assembly_mode_gate():
     th = ph.reference_theta()
-    r = _fk(PAPER, th, mode="any")
+    r = _fk(PAPER, th)  # default mode="reference" (same compilation as the baseline test)
     assert bool(r.converged) and bool(r.same_mode)
     assert int(r.mode) == int(ph.reference_mode(PAPER))
     # asking for the other assembly-mode label rejects this (validated) solution
