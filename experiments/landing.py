@@ -319,11 +319,11 @@ def run_simulation(cfg: SimulationConfig, out: Path) -> dict:
 @dataclasses.dataclass(frozen=True)
 class OptimizationConfig:
     n_starts: int = 1000
-    iterations: int = 40
+    iterations: int = 15
     learning_rate: float = 0.02
     seed: int = 0
     drop_height: float = 1.0
-    steps: tuple[int, int, int, int] = (150, 25, 80, 200)
+    steps: tuple[int, int, int, int] = (150, 25, 200, 400)
     weights: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 100.0, 100.0)
     lean_range_deg: tuple[float, float] = (0.0, 40.0)
     hip_range_deg: tuple[float, float] = (0.0, 90.0)

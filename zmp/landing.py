@@ -28,6 +28,12 @@ the posture (``jax.grad`` sees the phase durations instead of a discontinuous st
 integrator is the second-order Taylor step ``q += qd dt + qdd dt^2 / 2; qd += qdd dt`` (exact for
 the constant accelerations of the flight and of the foot roll).
 
+**Task tracking (deviation):** the task inverse is damped (``task_damping`` = 0.05 by default;
+with the exact J^+ the straight posture's nearly stretched knee makes phase 2 diverge) and the
+planned top-point path gets a task-space PD correction (``task_kp``, ``task_kd`` = 100 1/s^2,
+20 1/s) so that the damped solution does not drift; set them to 0 for the spec's open-loop form.
+Phase 4 starts from the *planned* end of phase 3 (at rest), so phases 3 and 4 share one scan.
+
 **The toe pivot:** phase 2 is the fixed-toe chain of the source. A frictionless (or sliding) toe
 impact leaves the toe a tangential velocity; the pivot chain drops it (reported as
 ``toe_slip_speed``). The foot angle is a planned coordinate, so the pivot carries a moment
@@ -53,7 +59,7 @@ import numpy as np
 import impact
 import jaxkin as jk
 from jaxkin.mechanisms import landing_body as lb
-from zmp.nullspace import resolve, zmp_constraint
+from zmp.nullspace import resolve, small_solve, zmp_constraint
 from zmp.zmp import stability_index
 
 __all__ = [
@@ -486,7 +492,7 @@ def _landing(
         qds = jnp.concatenate([qd[None], jnp.zeros((4, 6), dtype)], axis=0)
         r = jax.vmap(lambda a, b: jk.rnea(model6, q, a, b))(qds, E)
         bias, Mcols = r[0], r[2:] - r[1]  # Mcols[j] = M[:, j], j passive
-        qdd_v = jnp.linalg.solve(Mcols[:, :3].T, -bias[:3])
+        qdd_v = small_solve(Mcols[:, :3].T, -bias[:3])
         qdd = jnp.concatenate([qdd_v, jnp.zeros(3, dtype)])
         out = None
         if record:

@@ -22,7 +22,30 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-__all__ = ["damped_pinv", "nullspace_projector", "resolve", "zmp_constraint"]
+__all__ = ["small_solve", "damped_pinv", "nullspace_projector", "resolve", "zmp_constraint"]
+
+
+def small_solve(G, B):
+    """G^-1 B for a small square G (closed-form adjugate for sizes 1-3, else LU).
+
+    Cramer's rule keeps the compiled time loops (and their reverse-mode derivatives) small.
+    """
+    G = jnp.asarray(G)
+    n = G.shape[0]
+    if n == 1:
+        return B / G[0, 0]
+    if n == 2:
+        det = G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+        adj = jnp.stack([jnp.stack([G[1, 1], -G[0, 1]]), jnp.stack([-G[1, 0], G[0, 0]])])
+        return (adj @ B) / det
+    if n == 3:
+        c0 = jnp.cross(G[1], G[2])
+        c1 = jnp.cross(G[2], G[0])
+        c2 = jnp.cross(G[0], G[1])
+        det = jnp.dot(G[0], c0)
+        adj = jnp.stack([c0, c1, c2], axis=1)
+        return (adj @ B) / det
+    return jnp.linalg.solve(G, B)
 
 
 def damped_pinv(A, damping=0.0):
@@ -35,7 +58,7 @@ def damped_pinv(A, damping=0.0):
         raise ValueError(f"A must be a 2-D (m, n) matrix, got shape {A.shape}")
     m = A.shape[0]
     G = A @ A.T + jnp.square(jnp.asarray(damping, A.dtype)) * jnp.eye(m, dtype=A.dtype)
-    return jnp.linalg.solve(G, A).T
+    return small_solve(G, A).T
 
 
 def nullspace_projector(J, damping=0.0):
