@@ -989,8 +989,9 @@ def _check_nan_inputs(grf, cop, thr):
     if not np.all(np.isfinite(g)):
         bad = np.flatnonzero(~np.all(np.isfinite(g), axis=-1))
         raise ValueError(f"grf contains NaN/inf (samples {bad[:10].tolist()})")
-    thr = _concrete(thr)
-    contact = g[..., 2] > (20.0 if thr is None else float(thr))
+    thr = None if thr is None else _concrete(thr)
+    # with per-frame designs (design_axis=0) the threshold may vary: use the smallest
+    contact = g[..., 2] > (0.0 if thr is None else float(np.min(thr)))
     badc = contact & ~np.all(np.isfinite(c), axis=-1)
     if np.any(badc):
         raise ValueError(
@@ -1042,7 +1043,7 @@ def inverse_dynamics(
     Tz = _check_series("free_moment", free_moment, T, (), dt)
     if design_axis not in (None, 0):
         raise ValueError(f"design_axis must be None or 0, got {design_axis!r}")
-    _check_nan_inputs(grf, cop, design.contact_threshold if design_axis is None else None)
+    _check_nan_inputs(grf, cop, design.contact_threshold)
     cl = None if cop_local is None else _check_series("cop_local", cop_local, T, (3,), dt)
 
     def one(d, qk, qdk, qddk, gk, ck, tk, clk):
