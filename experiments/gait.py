@@ -625,3 +625,924 @@ def run_winter(cfg: WinterConfig, out: Path) -> dict:
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
     return summary
+
+
+# ============================================================================ parameter studies (spec 11)
+#
+# ``gait_studies``: every parameter study of spec 11 on a synthetic 3-D walking trial (the
+# source's capture data is not available). ``gait_sensitivity``: d tau / d (every segment
+# parameter) by forward-mode autodiff, ranked. Both use the synthetic trial below.
+#
+# The synthetic trial (documented in notes.md of each run): a periodic gait cycle of a subject with
+# the source's anthropometry (H = 1.48 m, M = 50.7 kg). Anatomical joint-angle curves (hip, knee,
+# ankle in three planes, pelvis tilt / obliquity / rotation) are smooth Fourier series fitted to
+# textbook key points of normal walking; the right leg runs half a cycle behind, mirrored. The
+# root height keeps the lowest sole point of either foot (heel or metatarsal head) on the floor
+# and the forward root velocity keeps that point still (a soft minimum over the four sole points),
+# so the feet roll without sliding much; the lateral sway is prescribed (+-2 cm). The ground force
+# on each foot is the total M (a_COM - g) of the two-leg tree split by a smooth double-support
+# weight (left stance 0-60 %), so the forces are dynamically consistent; the COP runs from the
+# heel to the metatarsal head along each stance foot, and the free moment is a small sinusoid.
+
+GS_STANCE_END = 0.60  # left stance 0 .. 60 % of the cycle, double support 0-10 % and 50-60 %
+GS_DOUBLE_SUPPORT = 0.10
+GS_SOFTMIN_M = 0.003  # soft-minimum temperature of the sole heights (m)
+GS_HARMONICS = 8  # Fourier harmonics of every periodic curve
+
+# anatomical key points (percent of cycle, degrees): positive = flexion / dorsiflexion,
+# adduction / inversion, internal rotation (spec 8.3), forward pelvis tilt
+GS_KEYPOINTS = {
+    "hip_flex": ((0, 25), (10, 23), (30, 6), (50, -10), (60, -5), (75, 20), (88, 28)),
+    "hip_add": ((0, 1), (15, 7), (45, 3), (62, -5), (80, -3)),
+    "hip_rot": ((0, 3), (30, 0), (55, -5), (80, 5)),
+    "knee_flex": (
+        (0, 3),
+        (12, 17),
+        (25, 11),
+        (40, 4),
+        (55, 15),
+        (62, 38),
+        (72, 60),
+        (85, 30),
+        (95, 3),
+    ),
+    "knee_add": ((0, 0), (15, 2), (50, 1), (72, -3)),
+    "knee_rot": ((0, 2), (20, 5), (50, 0), (75, -4)),
+    "ankle_flex": ((0, 0), (7, -6), (20, 2), (45, 10), (55, 2), (62, -17), (75, -3), (90, 1)),
+    "ankle_add": ((0, 2), (15, -2), (50, 4), (70, 6)),
+    "ankle_rot": ((0, -3), (30, -5), (60, 0), (80, -4)),
+    "pelvis_tilt": ((0, 8), (25, 10), (50, 8), (75, 10)),
+    "pelvis_obliquity": ((0, 0), (20, -4), (50, 0), (70, 4)),
+    "pelvis_rotation": ((0, 5), (50, -5)),
+}
+GS_FOOT = {
+    "ankle_height": 0.058,  # AJC above the floor in standing (m), ~0.039 H
+    "toe_height": 0.020,  # 2nd metatarsal head above the floor (m)
+    "heel_back": 0.045,  # heel sole point behind the ankle (m)
+}
+
+
+def _fourier_fit(phase, values, K):
+    """Least-squares Fourier coefficients (a0, a_k, b_k) of a periodic sampled curve."""
+    cols = [np.ones_like(phase)]
+    for k in range(1, K + 1):
+        cols += [np.cos(2 * np.pi * k * phase), np.sin(2 * np.pi * k * phase)]
+    A = np.column_stack(cols)
+    return np.linalg.lstsq(A, values, rcond=None)[0]
+
+
+def _fourier_eval(coef, phase):
+    import jax.numpy as jnp
+
+    K = (coef.shape[0] - 1) // 2
+    out = coef[0] * jnp.ones_like(phase)
+    for k in range(1, K + 1):
+        out = (
+            out
+            + coef[2 * k - 1] * jnp.cos(2 * np.pi * k * phase)
+            + coef[2 * k] * jnp.sin(2 * np.pi * k * phase)
+        )
+    return out
+
+
+def _keypoint_curve(points, K):
+    """Fourier coefficients of a smooth periodic curve through key points (periodic cubic spline)."""
+    from scipy.interpolate import CubicSpline
+
+    x = np.array([p[0] for p in points] + [100.0]) / 100.0
+    y = np.deg2rad(np.array([p[1] for p in points] + [points[0][1]], float))
+    cs = CubicSpline(x, y, bc_type="periodic")
+    ph = np.linspace(0, 1, 400, endpoint=False)
+    return _fourier_fit(ph, cs(ph), K)
+
+
+def _smooth_step(x):
+    import jax.numpy as jnp
+
+    x = jnp.clip(x, 0.0, 1.0)
+    return 0.5 - 0.5 * jnp.cos(np.pi * x)
+
+
+def synthetic_trial(
+    design,
+    cycle_s: float = 1.0,
+    rate_hz: float = 120.0,
+    t_start_cycles: float = 0.0,
+    t_end_cycles: float = 1.0,
+    sway_m: float = 0.02,
+    bounce_m: float = 0.012,
+    speed_variation: float = 0.1,
+    free_moment_Nm: float = 2.0,
+):
+    """A synthetic 3-D walking trial for the chain (see the section comment above).
+
+    Args:
+        design: gait_chain.Design (geometry and masses of both legs; no added mass expected).
+        cycle_s: stride time (s); rate_hz: camera rate (Hz); t_start_cycles / t_end_cycles: the
+            record in cycles (0 = left foot strike); sway_m: lateral sway amplitude (m);
+        free_moment_Nm: amplitude of the free moment during each stance (N m).
+    Returns:
+        dict of numpy arrays: t (T,), phase (T,), q_left / qd_left / qdd_left and the right ones
+        (T, 15), grf / cop / free_moment per foot ("left", "right"), segments_left /
+        segments_right (segment poses and joint centres from the chain's FK), foot_slip_m, and the
+        functions q_fn(phase) -> (q_left, q_right) for further sampling.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+    from jaxkin.mechanisms import gait_chain as gc
+
+    K = GS_HARMONICS
+    coefs = {k: _keypoint_curve(v, K) for k, v in GS_KEYPOINTS.items()}
+    sgnL, sgnR = gc.anatomical_sign("left"), gc.anatomical_sign("right")
+    # foot frame: x from the ankle to the metatarsal head, pitched down by beta in standing
+    Lft = float(np.linalg.norm(np.asarray(design.p_toe[0])))
+    beta = float(np.arcsin((GS_FOOT["ankle_height"] - GS_FOOT["toe_height"]) / Lft))
+    Rb = np.asarray(jk.spatial.roty(beta))
+    heel_local = Rb.T @ np.array([-GS_FOOT["heel_back"], 0.0, -GS_FOOT["ankle_height"]])
+    toe_local = Rb.T @ np.array([Lft * np.cos(beta), 0.0, -GS_FOOT["ankle_height"]])
+
+    def leg_angles(ph, sgn):
+        anat = jnp.stack(
+            [
+                _fourier_eval(coefs[f"{j}_{a}"], ph)
+                for j in ("hip", "knee", "ankle")
+                for a in ("flex", "add", "rot")
+            ]
+        )
+        raw = (
+            anat * jnp.asarray(sgn[6:])[:, None] if anat.ndim == 2 else anat * jnp.asarray(sgn[6:])
+        )
+        return raw.at[6].add(beta)  # raw ankle angle includes the foot frame's standing pitch
+
+    def pelvis(ph):
+        return jnp.stack(
+            [
+                _fourier_eval(coefs["pelvis_tilt"], ph),
+                -_fourier_eval(coefs["pelvis_obliquity"], ph),
+                _fourier_eval(coefs["pelvis_rotation"], ph),
+            ]
+        )
+
+    def q_rot(ph):
+        """Rotational coordinates (no root translation) of the left and right chains."""
+        ub = pelvis(ph)
+        qL = jnp.concatenate([jnp.zeros(3), ub, leg_angles(ph, sgnL)])
+        qR = jnp.concatenate([jnp.zeros(3), ub, leg_angles(ph - 0.5, sgnR)])
+        return qL, qR
+
+    mL, mR = gc.build(design, "left"), gc.build(design, "right")
+
+    def sole_points(ph):
+        qL, qR = q_rot(ph)
+        pts = []
+        for model, q in ((mL, qL), (mR, qR)):
+            R, p = jk.forward_kinematics(model, q)
+            for loc in (heel_local, toe_local):
+                pts.append(p[gc.BODY_FT] + R[gc.BODY_FT] @ jnp.asarray(loc))
+        return jnp.stack(pts)  # (4, 3) relative to the root
+
+    # root trajectory (prescribed, smooth): height lowest in double support (5 %, 55 %) and highest
+    # in mid-stance; forward speed v (1 + eps cos) slowest in mid-stance; v and the mean height are
+    # chosen so that the left foot is on the floor and on average still in single support
+    fk_left = jax.vmap(lambda p: sole_points(p)[:2])
+    ph_f = np.linspace(0.15, 0.45, 31)
+    P = np.asarray(fk_left(jnp.asarray(ph_f)))  # (N, 2 points, 3) left heel / toe rel. to root
+    ankle_x = 0.5 * (P[:, 0, 0] + P[:, 1, 0])
+    stride = -float(np.polyfit(ph_f, ankle_x, 1)[0])  # root travel per cycle (m)
+    z0 = -float(np.min(P[np.argmin(np.abs(ph_f - 0.30)), :, 2]))  # foot flat at 30 %
+    dz, eps = bounce_m, speed_variation
+
+    def q_fn(ph):
+        qL, qR = q_rot(ph)
+        x = stride * ph + stride * eps / (4 * np.pi) * jnp.sin(4 * np.pi * (ph - 0.05))
+        z = z0 - dz * jnp.cos(4 * np.pi * (ph - 0.05)) - dz
+        root = jnp.stack([sway_m * jnp.sin(2 * np.pi * ph), x, z])
+        return qL.at[:3].set(root), qR.at[:3].set(root)
+
+    tree = gc.build_tree(design)
+
+    def q_tree(ph):
+        qL, qR = q_fn(ph)
+        return jnp.concatenate([qL, qR[6:]])
+
+    def com(ph):
+        return jk.center_of_mass(tree, q_tree(ph))[1]
+
+    mtot = float(jnp.sum(tree.mass))
+    t = (
+        np.arange(
+            int(round(t_start_cycles * cycle_s * rate_hz)),
+            int(round(t_end_cycles * cycle_s * rate_hz)) + 1,
+        )
+        / rate_hz
+    )
+    ph = jnp.asarray(t / cycle_s)
+    dq = jax.jacfwd(q_fn)
+    ddq = jax.jacfwd(dq)
+    qL, qR = jax.vmap(q_fn)(ph)
+    qdL, qdR = (x / cycle_s for x in jax.vmap(dq)(ph))
+    qddL, qddR = (x / cycle_s**2 for x in jax.vmap(ddq)(ph))
+    a_com = jax.vmap(jax.jacfwd(jax.jacfwd(com)))(ph) / cycle_s**2
+    F_tot = mtot * (a_com + jnp.array([0.0, 0.0, float(design.gravity)]))
+    frac = np.asarray(ph) % 1.0
+    wL = jnp.where(
+        frac < GS_DOUBLE_SUPPORT,
+        _smooth_step(frac / GS_DOUBLE_SUPPORT),
+        jnp.where(
+            frac < GS_STANCE_END - GS_DOUBLE_SUPPORT,
+            1.0,
+            1.0 - _smooth_step((frac - (GS_STANCE_END - GS_DOUBLE_SUPPORT)) / GS_DOUBLE_SUPPORT),
+        ),
+    )
+    wL = jnp.where(frac < GS_STANCE_END, wL, 0.0)
+    out = {
+        "t": t,
+        "phase": np.asarray(ph),
+        "cycle_s": cycle_s,
+        "mass_total": mtot,
+        "stride_m": stride,
+        "beta_rad": beta,
+    }
+    for side, q, qd, qdd, wgt, shift in (
+        ("left", qL, qdL, qddL, wL, 0.0),
+        ("right", qR, qdR, qddR, 1.0 - wL, 0.5),
+    ):
+        model = mL if side == "left" else mR
+        R, p = jax.vmap(jk.forward_kinematics, in_axes=(None, 0))(model, q)
+        Rf, pf = R[:, gc.BODY_FT], p[:, gc.BODY_FT]
+        heel = pf + jnp.einsum("tij,j->ti", Rf, jnp.asarray(heel_local))
+        toe = pf + jnp.einsum("tij,j->ti", Rf, jnp.asarray(toe_local))
+        sp = ((np.asarray(ph) - shift) % 1.0) / GS_STANCE_END  # stance progress 0..1
+        s = jnp.asarray(np.clip(sp, 0, 1))
+        cop = heel + s[:, None] * (toe - heel)
+        cop = cop.at[:, 2].set(0.0)
+        in_stance = sp < 1.0
+        grf = np.asarray(wgt)[:, None] * np.asarray(F_tot)
+        tz = np.where(in_stance, free_moment_Nm * np.sin(2 * np.pi * np.clip(sp, 0, 1)), 0.0) * (
+            1 if side == "left" else -1
+        )
+        si = gc.SIDES.index(side)
+        seg = {
+            "R_UB": R[:, gc.BODY_UB],
+            "R_TH": R[:, gc.BODY_TH],
+            "R_SH": R[:, gc.BODY_SH],
+            "R_FT": Rf,
+            "O_UB": p[:, gc.BODY_UB],
+            "HJC": p[:, gc.BODY_TH],
+            "KJC": p[:, gc.BODY_SH],
+            "AJC": pf,
+            "TOE": pf + jnp.einsum("tij,j->ti", Rf, design.p_toe[si]),
+        }
+        out[f"q_{side}"], out[f"qd_{side}"], out[f"qdd_{side}"] = (
+            np.asarray(x) for x in (q, qd, qdd)
+        )
+        out[f"grf_{side}"], out[f"cop_{side}"], out[f"free_moment_{side}"] = (
+            grf,
+            np.asarray(cop),
+            tz,
+        )
+        out[f"segments_{side}"] = {k: np.asarray(v) for k, v in seg.items()}
+        # sliding of the lowest sole point during single support: its horizontal speed (m/s)
+        ss = in_stance & (np.asarray(wgt) > 0.999)
+        pts = np.stack([np.asarray(heel), np.asarray(toe)])
+        vel = np.gradient(pts[..., :2], t, axis=1)
+        low = np.argmin(pts[..., 2], axis=0)
+        speed = np.linalg.norm(vel[low, np.arange(len(t))], axis=1)
+        out[f"contact_speed_rms_{side}_mps"] = (
+            float(np.sqrt(np.mean(speed[ss] ** 2))) if ss.any() else 0.0
+        )
+    out["q_fn"] = q_fn
+    return out
+
+
+# ---------------------------------------------------------------------------- gait_studies
+
+GS_JOINTS = ("hip", "knee", "ankle")
+# extensor-positive sagittal moments (spec 8.3): hip extensor = +tau7, knee extensor = -tau10,
+# ankle plantarflexor = +tau13
+GS_SAGITTAL = ((6, 1.0), (9, -1.0), (12, 1.0))
+
+
+@dataclasses.dataclass(frozen=True)
+class StudiesConfig:
+    """Config of ``gait_studies`` (spec 11) and ``gait_sensitivity``.
+
+    cycle_s: stride time of the synthetic trial (s); rate_hz: camera rate (Hz).
+    kappas: mass scales of 11.2; lambdas: length scales of 11.4a.
+    com_fracs: COM fractions of 11.3 (applied to all four segments).
+    length_variation: relative amplitude of the time-varying thigh / shank / foot lengths (11.4b).
+    added_mass_kg, added_mass_frac: the load of 11.5 on the left shank.
+    pipeline: also run the full pipeline (segment poses -> joint angles -> quintic spline ->
+        RNEA) on a longer record and compare with the exact moments.
+    pipeline_fc_hz: cut-off of the spline (Hz).
+    perturbation_rel / perturbation_m: sensitivity table: moment change for this relative change of
+        a positive parameter resp. this displacement of a coordinate (gait_sensitivity).
+    """
+
+    cycle_s: float = 1.0
+    rate_hz: float = 120.0
+    kappas: tuple[float, ...] = (0.0, 1.0, 2.0)
+    lambdas: tuple[float, ...] = (0.95, 1.0, 1.05)
+    com_fracs: tuple[float, ...] = (0.0, 1.0)
+    length_variation: float = 0.02
+    added_mass_kg: float = 4.0
+    added_mass_frac: float = 0.433
+    pipeline: bool = True
+    pipeline_fc_hz: float = 6.0
+    perturbation_rel: float = 0.10
+    perturbation_m: float = 0.01
+
+    def validate(self):
+        for k in ("cycle_s", "rate_hz", "pipeline_fc_hz", "perturbation_rel", "perturbation_m"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"config key {k!r} must be > 0, got {getattr(self, k)}")
+        if self.rate_hz * self.cycle_s < 20:
+            raise ValueError("config keys 'rate_hz' * 'cycle_s' must give >= 20 samples per cycle")
+        if any(k < 0 for k in self.kappas):
+            raise ValueError(f"config key 'kappas' must be >= 0, got {self.kappas}")
+        if any(v <= 0 for v in self.lambdas):
+            raise ValueError(f"config key 'lambdas' must be > 0, got {self.lambdas}")
+        if not 0 <= self.length_variation < 0.5:
+            raise ValueError(
+                f"config key 'length_variation' must be in [0, 0.5), got {self.length_variation}"
+            )
+        if self.added_mass_kg < 0:
+            raise ValueError(f"config key 'added_mass_kg' must be >= 0, got {self.added_mass_kg}")
+
+
+def _sagittal(tau):
+    tau = np.asarray(tau)
+    return np.column_stack([s * tau[:, i] for i, s in GS_SAGITTAL])
+
+
+def _peak(x):
+    """Signed value of largest magnitude (nan for an empty phase)."""
+    return float(x[np.argmax(np.abs(x))]) if len(x) else float("nan")
+
+
+def _gs_trial(cfg):
+    from jaxkin.mechanisms import gait_chain as gc
+
+    design = gc.Design.paper()
+    trial = synthetic_trial(design, cfg.cycle_s, cfg.rate_hz)
+    return design, trial
+
+
+def _moments(design, trial, side="left", **kw):
+    from jaxkin.mechanisms import gait_chain as gc
+
+    return np.asarray(
+        gc.inverse_dynamics(
+            design,
+            trial[f"q_{side}"],
+            trial[f"qd_{side}"],
+            trial[f"qdd_{side}"],
+            trial[f"grf_{side}"],
+            trial[f"cop_{side}"],
+            trial[f"free_moment_{side}"],
+            side=side,
+            **kw,
+        )
+    )
+
+
+def _length_series(trial, amp):
+    """Relative length factors (1 + amp sin) of thigh, shank, foot and their time derivatives."""
+    ph = trial["phase"]
+    w = 2 * np.pi / trial["cycle_s"]
+    out = []
+    for h, ph0 in ((1, 0.3), (2, 1.1), (1, 2.0)):
+        s = 1 + amp * np.sin(2 * np.pi * h * ph + ph0)
+        sd = amp * h * w * np.cos(2 * np.pi * h * ph + ph0)
+        sdd = -amp * (h * w) ** 2 * np.sin(2 * np.pi * h * ph + ph0)
+        out.append((s, sd, sdd))
+    return out
+
+
+def _time_varying_lengths(design, trial, amp):
+    """Spec 11.4b: b1 (per-frame geometry) and b2 (prismatic length joints) moments, (T, 15)."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxkin.mechanisms import gait_chain as gc
+
+    (sK, sdK, sddK), (sA, sdA, sddA), (sT, _, _) = _length_series(trial, amp)
+    T = len(trial["t"])
+    # b1: a Design per frame, p_K(t) = s_K(t) p_K etc. (rates of change ignored)
+    dT = jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (T,) + jnp.shape(x)), design)
+    dT = dataclasses.replace(
+        dT,
+        p_knee=design.p_knee[None] * sK[:, None, None],
+        p_ankle=design.p_ankle[None] * sA[:, None, None],
+        p_toe=design.p_toe[None] * sT[:, None, None],
+    )
+    b1 = _moments(dT, trial, design_axis=0)
+    # b2: 17 coordinates; the length coordinate is |p(t)| - |p_static| along the static axis
+    LK = float(jnp.linalg.norm(design.p_knee[0]))
+    LA = float(jnp.linalg.norm(design.p_ankle[0]))
+
+    def ins(x, k, a):
+        return np.concatenate(
+            [x[:, :9], (LK * k)[:, None], x[:, 9:12], (LA * a)[:, None], x[:, 12:]], axis=1
+        )
+
+    q17 = ins(trial["q_left"], sK - 1, sA - 1)
+    qd17 = ins(trial["qd_left"], sdK, sdA)
+    qdd17 = ins(trial["qdd_left"], sddK, sddA)
+    tau17 = np.asarray(
+        gc.inverse_dynamics(
+            design,
+            q17,
+            qd17,
+            qdd17,
+            trial["grf_left"],
+            trial["cop_left"],
+            trial["free_moment_left"],
+            length_joints=True,
+        )
+    )
+    b2 = np.delete(tau17, [9, 13], axis=1)
+    return b1, b2
+
+
+def _phase_masks(trial, side="left"):
+    contact = trial[f"grf_{side}"][:, 2] > 20.0
+    return contact, ~contact
+
+
+def _gs_plot(out, name, title, pct, curves, ylabel="moment (N m)"):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), sharex=True)
+    labels = ("hip extensor", "knee extensor", "ankle plantarflexor")
+    for j, ax in enumerate(axes):
+        for lab, (y, style) in curves.items():
+            ax.plot(pct, y[:, j], style, label=lab, lw=1.4)
+        ax.axvline(GS_STANCE_END * 100, color="0.7", lw=0.8)
+        ax.set_title(labels[j])
+        ax.set_xlabel("gait cycle (%)")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(ylabel)
+    axes[-1].legend(fontsize=7)
+    fig.suptitle(title)
+    figure(out / f"{name}.png", fig)
+
+
+@study("gait_studies", StudiesConfig)
+def run_studies(cfg: StudiesConfig, out: Path) -> dict:
+    """All parameter studies of spec 11 on the synthetic walking trial."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from jaxkin.mechanisms import gait_chain as gc
+
+    B, trial = _gs_trial(cfg)
+    pct = 100.0 * (trial["phase"] - trial["phase"][0]) / (trial["phase"][-1] - trial["phase"][0])
+    stance, swing = _phase_masks(trial)
+    curves = {}  # name -> (T, 3) sagittal moments (extensor positive)
+    raw = {}
+    tasks = [
+        ("B", lambda: _moments(B, trial)),
+        ("inertia_off", lambda: _moments(B.replace(inertia_scale=0.0), trial)),
+    ]
+    for k in cfg.kappas:
+        tasks.append((f"mass_k{k:g}", lambda k=k: _moments(B.replace(mass_scale=k), trial)))
+    for f in cfg.com_fracs:
+        tasks.append(
+            (f"com_f{f:g}", lambda f=f: _moments(B.replace(com_frac=np.full(4, f)), trial))
+        )
+    cop_local = np.asarray(gc.cop_in_foot(trial["segments_left"], trial["cop_left"]))
+    for lam in cfg.lambdas:
+        tasks.append(
+            (f"length_l{lam:g}_world", lambda lam=lam: _moments(B.replace(length_scale=lam), trial))
+        )
+        Bf = dataclasses.replace(B.replace(length_scale=lam), cop_reference="foot_fixed")
+        tasks.append(
+            (f"length_l{lam:g}_footfixed", lambda Bf=Bf: _moments(Bf, trial, cop_local=cop_local))
+        )
+    tv = {}
+    tasks.append(
+        (
+            "length_b1",
+            lambda: tv.setdefault("b", _time_varying_lengths(B, trial, cfg.length_variation))[0],
+        )
+    )
+    tasks.append(
+        (
+            "length_b2",
+            lambda: tv.setdefault("b", _time_varying_lengths(B, trial, cfg.length_variation))[1],
+        )
+    )
+    A = B.replace(added_mass=cfg.added_mass_kg, added_mass_frac=cfg.added_mass_frac)
+    Ad = dataclasses.replace(A, added_mass_variant="distributed")
+    tasks.append(("asym_concentrated", lambda: _moments(A, trial)))
+    tasks.append(("asym_distributed", lambda: _moments(Ad, trial)))
+    tasks.append(("right_B", lambda: _moments(B, trial, side="right")))
+    tasks.append(("right_asym_concentrated", lambda: _moments(A, trial, side="right")))
+    tasks.append(("right_asym_distributed", lambda: _moments(Ad, trial, side="right")))
+    for name, fn in progress(tasks, desc="gait_studies"):
+        raw[name] = fn()
+        curves[name] = _sagittal(raw[name])
+
+    summary = {
+        "n_samples": len(trial["t"]),
+        "stride_m": trial["stride_m"],
+        "contact_speed_rms_left_mps": trial["contact_speed_rms_left_mps"],
+        "grf_peak_vertical_bw": float(trial["grf_left"][:, 2].max() / (trial["mass_total"] * 9.81)),
+    }
+    rows = {"name": [], "joint": [], "phase": [], "peak": [], "peak_diff": [], "max_abs_diff": []}
+    for name, y in curves.items():
+        base = curves["right_B"] if name.startswith("right_") else curves["B"]
+        st, sw = (stance, swing) if not name.startswith("right_") else _phase_masks(trial, "right")
+        for j, jn in enumerate(GS_JOINTS):
+            for ph_name, m in (("stance", st), ("swing", sw)):
+                pk = _peak(y[m, j])
+                pkB = _peak(base[m, j])
+                mad = float(np.max(np.abs(y[m, j] - base[m, j]))) if m.any() else float("nan")
+                summary[f"{name}_{jn}_{ph_name}_peak_Nm"] = pk
+                if name not in ("B", "right_B"):
+                    summary[f"{name}_{jn}_{ph_name}_peak_diff_Nm"] = pk - pkB
+                    summary[f"{name}_{jn}_{ph_name}_max_abs_diff_Nm"] = mad
+                rows["name"].append(name)
+                rows["joint"].append(jn)
+                rows["phase"].append(ph_name)
+                rows["peak"].append(pk)
+                rows["peak_diff"].append(pk - pkB)
+                rows["max_abs_diff"].append(mad)
+    # spec 11.2 identities: exactly equally spaced; kappa = 0 without contact: tau_7..15 = 0
+    if {0.0, 1.0, 2.0} <= set(cfg.kappas):
+        r0, r1, r2 = raw["mass_k0"], raw["mass_k1"], raw["mass_k2"]
+        summary["mass_linearity_max_dev_Nm"] = float(np.max(np.abs((r2 - r1) - (r1 - r0))))
+        summary["mass_k0_swing_max_abs_tau_Nm"] = float(np.max(np.abs(r0[swing][:, 6:])))
+    if 1.0 in cfg.lambdas:
+        summary["footfixed_vs_world_l1_max_diff_Nm"] = float(
+            np.max(np.abs(raw["length_l1_footfixed"] - raw["length_l1_world"]))
+        )
+    # the tree check of the generator: both feet's forces balance M (a_COM - g) exactly
+    tau_tree = _tree_root_force(B, trial)
+    summary["tree_root_force_residual_max_N"] = float(np.max(np.abs(tau_tree)))
+
+    cols = {"percent": pct}
+    for name, y in curves.items():
+        for j, jn in enumerate(GS_JOINTS):
+            cols[f"{name}_{jn}"] = y[:, j]
+    write_csv(out / "moments.csv", cols)
+    write_csv(
+        out / "trial.csv",
+        {
+            "t": trial["t"],
+            **{f"q{i + 1}_left": trial["q_left"][:, i] for i in range(15)},
+            "grf_x_left": trial["grf_left"][:, 0],
+            "grf_y_left": trial["grf_left"][:, 1],
+            "grf_z_left": trial["grf_left"][:, 2],
+            "cop_x_left": trial["cop_left"][:, 0],
+            "cop_y_left": trial["cop_left"][:, 1],
+            "free_moment_left": trial["free_moment_left"],
+        },
+    )
+    import csv
+
+    with open(out / "peaks.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(list(rows))
+        for r in zip(*rows.values()):
+            w.writerow([x if isinstance(x, str) else f"{x:.6g}" for x in r])
+
+    # figures, one per study (the source shows the moment curves of each study)
+    base = {"B (baseline)": (curves["B"], "k-")}
+    _gs_plot(
+        out,
+        "study_11_1_inertia",
+        "11.1 inertia on / off",
+        pct,
+        {**base, "I_C = 0": (curves["inertia_off"], "r--")},
+    )
+    _gs_plot(
+        out,
+        "study_11_2_mass",
+        "11.2 mass scale kappa",
+        pct,
+        {
+            f"kappa = {k:g}": (curves[f"mass_k{k:g}"], s)
+            for k, s in zip(cfg.kappas, ("b:", "k-", "r--", "g-."))
+        },
+    )
+    _gs_plot(
+        out,
+        "study_11_3_com",
+        "11.3 COM location",
+        pct,
+        {
+            **base,
+            **{
+                f"f = {f:g}": (curves[f"com_f{f:g}"], s)
+                for f, s in zip(cfg.com_fracs, ("b--", "r--", "g-."))
+            },
+        },
+    )
+    _gs_plot(
+        out,
+        "study_11_4a_length",
+        "11.4a length scale lambda (solid: world COP, dashed: foot-fixed COP)",
+        pct,
+        {
+            **{
+                f"lambda {lam:g} world": (curves[f"length_l{lam:g}_world"], c + "-")
+                for lam, c in zip(cfg.lambdas, "brgk")
+            },
+            **{
+                f"lambda {lam:g} foot": (curves[f"length_l{lam:g}_footfixed"], c + "--")
+                for lam, c in zip(cfg.lambdas, "brgk")
+            },
+        },
+    )
+    _gs_plot(
+        out,
+        "study_11_4b_varying_length",
+        f"11.4b time-varying lengths (+-{100 * cfg.length_variation:g} %)",
+        pct,
+        {
+            **base,
+            "b1 per-frame geometry": (curves["length_b1"], "r--"),
+            "b2 length joints": (curves["length_b2"], "b:"),
+        },
+    )
+    _gs_plot(
+        out,
+        "study_11_5_added_mass",
+        f"11.5 {cfg.added_mass_kg:g} kg on the left shank (right: the right leg)",
+        pct,
+        {
+            **base,
+            "concentrated": (curves["asym_concentrated"], "r--"),
+            "distributed": (curves["asym_distributed"], "b:"),
+            "right B": (curves["right_B"], "0.5"),
+            "right concentrated": (curves["right_asym_concentrated"], "m--"),
+        },
+    )
+
+    if cfg.pipeline:
+        summary.update(_pipeline_check(cfg, B, out))
+    _gs_notes(out, cfg, trial, summary)
+    return summary
+
+
+def _tree_root_force(design, trial):
+    import jax
+    import jax.numpy as jnp
+
+    from jaxkin.mechanisms import gait_chain as gc
+
+    qt = np.concatenate([trial["q_left"], trial["q_right"][:, 6:]], axis=1)
+    qdt = np.concatenate([trial["qd_left"], trial["qd_right"][:, 6:]], axis=1)
+    qddt = np.concatenate([trial["qdd_left"], trial["qdd_right"][:, 6:]], axis=1)
+    grf = np.stack([trial["grf_left"], trial["grf_right"]], axis=1)
+    cop = np.stack([trial["cop_left"], trial["cop_right"]], axis=1)
+    tz = np.stack([trial["free_moment_left"], trial["free_moment_right"]], axis=1)
+    # out of contact the COP is irrelevant (zero wrench): keep it finite
+    cop = np.where(np.isfinite(cop), cop, 0.0)
+    tau = jax.vmap(gc.inverse_dynamics_tree_sample, in_axes=(None, 0, 0, 0, 0, 0, 0))(
+        design, jnp.asarray(qt), qdt, qddt, grf, cop, tz
+    )
+    # only the force components are balanced by construction; below the 20 N threshold the
+    # plate force is dropped, so compare where both feet are either loaded or clearly unloaded
+    F = np.asarray(tau)[:, :3]
+    ok = np.all((grf[:, :, 2] > 20.0) | (grf[:, :, 2] < 1e-9), axis=1)
+    return F[ok]
+
+
+def _pipeline_check(cfg, design, out):
+    """Full pipeline on a longer record: poses -> joint_angles -> smooth -> inverse_dynamics."""
+    from jaxkin.mechanisms import gait_chain as gc
+
+    long = synthetic_trial(design, cfg.cycle_s, cfg.rate_hz, t_start_cycles=-0.3, t_end_cycles=1.3)
+    q = np.asarray(gc.joint_angles(long["segments_left"]))
+    qs, qd, qdd = (
+        np.asarray(x) for x in gc.smooth(long["t"], q, fc_hz=cfg.pipeline_fc_hz, order=5)
+    )
+    tau_p = np.asarray(
+        gc.inverse_dynamics(
+            design, qs, qd, qdd, long["grf_left"], long["cop_left"], long["free_moment_left"]
+        )
+    )
+    tau_e = _moments(design, long)
+    inside = (long["phase"] >= 0) & (long["phase"] <= 1)
+    e = _sagittal(tau_p)[inside] - _sagittal(tau_e)[inside]
+    res = {
+        f"pipeline_rms_{jn}_Nm": float(np.sqrt(np.mean(e[:, j] ** 2)))
+        for j, jn in enumerate(GS_JOINTS)
+    }
+    res["pipeline_angle_max_err_rad"] = float(np.max(np.abs(q - long["q_left"])))
+    return res
+
+
+def _gs_notes(out, cfg, trial, s):
+    lines = [
+        "Parameter studies of spec 11 (Song 2004) on a **synthetic** 3-D walking trial: the source's",
+        "capture data is not available, so its figures cannot be compared number for number. The",
+        f"trial: subject H = 1.48 m, M = 50.7 kg (the source's), stride {s['stride_m']:.2f} m in {cfg.cycle_s:g} s,",
+        f"{cfg.rate_hz:g} Hz, anatomical joint-angle curves from textbook key points (Fourier series, 8",
+        "harmonics), root height and speed prescribed (+-1.2 cm bounce, +-10 % speed, +-2 cm sway),",
+        "ground force = M (a_COM - g) of the two-leg tree split by a smooth double-support weight,",
+        "COP heel -> 2nd metatarsal head along the stance foot, free moment +-2 N m. The force balance",
+        f"is exact (tree root force residual {s['tree_root_force_residual_max_N']:.1e} N); the moments are",
+        "not (no optimisation), and the stance foot is not exactly still (lowest sole point speed",
+        f"{s['contact_speed_rms_left_mps']:.2f} m/s RMS in single support). Peak vertical GRF"
+        f" {s['grf_peak_vertical_bw']:.2f} BW.",
+        "",
+        "Moments: extensor-positive sagittal (hip = +tau7, knee = -tau10, ankle = +tau13), N m. Stance",
+        "= left F_z > 20 N. Every study reuses the baseline q, qd, qdd and ground wrench (spec 11).",
+        "",
+        "| study | hip stance peak | knee stance peak | ankle stance peak | hip swing peak | knee swing peak |",
+        "|---|---|---|---|---|---|",
+    ]
+    names = sorted(
+        {k.rsplit("_hip_stance_peak_Nm", 1)[0] for k in s if k.endswith("_hip_stance_peak_Nm")},
+        key=lambda n: (n != "B", n),
+    )
+    for n in names:
+        lines.append(
+            f"| {n} | {s[f'{n}_hip_stance_peak_Nm']:.1f} | {s[f'{n}_knee_stance_peak_Nm']:.1f} | "
+            f"{s[f'{n}_ankle_stance_peak_Nm']:.1f} | {s[f'{n}_hip_swing_peak_Nm']:.1f} | {s[f'{n}_knee_swing_peak_Nm']:.1f} |"
+        )
+    lines += [
+        "",
+        "Checks: mass scale curves equally spaced to "
+        f"{s.get('mass_linearity_max_dev_Nm', float('nan')):.1e} N m (spec 11.2, exact in theory); kappa = 0 in swing "
+        f"|tau_7..15| <= {s.get('mass_k0_swing_max_abs_tau_Nm', float('nan')):.1e} N m; world and foot-fixed COP agree at "
+        f"lambda = 1 to {s.get('footfixed_vs_world_l1_max_diff_Nm', float('nan')):.1e} N m.",
+    ]
+    if "pipeline_rms_hip_Nm" in s:
+        lines += [
+            "",
+            f"Full pipeline (poses -> joint angles -> quintic spline {cfg.pipeline_fc_hz:g} Hz -> RNEA) on a",
+            "record 0.3 cycles longer at each end, against the exact moments over the cycle: RMS "
+            f"hip {s['pipeline_rms_hip_Nm']:.2f}, knee {s['pipeline_rms_knee_Nm']:.2f}, ankle "
+            f"{s['pipeline_rms_ankle_Nm']:.2f} N m (smoothing bias of the 6 Hz cut-off on a 1 Hz gait).",
+        ]
+    lines += [
+        "",
+        "Gaps: the source's curves are of a real child's trial and are not reproduced; the asymmetric",
+        "study uses the symmetric trial's kinematics and wrench (the source's loaded trial had its own),",
+        "so it isolates the parameter effect. 11.4b uses a synthetic +-"
+        f"{100 * cfg.length_variation:g} % length oscillation (soft-tissue-like), not measured lengths.",
+    ]
+    (out / "notes.md").write_text("\n".join(lines) + "\n")
+
+
+# ---------------------------------------------------------------------------- gait_sensitivity
+
+
+def _sensitivity_params(design):
+    """(label, field, index, kind) of every segment parameter; kind 'rel' or 'len' (coordinate)."""
+    segs = ("hat", "thigh", "shank", "foot")
+    out = [("body_mass", "body_mass", (), "rel")]
+    for f in ("mass_frac", "com_frac", "rho_sag", "rho_trans", "rho_long"):
+        for k, sg in enumerate(segs):
+            out.append((f"{f}[{sg}]", f, (k,), "rel"))
+    for f in ("p_hip", "p_knee", "p_ankle", "p_toe"):
+        for a, ax in enumerate("xyz"):
+            out.append((f"{f}_left.{ax}", f, (0, a), "len"))
+    for a, ax in enumerate("xyz"):
+        out.append((f"s_ub.{ax}", "s_ub", (a,), "len"))
+    out += [
+        ("added_mass (per kg)", "added_mass", (), "abs"),
+        ("mass_scale", "mass_scale", (), "rel"),
+        ("inertia_scale", "inertia_scale", (), "rel"),
+        ("length_scale", "length_scale", (), "rel"),
+    ]
+    return out
+
+
+@study("gait_sensitivity", StudiesConfig)
+def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
+    """d(hip, knee, ankle sagittal moment)(t) / d(every segment parameter) by jax.jacfwd, ranked."""
+    import jax
+    import jax.numpy as jnp
+
+    jax.config.update("jax_enable_x64", True)
+    from jaxkin.mechanisms import gait_chain as gc
+
+    B, trial = _gs_trial(cfg)
+    sgn = jnp.array([s for _, s in GS_SAGITTAL])
+    idx = np.array([i for i, _ in GS_SAGITTAL])
+
+    def sagittal(d):
+        tau = gc.inverse_dynamics(
+            d,
+            trial["q_left"],
+            trial["qd_left"],
+            trial["qdd_left"],
+            trial["grf_left"],
+            trial["cop_left"],
+            trial["free_moment_left"],
+        )
+        return tau[:, idx] * sgn
+
+    y0 = np.asarray(sagittal(B))
+    J = jax.jacfwd(sagittal)(B)  # a Design of (T, 3, *leaf shape) derivatives
+    params = _sensitivity_params(B)
+    rows = []
+    for label, field, ix, kind in params:
+        d = np.asarray(getattr(J, field))[(slice(None), slice(None)) + ix]  # (T, 3)
+        val = float(np.asarray(getattr(B, field))[ix])
+        step = {"rel": cfg.perturbation_rel * val, "len": cfg.perturbation_m, "abs": 1.0}[kind]
+        dy = d * step
+        rows.append(
+            (label, kind, val, step, *np.sqrt(np.mean(dy**2, axis=0)), *np.max(np.abs(dy), axis=0))
+        )
+    rows.sort(key=lambda r: -max(r[4:7]))
+    import csv
+
+    with open(out / "sensitivity.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            [
+                "parameter",
+                "kind",
+                "value",
+                "step",
+                "rms_hip_Nm",
+                "rms_knee_Nm",
+                "rms_ankle_Nm",
+                "max_hip_Nm",
+                "max_knee_Nm",
+                "max_ankle_Nm",
+            ]
+        )
+        for r in rows:
+            w.writerow([r[0], r[1]] + [f"{x:.6g}" for x in r[2:]])
+    summary = {"n_parameters": len(rows)}
+    for r in rows:
+        key = r[0].replace("[", "_").replace("]", "").replace(".", "_").replace(" (per kg)", "")
+        for j, jn in enumerate(GS_JOINTS):
+            summary[f"sens_rms_{key}_{jn}_Nm"] = r[4 + j]
+    hat = [r for r in rows if "[hat]" in r[0] or r[0].startswith("s_ub")]
+    summary["hat_params_max_abs_effect_Nm"] = max(max(r[7:10]) for r in hat)
+    # linearisation against the source's finite variations (spec 11)
+    lin = {}
+    for name, d_var, field, delta in (
+        ("mass_k2", B.replace(mass_scale=2.0), "mass_scale", 1.0),
+        ("inertia_off", B.replace(inertia_scale=0.0), "inertia_scale", -1.0),
+        ("length_l1.05", B.replace(length_scale=1.05), "length_scale", 0.05),
+    ):
+        actual = np.asarray(sagittal(d_var)) - y0
+        pred = np.asarray(getattr(J, field)) * delta
+        lin[name] = float(np.max(np.abs(actual - pred)))
+        summary[f"linear_prediction_max_err_{name.replace('.', '')}_Nm"] = lin[name]
+        summary[f"actual_max_change_{name.replace('.', '')}_Nm"] = float(np.max(np.abs(actual)))
+    # figure: the top 15 by RMS effect
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    top = rows[:15][::-1]
+    fig, ax = plt.subplots(figsize=(8, 5.5))
+    yy = np.arange(len(top))
+    for j, (jn, c) in enumerate(zip(GS_JOINTS, ("C0", "C1", "C2"))):
+        ax.barh(yy + (j - 1) * 0.27, [r[4 + j] for r in top], height=0.27, color=c, label=jn)
+    ax.set_yticks(
+        yy,
+        [
+            f"{r[0]} ({'10 %' if r[1] == 'rel' else ('1 kg' if r[1] == 'abs' else '1 cm')})"
+            for r in top
+        ],
+        fontsize=7,
+    )
+    ax.set_xlabel("RMS change of the sagittal moment over the cycle (N m)")
+    ax.legend()
+    ax.set_title("Joint-moment sensitivity to segment parameters (jax.jacfwd)")
+    figure(out / "sensitivity_ranked.png", fig)
+    lines = [
+        "Sensitivity of the sagittal hip, knee and ankle moments (extensor positive) over the synthetic",
+        "gait cycle of `gait_studies` to every parameter of the Design, by forward-mode autodiff",
+        "through the chain construction and the RNEA (the source varied three parameters by hand).",
+        f"Effect = RMS (and max) over the cycle of (d tau / d p) times a {100 * cfg.perturbation_rel:g} % change of a",
+        f"positive parameter, a {100 * cfg.perturbation_m:g} cm displacement of a coordinate, or 1 kg of added mass.",
+        "",
+        "| rank | parameter | step | hip RMS | knee RMS | ankle RMS | max over cycle |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for k, r in enumerate(rows[:25]):
+        lines.append(
+            f"| {k + 1} | {r[0]} | {r[3]:.4g} | {r[4]:.3f} | {r[5]:.3f} | {r[6]:.3f} | {max(r[7:10]):.3f} |"
+        )
+    lines += [
+        "",
+        f"HAT parameters (mass, COM, radii, shoulder vector) change no joint moment: max effect "
+        f"{summary['hat_params_max_abs_effect_Nm']:.1e} N m (spec 5.3: they enter only tau_1..6).",
+        "Linear prediction d tau/d p * delta against the actual study (max error over the cycle, N m): "
+        + ", ".join(
+            f"{k} {v:.2e} (change {summary['actual_max_change_' + k.replace('.', '') + '_Nm']:.2f})"
+            for k, v in lin.items()
+        )
+        + ". Mass scale and inertia on/off are exactly linear; the length scale is not.",
+    ]
+    (out / "notes.md").write_text("\n".join(lines) + "\n")
+    return summary
