@@ -156,6 +156,7 @@ def test_study_workspace_smoke(tmp_path):
     assert s["workspace_35.cond.max"] >= s["workspace_20.cond.max"]
 
 
+@pytest.mark.slow  # two large compilations (gradient of the vmapped objective, evaluation)
 def test_study_optimize_smoke(tmp_path):
     s = _summary(tmp_path, "spherical_optimize")
     assert s["paper.alpha0_deg"] == pytest.approx(45.0)
