@@ -293,9 +293,9 @@ def tree_arrays(model: Model, phi):
     One ``vmap``-ed RNEA over a batch of unit motions (exact for an inverse dynamics that is
     linear in phidd and quadratic in phid):
 
-        tau_g = rnea(phi, 0, 0),   I[:, j] = rnea(phi, 0, e_j) - tau_g,
-        P[:, j, j] = rnea(phi, e_j, 0) - tau_g,
-        P[:, j, k] = (rnea(phi, e_j + e_k, 0) - rnea(phi, e_j, 0) - rnea(phi, e_k, 0) + tau_g) / 2,
+        tau_g = rnea(phi, 0, 0),  and with gravity off  I[:, j] = rnea(phi, 0, e_j),
+        P[:, j, j] = rnea(phi, e_j, 0),
+        P[:, j, k] = (rnea(phi, e_j + e_k, 0) - rnea(phi, e_j, 0) - rnea(phi, e_k, 0)) / 2,
 
     so that rnea(phi, phid, phidd) = I phidd + phid^T P phid + tau_g, with P in the symmetric
     (Christoffel) form. I equals ``mass_matrix`` and P equals :func:`power_from_rnea` (tests).
@@ -310,16 +310,18 @@ def tree_arrays(model: Model, phi):
         vel.append(jnp.stack([eye[j] + eye[k] for j, k in pairs]))
     vel = jnp.concatenate(vel)
     acc = jnp.concatenate([zn, eye, jnp.zeros((vel.shape[0] - n - 1, n), phi.dtype)])
-    out = jax.vmap(lambda v, a: rnea(model, phi, v, a))(vel, acc)
+    # gravity only in the first row, so that no gravity term is subtracted (float32 round-off)
+    grav = jnp.zeros((vel.shape[0], 3), model.gravity.dtype).at[0].set(model.gravity)
+    out = jax.vmap(lambda v, a, g: rnea(model.replace(gravity=g), phi, v, a))(vel, acc, grav)
     tg = out[0]
-    I = (out[1 : n + 1] - tg).T
-    d = out[n + 1 : 2 * n + 1] - tg  # (j, i): P[i, j, j]
+    I = out[1 : n + 1].T
+    d = out[n + 1 : 2 * n + 1]  # (j, i): P[i, j, j]
     P = jnp.zeros((n, n, n), phi.dtype)
     P = P.at[:, jnp.arange(n), jnp.arange(n)].set(d.T)
     if pairs:
         jj = jnp.array([j for j, _ in pairs])
         kk = jnp.array([k for _, k in pairs])
-        off = 0.5 * (out[2 * n + 1 :] - d[jj] - d[kk] - tg)  # (pair, i)
+        off = 0.5 * (out[2 * n + 1 :] - d[jj] - d[kk])  # (pair, i)
         P = P.at[:, jj, kk].set(off.T).at[:, kk, jj].set(off.T)
     return 0.5 * (I + I.T), P, tg
 
