@@ -1,0 +1,679 @@
+"""Study ``redundant_arm``: capability maps, singular set, sizing and beyond (spec 10, E1-E7).
+
+Lee, Yi and Kwak (1995), anthropomorphic 2-DOF arm modules with redundant linear actuation, with
+the ASSUMED actuator geometry of the spec (section 2.3; the source's Fig. 4 is not available):
+
+- E1 index maps (load, velocity, acceleration) over the joint-space grid and the hand position for
+  the serial arm (three capacity readings), the bi-articular arm and the two redundant arms; maps of
+  the limiting actuator; the bi-articular singular curve overlaid.
+- E2 statistics, pairwise comparisons, radial trend.
+- E3 the singular set of the bi-articular arm (root finding of det G_q^A along theta1).
+- E4 actuator sizing of the redundant4 arm (gravity, 100 N, 1 m/s paper/tight, 2 m/s^2), weighted
+  and with a reduced elbow range.
+- E5 sensitivity to lever scale and leg masses.
+- E6 (beyond) gradients of the worst-case capabilities w.r.t. the attachment geometry and a small
+  optax optimisation under lever-sign and length-ratio constraints.
+- E7 (beyond) exact load capacity from the zonogon of actuator forces vs the min-norm index.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+
+import numpy as np
+
+from experiments.runner import figure, progress, study, write_csv
+
+VARIANT_KEYS = (
+    "serial_equivalent_lever",
+    "serial_literal",
+    "serial_linear",
+    "biarticular",
+    "redundant2",
+    "redundant4",
+)
+INDEX_KEYS = ("load", "vel", "acc")
+CRITERIA = ("gravity", "load", "vel_paper", "vel_tight", "acc")
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """Every knob of the study (SI units; degrees only here, named *_deg)."""
+
+    step_deg: float = 1.0  # grid step of maps and sizing (spec 8)
+    theta1_deg: tuple[float, float] = (-45.0, 90.0)
+    theta2_deg: tuple[float, float] = (30.0, 150.0)
+    F_req: float = 100.0  # N
+    V_req: float = 1.0  # m/s
+    A_req: float = 2.0  # m/s^2
+    weights: tuple[float, ...] = (1.0, 2.0, 4.0)  # W_A = diag(1, 1, 1, 1, w, w)
+    elbow_min_alt_deg: float = 45.0
+    singular_step_deg: float = 5.0  # theta2 spacing of the E3 root search
+    singular_fine_deg: float = 0.1  # theta1 bracketing step of the E3 root search
+    sensitivity_scales: tuple[float, ...] = (0.8, 1.2)
+    sensitivity_step_deg: float = 3.0
+    sensitivity_leg_masses: bool = True  # E5 with leg masses (a second set of compilations)
+    leg_m_c: float = 20.0
+    leg_I_c: float = 0.5
+    leg_s_c: float = 0.25
+    leg_m_r: float = 10.0
+    leg_I_r: float = 0.25
+    leg_s_r: float = 0.25
+    e6_step_deg: float = 15.0
+    e6_iterations: int = 40
+    e6_learning_rate: float = 0.005  # m per step (Adam)
+    e6_temperature: float = 0.01  # smooth-min temperature, fraction of the value scale
+    e6_max_shift: float = 0.15  # m, largest move of an attachment point
+    e6_length_ratio: float = 2.6  # max(l)/min(l) allowed per actuator over the grid
+    chunk: int = (
+        2048  # postures per jit call (all grids padded to it: one compilation per structure)
+    )
+    figures: bool = True
+
+    def validate(self):
+        for k in (
+            "step_deg",
+            "singular_step_deg",
+            "singular_fine_deg",
+            "sensitivity_step_deg",
+            "e6_step_deg",
+        ):
+            if getattr(self, k) <= 0:
+                raise ValueError(f"config key {k!r} must be > 0, got {getattr(self, k)}")
+        for k in ("theta1_deg", "theta2_deg"):
+            a, b = getattr(self, k)
+            if not a < b:
+                raise ValueError(
+                    f"config key {k!r} must be (min, max) with min < max, got {(a, b)}"
+                )
+        if min(self.weights) <= 0:
+            raise ValueError(f"config key 'weights' must be > 0, got {self.weights}")
+        if self.e6_iterations < 0 or self.chunk < 1:
+            raise ValueError("config keys 'e6_iterations' >= 0 and 'chunk' >= 1 required")
+
+
+def _designs(ra, cfg, **kw):
+    ws = (cfg.theta1_deg, cfg.theta2_deg)
+    out = {}
+    for key in VARIANT_KEYS:
+        if key.startswith("serial_"):
+            out[key] = ra.Design.paper(
+                "serial", serial_capacity=key[len("serial_") :], workspace_deg=ws, **kw
+            )
+        else:
+            out[key] = ra.Design.paper(key, workspace_deg=ws, **kw)
+    return out
+
+
+def _grid(cfg, step):
+    t1 = np.deg2rad(np.arange(cfg.theta1_deg[0], cfg.theta1_deg[1] + 1e-9, step))
+    t2 = np.deg2rad(np.arange(cfg.theta2_deg[0], cfg.theta2_deg[1] + 1e-9, step))
+    T1, T2 = np.meshgrid(t1, t2, indexing="ij")
+    return t1, t2, np.stack([T1.ravel(), T2.ravel()], 1)
+
+
+_JIT_CACHE: dict = {}
+
+
+def _batched(fn, design, grid, chunk, desc=""):
+    """jit(vmap(fn(design, q))) over the grid in chunks (padded to one shape). fn is a module-level
+    function and the design a jit argument, so designs of the same structure share one compilation."""
+    import jax
+
+    if fn not in _JIT_CACHE:
+        _JIT_CACHE[fn] = jax.jit(jax.vmap(fn, in_axes=(None, 0)))
+    jf = _JIT_CACHE[fn]
+    # the serial readings "equivalent_lever" and "literal" differ only in the torque-limit leaves:
+    # give them one static label so that they share a compilation (the label is not used inside)
+    d0 = design[0] if isinstance(design, tuple) else design
+    if getattr(d0, "revolute", False):
+        d0 = d0.replace(serial_capacity="equivalent_lever")
+        design = (d0, *design[1:]) if isinstance(design, tuple) else d0
+    n = grid.shape[0]
+    parts = []  # every call padded to exactly `chunk` postures: one shape for all grids
+    for s in progress(range(0, n, chunk), desc=desc, total=(n + chunk - 1) // chunk):
+        g = grid[s : s + chunk]
+        pad = chunk - g.shape[0]
+        if pad:
+            g = np.concatenate([g, np.repeat(g[-1:], pad, 0)])
+        out = jax.tree_util.tree_map(np.asarray, jf(design, g))
+        parts.append(jax.tree_util.tree_map(lambda x, m=g.shape[0] - pad: x[:m], out))
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs), *parts)
+
+
+def _map_point(design, q):
+    from jaxkin.mechanisms import redundant_arm as ra
+
+    d = ra.capacities_detail(design, q)
+    return dict(
+        load=d["load"].value,
+        vel=d["velocity"].value,
+        acc=d["acceleration"].value,
+        load_lim=d["load"].limiting,
+        vel_lim=d["velocity"].limiting,
+        acc_lim=d["acceleration"].limiting,
+        load_exact=d["load_exact"],
+        valid=d["valid"],
+        det_GA=jnp_det(d["G_A"]),
+    )
+
+
+def _maps(ra, design, grid, chunk, desc):
+    return _batched(_map_point, design, grid, chunk, desc)
+
+
+def jnp_det(G):
+    import jax.numpy as jnp
+
+    if G.shape[0] == 2:
+        return G[0, 0] * G[1, 1] - G[0, 1] * G[1, 0]
+    s = jnp.linalg.svd(G, compute_uv=False)
+    return s[-1] / s[0]
+
+
+def _stats(x):
+    x = np.asarray(x, float)
+    med = float(np.median(x))
+    mean = float(np.mean(x))
+    p5 = float(np.percentile(x, 5))
+    return dict(
+        min=float(x.min()),
+        p5=p5,
+        median=med,
+        mean=mean,
+        max=float(x.max()),
+        cov=float(np.std(x) / mean) if mean > 0 else 0.0,
+        p5_over_median=p5 / med if med > 0 else 0.0,
+        zero_frac=float(np.mean(x <= 0)),
+    )
+
+
+def _hand(grid, l1=1.10, l2=1.40):
+    t1, t2 = grid[:, 0], grid[:, 1]
+    x = l1 * np.cos(t1) + l2 * np.cos(t1 + t2)
+    y = l1 * np.sin(t1) + l2 * np.sin(t1 + t2)
+    return x, y
+
+
+def _pairwise(maps, keys, prefix=""):
+    out = {}
+    for idx in INDEX_KEYS:
+        for a, b in itertools.permutations(keys, 2):
+            xa, xb = maps[a][idx], maps[b][idx]
+            out[f"{prefix}frac_{idx}_{a}_gt_{b}"] = float(np.mean(xa > xb))
+        for a, b in itertools.combinations(keys, 2):
+            xa, xb = maps[a][idx], maps[b][idx]
+            ok = xb > 0
+            r = xa[ok] / xb[ok]
+            out[f"{prefix}ratio_median_{idx}_{a}_{b}"] = (
+                float(np.median(r)) if r.size else float("nan")
+            )
+    return out
+
+
+# ----------------------------------------------------------------------------- E3
+
+
+def _singular_set(ra, cfg, design, maps_b, t1_axis, t2_axis):
+    import jax
+
+    det = jax.jit(jax.vmap(lambda q: jnp_det(ra.kic(design, q)[2])))
+    t2s = np.deg2rad(np.arange(cfg.theta2_deg[0], cfg.theta2_deg[1] + 1e-9, cfg.singular_step_deg))
+    t1f = np.deg2rad(np.arange(cfg.theta1_deg[0], cfg.theta1_deg[1] + 1e-9, cfg.singular_fine_deg))
+    lo, hi, t2r = [], [], []
+    for t2 in t2s:
+        dv = np.asarray(det(np.stack([t1f, np.full_like(t1f, t2)], 1)))
+        k = np.flatnonzero(np.sign(dv[1:]) * np.sign(dv[:-1]) < 0)
+        lo += list(t1f[k])
+        hi += list(t1f[k + 1])
+        t2r += [t2] * k.size
+    rows = []
+    if lo:
+        lo, hi, t2r = np.array(lo), np.array(hi), np.array(t2r)
+        slo = np.sign(np.asarray(det(np.stack([lo, t2r], 1))))
+        for _ in range(60):  # vectorised bisection
+            mid = 0.5 * (lo + hi)
+            sm = np.sign(np.asarray(det(np.stack([mid, t2r], 1))))
+            same = sm == slo
+            lo, hi = np.where(same, mid, lo), np.where(same, hi, mid)
+        roots = np.stack([0.5 * (lo + hi), t2r], 1)
+        kinfo = jax.jit(jax.vmap(lambda q: ra.kic(design, q)[:3]))(roots)
+        J, G_A = np.asarray(kinfo[0]), np.asarray(kinfo[2])
+        zero = maps_b["load"].reshape(t1_axis.size, t2_axis.size) <= 0
+        for r, Jr, Gr in zip(roots, J, G_A):
+            n = np.linalg.svd(Gr)[2][-1]  # null vector: uncontrolled joint motion
+            h = Jr @ n  # hand direction of the uncontrolled motion
+            ang = np.rad2deg(np.arctan2(h[1], h[0])) % 180.0
+            j = int(np.argmin(np.abs(t2_axis - r[1])))
+            i = int(np.argmin(np.abs(t1_axis - r[0])))
+            col = zero[:, j]
+            a = b = i
+            while a > 0 and col[a - 1]:
+                a -= 1
+            while b < col.size - 1 and col[b + 1]:
+                b += 1
+            band = np.rad2deg(t1_axis[b] - t1_axis[a]) + cfg.step_deg if col[i] else 0.0
+            rows.append((np.rad2deg(r[0]), np.rad2deg(r[1]), n[0], n[1], h[0], h[1], ang, band))
+    return np.array(rows).reshape(-1, 8)
+
+
+# ----------------------------------------------------------------------------- E4
+
+
+def _sizing_point(design, q, req):
+    from jaxkin.mechanisms import redundant_arm as ra
+
+    return ra.sizing_at(design, q, req[0], req[1], req[2])
+
+
+def _sizing_pair(dr, q):
+    return _sizing_point(dr[0], q, dr[1])
+
+
+def _sizing(ra, design, grid, cfg, chunk):
+    import jax.numpy as jnp
+
+    req = jnp.array([cfg.F_req, cfg.V_req, cfg.A_req])
+    per = _batched(_sizing_pair, (design, req), grid, chunk, "sizing")
+    out = {}
+    for c in CRITERIA:
+        v = per[c]
+        k = np.argmax(v, axis=0)
+        out[c] = (v.max(axis=0), np.rad2deg(grid[k]))
+    return out
+
+
+# ----------------------------------------------------------------------------- E6
+
+
+def _e6(ra, cfg, base, out):
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from jaxkin import indices
+
+    _, _, grid = _grid(cfg, cfg.e6_step_deg)
+    grid = jnp.asarray(grid)
+    names = [leg.name for leg in base.legs]
+
+    def with_geom(geom):
+        legs = tuple(
+            dataclasses.replace(leg, P=geom[leg.name][0], Q=geom[leg.name][1]) for leg in base.legs
+        )
+        return base.replace(legs=legs)
+
+    def grid_values(geom):
+        d = with_geom(geom)
+        F, V, A = jax.vmap(lambda q: ra.capacities(d, q))(grid)
+        lev = jax.vmap(lambda q: ra.kic(d, q)[2])(grid)  # (n, N_A, 2)
+        L = jax.vmap(lambda q: ra.kic_all(d, q).lengths)(grid)
+        return F, V, A, lev, L
+
+    geom0 = {leg.name: (leg.P, leg.Q) for leg in base.legs}
+    F0, V0, A0, lev0, L0 = jax.jit(grid_values)(geom0)
+    scale = (jnp.min(F0), jnp.min(V0), jnp.min(A0))
+    sign0 = jnp.sign(jnp.where(jnp.abs(jnp.mean(lev0, 0)) > 1e-9, jnp.mean(lev0, 0), 0.0))
+
+    def objective(geom):
+        F, V, A, lev, L = grid_values(geom)
+        t = cfg.e6_temperature
+        worst = [indices.smooth_min(x / s, t) for x, s in zip((F, V, A), scale)]
+        # lever-sign constraint: each actuator keeps the sign of its lever arms everywhere
+        sign_pen = jnp.sum(jax.nn.relu(-sign0[None] * lev) ** 2) * 1e3
+        ratio = jnp.max(L, 0) / jnp.min(L, 0)
+        ratio_pen = jnp.sum(jax.nn.relu(ratio - cfg.e6_length_ratio) ** 2) * 10.0
+        shift = sum(
+            jnp.sum(jax.nn.relu(jnp.abs(geom[n][i] - geom0[n][i]) - cfg.e6_max_shift) ** 2)
+            for n in names
+            for i in (0, 1)
+        )
+        return -(worst[0] + worst[1] + worst[2]) / 3 + sign_pen + ratio_pen + 1e3 * shift, worst
+
+    vg = jax.jit(jax.value_and_grad(objective, has_aux=True))
+    (obj0, worst0), g0 = vg(geom0)
+    gnorm = {n: float(jnp.sqrt(jnp.sum(g0[n][0] ** 2) + jnp.sum(g0[n][1] ** 2))) for n in names}
+    opt = optax.adam(cfg.e6_learning_rate)
+    geom = geom0
+    state = opt.init(geom)
+    hist = [float(obj0)]
+    for _ in progress(range(cfg.e6_iterations), desc="E6"):
+        (obj, _), g = vg(geom)
+        upd, state = opt.update(g, state, geom)
+        geom = optax.apply_updates(geom, upd)
+        hist.append(float(obj))
+    (obj1, worst1), _ = vg(geom)
+    F1, V1, A1, lev1, L1 = jax.jit(grid_values)(geom)
+    rows = []
+    for n in names:
+        for i in (0, 1):
+            a, b = np.asarray(geom0[n][i]), np.asarray(geom[n][i])
+            rows.append((names.index(n) + 1, i, a[0], a[1], b[0], b[1]))
+    rows = np.array(rows)
+    write_csv(out / "e6_geometry.csv", dict(actuator=rows[:, 0], point_is_Q=rows[:, 1], x0_m=rows[:, 2],
+                                           y0_m=rows[:, 3], x_opt_m=rows[:, 4], y_opt_m=rows[:, 5]))  # fmt: skip
+    write_csv(
+        out / "e6_history.csv", dict(iteration=np.arange(len(hist)), objective=np.array(hist))
+    )
+    # smallest lever arm (m) in the direction of its initial sign (negative = a sign flip)
+    signed = np.asarray(lev1 * sign0[None])
+    signed = signed[:, np.asarray(sign0) != 0]
+    min_signed = float(signed.min())
+    res = {
+        "e6_objective_initial": float(obj0),
+        "e6_objective_final": float(obj1),
+        "e6_load_min_initial_N": float(jnp.min(F0)),
+        "e6_load_min_final_N": float(jnp.min(F1)),
+        "e6_vel_min_initial_mps": float(jnp.min(V0)),
+        "e6_vel_min_final_mps": float(jnp.min(V1)),
+        "e6_acc_min_initial_mps2": float(jnp.min(A0)),
+        "e6_acc_min_final_mps2": float(jnp.min(A1)),
+        "e6_min_signed_lever_m": min_signed,
+        "e6_lever_signs_kept": bool(min_signed >= -1e-3),
+        "e6_length_ratio_max_final": float(jnp.max(jnp.max(L1, 0) / jnp.min(L1, 0))),
+        "e6_grad_finite": bool(all(np.isfinite(v) for v in gnorm.values())),
+    }
+    for n, v in gnorm.items():
+        res[f"e6_grad_norm_{n}"] = v
+    return res, hist
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def _figures(out, cfg, maps, t1, t2, grid, sing):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n1, n2 = t1.size, t2.size
+    X2, X1 = np.rad2deg(t2), np.rad2deg(t1)
+    hx, hy = _hand(grid)
+    hx, hy = hx.reshape(n1, n2), hy.reshape(n1, n2)
+    units = dict(
+        load="load capacity (N)",
+        vel="velocity capacity (m/s)",
+        acc="acceleration capacity (m/s$^2$)",
+    )
+    for space in ("joint", "hand"):
+        fig, axs = plt.subplots(
+            3, len(VARIANT_KEYS), figsize=(3.2 * len(VARIANT_KEYS), 9), squeeze=False
+        )
+        for r, idx in enumerate(INDEX_KEYS):
+            vmax = max(np.percentile(maps[k][idx], 99) for k in VARIANT_KEYS)
+            for c, key in enumerate(VARIANT_KEYS):
+                ax = axs[r, c]
+                Z = maps[key][idx].reshape(n1, n2)
+                if space == "joint":
+                    m = ax.pcolormesh(
+                        X2, X1, Z, shading="nearest", vmin=0, vmax=vmax, cmap="viridis"
+                    )
+                    if key == "biarticular":
+                        ax.contour(X2, X1, maps[key]["det_GA"].reshape(n1, n2), [0.0], colors="r")
+                    ax.set_xlabel("theta2 (deg)")
+                    ax.set_ylabel("theta1 (deg)")
+                else:
+                    m = ax.pcolormesh(
+                        hx, hy, Z, shading="nearest", vmin=0, vmax=vmax, cmap="viridis"
+                    )
+                    if key == "biarticular":
+                        ax.contour(hx, hy, maps[key]["det_GA"].reshape(n1, n2), [0.0], colors="r")
+                    ax.set_aspect("equal")
+                    ax.set_xlabel("x_H (m)")
+                    ax.set_ylabel("y_H (m)")
+                ax.set_title(f"{key}\n{units[idx]}", fontsize=8)
+                fig.colorbar(m, ax=ax)
+        fig.tight_layout()
+        figure(out / f"maps_{space}.png", fig)
+    fig, axs = plt.subplots(2, 3, figsize=(12, 7))
+    for r, key in enumerate(("biarticular", "redundant4")):
+        for c, idx in enumerate(INDEX_KEYS):
+            ax = axs[r, c]
+            Z = maps[key][f"{idx}_lim"].reshape(n1, n2) + 1.0
+            m = ax.pcolormesh(X2, X1, Z, shading="nearest", cmap="tab10", vmin=0.5, vmax=10.5)
+            ax.set_title(f"{key}: limiting actuator ({idx})", fontsize=8)
+            ax.set_xlabel("theta2 (deg)")
+            ax.set_ylabel("theta1 (deg)")
+            fig.colorbar(m, ax=ax, ticks=range(1, 7))
+    fig.tight_layout()
+    figure(out / "limiting_actuator.png", fig)
+    fig, axs = plt.subplots(1, 2, figsize=(10, 4))
+    for ax, key in zip(axs, ("redundant2", "redundant4")):
+        mn = maps[key]["load"]
+        ratio = np.where(mn > 0, maps[key]["load_exact"] / np.where(mn > 0, mn, 1), np.nan)
+        m = ax.pcolormesh(X2, X1, ratio.reshape(n1, n2), shading="nearest", cmap="magma")
+        ax.set_title(f"{key}: exact (zonogon) / min-norm load capacity", fontsize=8)
+        ax.set_xlabel("theta2 (deg)")
+        ax.set_ylabel("theta1 (deg)")
+        fig.colorbar(m, ax=ax)
+    fig.tight_layout()
+    figure(out / "e7_zonogon_ratio.png", fig)
+
+
+# ----------------------------------------------------------------------------- the study
+
+
+@study("redundant_arm", Config)
+def run(cfg: Config, out: Path) -> dict:
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from jaxkin.mechanisms import redundant_arm as ra
+
+    out = Path(out)
+    summary: dict = {}
+    t1, t2, grid = _grid(cfg, cfg.step_deg)
+    designs = _designs(ra, cfg)
+    summary["serial_torque_limit_shoulder_Nm"] = float(
+        designs["serial_equivalent_lever"].torque_limit[0]
+    )
+    summary["serial_torque_limit_elbow_Nm"] = float(
+        designs["serial_equivalent_lever"].torque_limit[1]
+    )
+    summary["n_postures"] = int(grid.shape[0])
+
+    # E1 maps
+    maps = {k: _maps(ra, d, grid, cfg.chunk, f"E1 {k}") for k, d in designs.items()}
+    hx, hy = _hand(grid)
+    cols = dict(
+        theta1_deg=np.rad2deg(grid[:, 0]), theta2_deg=np.rad2deg(grid[:, 1]), x_H_m=hx, y_H_m=hy
+    )
+    for k in VARIANT_KEYS:
+        for idx in INDEX_KEYS:
+            cols[f"{idx}_{k}"] = maps[k][idx]
+            cols[f"{idx}_limiting_{k}"] = maps[k][f"{idx}_lim"] + 1
+    write_csv(out / "maps.csv", cols)
+
+    # E2 statistics
+    rad = np.hypot(hx, hy)
+    inner, outer = rad <= np.percentile(rad, 25), rad >= np.percentile(rad, 75)
+    stat_rows = []
+    for k in VARIANT_KEYS:
+        for idx in INDEX_KEYS:
+            x = maps[k][idx]
+            st = _stats(x)
+            for s, v in st.items():
+                summary[f"{idx}_{s}_{k}"] = v
+            mo = np.median(x[outer])
+            summary[f"radial_ratio_{idx}_{k}"] = (
+                float(np.median(x[inner]) / mo) if mo > 0 else float("nan")
+            )
+            summary[f"radial_corr_{idx}_{k}"] = (
+                float(np.corrcoef(x, rad)[0, 1]) if np.std(x) > 0 else 0.0
+            )
+            stat_rows.append([VARIANT_KEYS.index(k), INDEX_KEYS.index(idx)] + list(st.values()))
+    sr = np.array(stat_rows)
+    write_csv(
+        out / "stats.csv",
+        {
+            "variant": sr[:, 0],
+            "index": sr[:, 1],
+            **{s: sr[:, 2 + i] for i, s in enumerate(_stats([1.0]))},
+        },
+    )
+    summary.update(_pairwise(maps, VARIANT_KEYS))
+
+    # E3 singular set of (2); rank of G_q^A for (3), (4)
+    sing = _singular_set(ra, cfg, designs["biarticular"], maps["biarticular"], t1, t2)
+    summary["biarticular_singular_found"] = bool(sing.shape[0] > 0)
+    summary["biarticular_singular_roots"] = int(sing.shape[0])
+    if sing.shape[0]:
+        write_csv(out / "biarticular_singular.csv", dict(theta1_deg=sing[:, 0], theta2_deg=sing[:, 1],
+                  n1=sing[:, 2], n2=sing[:, 3], hand_dx=sing[:, 4], hand_dy=sing[:, 5],
+                  unresisted_angle_deg=sing[:, 6], zero_band_theta1_deg=sing[:, 7]))  # fmt: skip
+        summary["biarticular_unresisted_angle_deg_median"] = float(np.median(sing[:, 6]))
+        summary["biarticular_zero_band_deg_median"] = float(np.median(sing[:, 7]))
+    summary["biarticular_zero_frac_all"] = float(np.mean(maps["biarticular"]["load"] <= 0))
+    for k in ("redundant2", "redundant4"):
+        summary[f"{k}_min_inv_cond_GA"] = float(np.min(maps[k]["det_GA"]))
+
+    # E4 sizing of (4)
+    d4 = designs["redundant4"]
+    sz = _sizing(ra, d4, grid, cfg, cfg.chunk)
+    names = [leg.name for leg in d4.legs]
+    table = {"actuator": np.arange(1, 7)}
+    for c in CRITERIA:
+        table[f"{c}_N"] = sz[c][0]
+        table[f"{c}_theta1_deg"] = sz[c][1][:, 0]
+        table[f"{c}_theta2_deg"] = sz[c][1][:, 1]
+        for n, name in enumerate(names):
+            summary[f"size_{name}_{c}_N"] = float(sz[c][0][n])
+    write_csv(out / "sizing.csv", table)
+    for w in cfg.weights:
+        dw = ra.Design.paper(
+            "redundant4",
+            W_A=np.diag([1, 1, 1, 1, w, w]),
+            workspace_deg=(cfg.theta1_deg, cfg.theta2_deg),
+        )
+        szw = _sizing(ra, dw, grid, cfg, cfg.chunk)
+        for c in CRITERIA:
+            for n, name in enumerate(names):
+                summary[f"size_w{w:g}_{name}_{c}_N"] = float(szw[c][0][n])
+    _, _, grid45 = _grid(
+        dataclasses.replace(cfg, theta2_deg=(cfg.elbow_min_alt_deg, cfg.theta2_deg[1])),
+        cfg.step_deg,
+    )
+    sz45 = _sizing(ra, d4, grid45, cfg, cfg.chunk)
+    for c in CRITERIA:
+        for n, name in enumerate(names):
+            summary[f"size_elbow{cfg.elbow_min_alt_deg:g}_{name}_{c}_N"] = float(sz45[c][0][n])
+
+    # E5 sensitivity (coarser grid; baseline recomputed on the same grid)
+    _, _, gs = _grid(cfg, cfg.sensitivity_step_deg)
+    cases = {"base": {}}
+    for s in cfg.sensitivity_scales:
+        cases[f"scale{s:g}"] = dict(lever_scale=s)
+    if cfg.sensitivity_leg_masses:
+        cases["legmass"] = None
+    sens_rows = []
+    for case, kw in cases.items():
+        if kw is None:
+            ds = {
+                k: ra.with_leg_masses(
+                    d, cfg.leg_m_c, cfg.leg_I_c, cfg.leg_s_c, cfg.leg_m_r, cfg.leg_I_r, cfg.leg_s_r
+                )
+                for k, d in _designs(ra, cfg).items()
+            }
+        else:
+            ds = _designs(ra, cfg, **kw)
+        mp = {k: _maps(ra, d, gs, cfg.chunk, f"E5 {case} {k}") for k, d in ds.items()}
+        pw = _pairwise(mp, VARIANT_KEYS)
+        for idx in INDEX_KEYS:
+            for k in VARIANT_KEYS:
+                summary[f"e5_{case}_{idx}_median_{k}"] = float(np.median(mp[k][idx]))
+            key = f"frac_{idx}_redundant4_gt_serial_equivalent_lever"
+            summary[f"e5_{case}_{key}"] = pw[key]
+            key2 = f"frac_{idx}_redundant2_gt_biarticular"
+            summary[f"e5_{case}_{key2}"] = pw[key2]
+        szs = _sizing(ra, ds["redundant4"], gs, cfg, cfg.chunk)
+        for c in CRITERIA:
+            for n, name in enumerate(names):
+                summary[f"e5_{case}_size_{name}_{c}_N"] = float(szs[c][0][n])
+                sens_rows.append((list(cases).index(case), CRITERIA.index(c), n + 1, szs[c][0][n]))
+    sr = np.array(sens_rows)
+    write_csv(
+        out / "e5_sizes.csv",
+        dict(case=sr[:, 0], criterion=sr[:, 1], actuator=sr[:, 2], size_N=sr[:, 3]),
+    )
+
+    # E6 design gradients and optimisation
+    e6, hist = _e6(ra, cfg, d4, out)
+    summary.update(e6)
+
+    # E7 exact load capacity (zonogon) vs min-norm
+    for k in ("biarticular", "redundant2", "redundant4"):
+        mn, ex = maps[k]["load"], maps[k]["load_exact"]
+        ok = mn > 0
+        r = ex[ok] / mn[ok]
+        summary[f"e7_ratio_median_{k}"] = float(np.median(r)) if r.size else float("nan")
+        summary[f"e7_ratio_max_{k}"] = float(np.max(r)) if r.size else float("nan")
+        summary[f"e7_exact_ge_minnorm_{k}"] = bool(np.all(ex >= mn * (1 - 1e-9) - 1e-9))
+        summary[f"e7_load_exact_min_{k}"] = float(ex.min())
+        summary[f"e7_load_exact_median_{k}"] = float(np.median(ex))
+
+    if cfg.figures:
+        _figures(out, cfg, maps, t1, t2, grid, sing)
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        ax.plot(hist)
+        ax.set_xlabel("Adam iteration")
+        ax.set_ylabel("objective (-mean smooth worst case)")
+        figure(out / "e6_history.png", fig)
+    _notes(out, cfg, summary)
+    return summary
+
+
+def _notes(out, cfg, s):
+    f = lambda k: f"{s[k]:.4g}" if isinstance(s.get(k), float) else str(s.get(k))
+    lines = [
+        "Redundantly actuated anthropomorphic arm modules (Lee, Yi and Kwak 1995) with the ASSUMED actuator",
+        "geometry of the spec (section 2.3: the source's Fig. 4 is not available), so no map or size can be",
+        "compared number for number with the source; the spec quotes no published values. What can be",
+        "compared is the source's qualitative claim (redundant actuation raises and evens out the capabilities).",
+        "",
+        f"Grid: {s['n_postures']} postures, step {cfg.step_deg:g} deg, theta1 {cfg.theta1_deg}, theta2 {cfg.theta2_deg} deg, W = I.",
+        f"Serial equivalent-lever torque limits: {f('serial_torque_limit_shoulder_Nm')} / {f('serial_torque_limit_elbow_Nm')} N m (spec: 13 500 / 7 500).",
+        "",
+        "| index | serial (eq. lever) | serial (literal) | serial (linear) | bi-articular | redundant2 | redundant4 |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for idx in INDEX_KEYS:
+        lines.append(
+            f"| {idx} median | " + " | ".join(f(f"{idx}_median_{k}") for k in VARIANT_KEYS) + " |"
+        )
+        lines.append(
+            f"| {idx} min | " + " | ".join(f(f"{idx}_min_{k}") for k in VARIANT_KEYS) + " |"
+        )
+    lines += [
+        "",
+        f"Source claim 'redundancy improves': fraction of postures where redundant4 > serial (eq. lever): load "
+        f"{f('frac_load_redundant4_gt_serial_equivalent_lever')}, velocity {f('frac_vel_redundant4_gt_serial_equivalent_lever')}, "
+        f"acceleration {f('frac_acc_redundant4_gt_serial_equivalent_lever')}; redundant2 > bi-articular: load "
+        f"{f('frac_load_redundant2_gt_biarticular')}.",
+        f"Bi-articular singular set found: {s['biarticular_singular_found']} ({s.get('biarticular_singular_roots')} roots at "
+        f"{cfg.singular_step_deg:g} deg steps of theta2); median angle of the unresisted hand direction "
+        f"{f('biarticular_unresisted_angle_deg_median')} deg; zero fraction of its maps {f('biarticular_zero_frac_all')}.",
+        "",
+        "Sizing of redundant4 (N, grid maxima; no local refinement of the maxima was run):",
+        "",
+        "| actuator | gravity | 100 N | 1 m/s paper | 1 m/s tight | 2 m/s^2 |",
+        "|---|---|---|---|---|---|",
+    ]
+    for n in range(1, 7):
+        lines.append(f"| a{n} | " + " | ".join(f(f"size_a{n}_{c}_N") for c in CRITERIA) + " |")
+    lines += [
+        "",
+        f"E6: worst-case (grid {cfg.e6_step_deg:g} deg) load {f('e6_load_min_initial_N')} -> {f('e6_load_min_final_N')} N, velocity "
+        f"{f('e6_vel_min_initial_mps')} -> {f('e6_vel_min_final_mps')} m/s, acceleration {f('e6_acc_min_initial_mps2')} -> "
+        f"{f('e6_acc_min_final_mps2')} m/s^2 after {cfg.e6_iterations} Adam steps (lever signs kept within 1 mm: {s['e6_lever_signs_kept']}; smallest signed lever {f('e6_min_signed_lever_m')} m).",
+        f"E7: exact (zonogon) / min-norm load capacity, median: redundant2 {f('e7_ratio_median_redundant2')}, redundant4 "
+        f"{f('e7_ratio_median_redundant4')}, bi-articular {f('e7_ratio_median_biarticular')} (must be 1: non-redundant).",
+        "",
+        "Gaps: all absolute numbers depend on the assumed attachment geometry, CoM positions and workspace; the",
+        "sizing maxima are grid maxima (1 deg), not refined by local optimisation.",
+    ]
+    (out / "notes.md").write_text("\n".join(lines) + "\n")
