@@ -11,7 +11,7 @@ Malformed files raise ``ValueError`` naming the file and what is wrong; a missin
 
 from jaxkin.io.c3d import C3DData, read_c3d
 from jaxkin.io.isb import ISB_SEGMENTS, ISBBenchmark, read_isb_benchmark
-from jaxkin.io.markers import MarkerData
+from jaxkin.io.markers import MarkerData, MissingChannelError
 from jaxkin.io.winter import WINTER_MARKERS, read_winter_filtered, read_winter_table_a1
 
 __all__ = [
@@ -19,6 +19,7 @@ __all__ = [
     "ISBBenchmark",
     "ISB_SEGMENTS",
     "MarkerData",
+    "MissingChannelError",
     "WINTER_MARKERS",
     "read_c3d",
     "read_isb_benchmark",

@@ -6,7 +6,14 @@ import dataclasses
 
 import numpy as np
 
-__all__ = ["MarkerData", "gaps"]
+__all__ = ["MarkerData", "MissingChannelError", "gaps"]
+
+
+class MissingChannelError(KeyError, ValueError):
+    """A marker or channel name that the data does not have (both a KeyError and a ValueError)."""
+
+    def __str__(self):
+        return str(self.args[0]) if self.args else ""
 
 
 def gaps(mask) -> list[tuple[int, int]]:
@@ -51,7 +58,7 @@ class MarkerData:
         try:
             return self.markers[name]
         except KeyError:
-            raise KeyError(
+            raise MissingChannelError(
                 f"marker {name!r} not in {self.source or 'the data'}; available: {', '.join(self.markers)}"
             ) from None
 

@@ -150,6 +150,7 @@ def _planar_moments(trial, fc_hz):
     return -np.asarray(tau)[:, 2:5]
 
 
+@pytest.mark.slow  # compiles a second RNEA (the planar model); ~10 s of CPU
 def test_isb_chain_equals_independent_planar_model():
     """The sagittal 15-joint chain and a 5-joint planar model give the same benchmark moments."""
     trial = gait.isb_trial(1000.0)

@@ -156,6 +156,8 @@ def test_c3d_missing_markers_reported(raw_c3d):
     pts.require_complete(["RKNE"], frames=slice(0, 130))  # complete before the gap
     with pytest.raises(ValueError, match="not in"):
         pts.require_complete(["NOPE"])
+    with pytest.raises(ValueError, match="marker 'NOPE' not in"):
+        pts["NOPE"]
     w = pts.weights(["RKNE"])
     assert w.sum() == 130 and w[130:].sum() == 0
 
