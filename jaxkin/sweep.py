@@ -8,7 +8,9 @@ here; or of a batch with ``batched=True``) chunk by chunk:
 
 - **both cores**: each chunk is split over the local devices (two host devices when the entry
   point set ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` before JAX started; the
-  library never sets flags) and works with one device too;
+  library never sets flags) and works with one device too (``devices=`` picks them; a function
+  whose host callback may raise should run on one device: an exception on one host device
+  leaves the other waiting in XLA's collectives);
 - **bounded memory**: one chunk in flight per worker, results streamed to disk;
 - **resumable**: with ``out_dir`` every finished chunk is written atomically as
   ``chunk_<k>.npz`` (outputs if ``keep=True`` and the reduction partials) beside a
@@ -373,9 +375,9 @@ def _evaluator(fn, batched: bool):
     return jf
 
 
-def _evaluate(fn, batched: bool, pts, n_real: int, size: int):
-    """Dispatch one chunk on all local devices (padded to ``size`` points: one compilation)."""
-    devs = jax.local_devices()
+def _evaluate(fn, batched: bool, pts, n_real: int, size: int, devices=None):
+    """Dispatch one chunk on the local devices (padded to ``size`` points: one compilation)."""
+    devs = list(jax.local_devices() if devices is None else devices)
     nd = len(devs)
     n = jax.tree_util.tree_leaves(pts)[0].shape[0]
     n_pad = math.ceil(max(size, n) / nd) * nd
@@ -477,6 +479,7 @@ def run(
     max_in_flight: int | None = None,
     progress: bool = True,
     name: str | None = None,
+    devices=None,
 ) -> SweepResult:
     """Evaluate ``fn`` at every point of ``space``, chunk by chunk; stream reductions; resume.
 
@@ -497,6 +500,7 @@ def run(
         max_in_flight: chunks submitted at once to an executor (default 2 + its workers, or 4).
         progress: a tqdm bar on stderr.
         name: the function's name in the manifest (default ``fn.__qualname__``).
+        devices: local devices a chunk is split over without an executor (default: all).
     Returns:
         :class:`SweepResult`.
     Raises:
@@ -591,7 +595,7 @@ def run(
             raise ValueError(f"out_dir {out_path}: chunk 0 exists but the manifest has no names")
         s0, e0 = bounds[0]
         if pool is None:
-            out0 = _to_numpy(*_evaluate(fn, batched, space.points(s0, e0), e0 - s0, csize))
+            out0 = _to_numpy(*_evaluate(fn, batched, space.points(s0, e0), e0 - s0, csize, devices))
         else:
             out0 = pool.submit(_chunk_task, fn, batched, space, s0, e0, csize).result()
         setup(out0)
@@ -603,7 +607,7 @@ def run(
         for k in todo:
             s, e = bounds[k]
             try:
-                cur = (k, _evaluate(fn, batched, space.points(s, e), e - s, csize))
+                cur = (k, _evaluate(fn, batched, space.points(s, e), e - s, csize, devices))
             except BaseException:
                 if pending is not None:  # keep the finished chunk, then stop
                     finish(pending[0], _to_numpy(*pending[1]))

@@ -127,17 +127,27 @@ def test_killed_sweep_resumes_bit_identical(tmp_path):
     g = _grid()
     space = sweep.Points({**g.points(0, g.size), "i": np.arange(g.size)})
     chunk = 100
-    ref = sweep.run(_crashing(-1), space, chunk=chunk, out_dir=tmp_path / "ref", progress=False)
+    # one device: a callback that raises on one of several host devices leaves the others
+    # waiting in XLA's collectives (an abort, not an exception)
+    one = {"devices": jax.local_devices()[:1]}
+    ref = sweep.run(
+        _crashing(-1), space, chunk=chunk, out_dir=tmp_path / "ref", progress=False, **one
+    )
     kill_chunk = 6
     crash_dir = tmp_path / "crash"
     with pytest.raises(Exception, match="killed at point"):
         sweep.run(
-            _crashing(kill_chunk * chunk + 3), space, chunk=chunk, out_dir=crash_dir, progress=False
+            _crashing(kill_chunk * chunk + 3),
+            space,
+            chunk=chunk,
+            out_dir=crash_dir,
+            progress=False,
+            **one,
         )
     on_disk = sorted(int(p.stem.split("_")[1]) for p in crash_dir.glob("chunk_*.npz"))
     assert on_disk == list(range(kill_chunk)), on_disk  # everything before the crash, nothing after
     assert not list(crash_dir.glob("*.tmp*"))  # no half-written file
-    res = sweep.run(_crashing(-1), space, chunk=chunk, out_dir=crash_dir, progress=False)
+    res = sweep.run(_crashing(-1), space, chunk=chunk, out_dir=crash_dir, progress=False, **one)
     assert res.computed == list(range(kill_chunk, ref.n_chunks))  # nothing redone
     assert _files(crash_dir) == _files(tmp_path / "ref")  # bit-identical chunk files
     for nm in ref.names:
@@ -146,10 +156,10 @@ def test_killed_sweep_resumes_bit_identical(tmp_path):
     out = sweep.load_outputs(crash_dir)
     np.testing.assert_allclose(out["r"], _direct(g)["r"], rtol=1e-15, atol=0)  # other program
     # a finished sweep rerun computes nothing; a different sweep in the same folder is refused
-    again = sweep.run(_crashing(-1), space, chunk=chunk, out_dir=crash_dir, progress=False)
+    again = sweep.run(_crashing(-1), space, chunk=chunk, out_dir=crash_dir, progress=False, **one)
     assert again.computed == []
     with pytest.raises(ValueError, match="different sweep"):
-        sweep.run(_crashing(-1), space, chunk=50, out_dir=crash_dir, progress=False)
+        sweep.run(_crashing(-1), space, chunk=50, out_dir=crash_dir, progress=False, **one)
     man = json.loads((crash_dir / "manifest.json").read_text())
     assert man["spec"]["n_chunks"] == ref.n_chunks
 
