@@ -400,12 +400,25 @@ def run(cfg: Config, out: Path) -> dict:
 
         space = sweep.Sample(cfg.sweep_n, draw, seed=cfg.seed, block=min(65536, cfg.sweep_chunk))
         with tempfile.TemporaryDirectory(dir=out) as d:
+            # warm-up: one chunk compiles the evaluator (cached per function), not timed
+            t0 = time.perf_counter()
+            sweep.run(
+                tau_batch,
+                sweep.Sample(cfg.sweep_chunk, draw, seed=cfg.seed + 7),
+                chunk=cfg.sweep_chunk,
+                out_dir=Path(d) / "warmup",
+                keep=False,
+                batched=True,
+                percentiles=(),
+                progress=False,
+            )
+            summary["sweep.compile_and_first_chunk_s"] = time.perf_counter() - t0
             t0 = time.perf_counter()
             res = sweep.run(
                 tau_batch,
                 space,
                 chunk=cfg.sweep_chunk,
-                out_dir=d,
+                out_dir=Path(d) / "sweep",
                 keep=False,
                 batched=True,
                 percentiles=(),
@@ -415,7 +428,7 @@ def run(cfg: Config, out: Path) -> dict:
         summary["sweep.states_per_s"] = cfg.sweep_n / t
         summary["sweep.n"] = cfg.sweep_n
         summary["sweep.chunks"] = res.n_chunks
-        summary["sweep.seconds_incl_compile"] = t
+        summary["sweep.seconds"] = t
         summary["sweep.max_abs_tau"] = float(
             max(
                 np.abs(res.reductions["out"]["min"]).max(),
