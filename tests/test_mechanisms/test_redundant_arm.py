@@ -225,6 +225,7 @@ def _lagrange(L, q, qd, qdd):
     return M @ qdd + C @ qd - jax.grad(L, 0)(q, qd), M
 
 
+@pytest.mark.slow  # several compilations of the 6- to 8-body open trees / Lagrangians
 def test_t2_closed_chain_dynamics_vs_lagrange(d4, rng):
     design = _massive(_three_legs(d4), rng)
     L = _lagrangian(design)
@@ -276,6 +277,7 @@ def test_t3_serial_massless_equals_textbook():
         np.testing.assert_allclose(a, b, rtol=TOL_DYN, atol=1e-9)
 
 
+@pytest.mark.slow  # several compilations of the 6- to 8-body open trees / Lagrangians
 def test_t5_hand_space_dynamics(d4, rng):
     design = _massive(_three_legs(d4), rng)
     L = _lagrangian(design)
@@ -431,6 +433,7 @@ def test_t8_scaling_and_rotation():
 # ----------------------------------------------------------------------------- T9 degeneracies
 
 
+@pytest.mark.slow  # several compilations of the 6- to 8-body open trees / Lagrangians
 def test_t9_degeneracies():
     d4 = ra.Design.paper("redundant4")
     f = jax.jit(jax.vmap(lambda q: ra.capacities(d4, q)))
@@ -472,6 +475,7 @@ def test_t9_degeneracies():
 # ----------------------------------------------------------------------------- transforms, errors
 
 
+@pytest.mark.slow  # several compilations of the 6- to 8-body open trees / Lagrangians
 def test_jit_vmap_one_trace_float32():
     from helpers import TraceCounter
 
@@ -497,6 +501,7 @@ def test_jit_vmap_one_trace_float32():
         np.testing.assert_allclose(a, b, rtol=TOL_F32)
 
 
+@pytest.mark.slow  # several compilations of the 6- to 8-body open trees / Lagrangians
 def test_grad_wrt_geometry_is_finite():
     d4 = ra.Design.paper("redundant2")
 
