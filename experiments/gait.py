@@ -1341,6 +1341,22 @@ def _pipeline_check(cfg, design, out):
     return res
 
 
+def _gs_parameter_rows():
+    from jaxkin.mechanisms import gait_chain as gc
+
+    m, _, I = (np.asarray(x) for x in gc.segment_parameters(gc.Design.paper()))
+    quoted = (
+        ("HAT mass (kg)", 34.375, m[0]),
+        ("thigh mass (kg)", 5.070, m[1]),
+        ("shank mass (kg)", 2.358, m[2]),
+        ("foot mass (kg)", 0.735, m[3]),
+        ("thigh transverse inertia (kg m^2)", 0.0696, I[1, 0, 0]),
+        ("shank transverse inertia (kg m^2)", 0.0285, I[2, 0, 0]),
+        ("HAT transverse inertia (kg m^2)", 1.536, I[0, 0, 0]),
+    )
+    return [f"| {n} | {a:g} | {b:.4g} |" for n, a, b in quoted]
+
+
 def _gs_notes(out, cfg, trial, s):
     lines = [
         "Parameter studies of spec 11 (Song 2004) on a **synthetic** 3-D walking trial: the source's",
@@ -1354,6 +1370,13 @@ def _gs_notes(out, cfg, trial, s):
         "not (no optimisation), and the stance foot is not exactly still (lowest sole point speed",
         f"{s['contact_speed_rms_left_mps']:.2f} m/s RMS in single support). Peak vertical GRF"
         f" {s['grf_peak_vertical_bw']:.2f} BW.",
+        "",
+        "Segment parameters (Winter's table, fallback lengths of spec 5.3) against the values the",
+        "spec quotes for the source's subject (spec 5.4):",
+        "",
+        "| quantity | spec 5.4 | ours |",
+        "|---|---|---|",
+        *_gs_parameter_rows(),
         "",
         "Moments: extensor-positive sagittal (hip = +tau7, knee = -tau10, ankle = +tau13), N m. Stance",
         "= left F_z > 20 N. Every study reuses the baseline q, qd, qdd and ground wrench (spec 11).",
