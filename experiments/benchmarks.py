@@ -678,6 +678,12 @@ def _notes(out: Path, s: dict, notes: list[str], cfg: Config):
         "per output component; (3) 12 sin/cos pairs per state, ~30 ns each in float64 "
         "(PERFORMANCE.md item 6). Chunk sizes 512-4096 and 2-4 sub-blocks measured within the "
         "noise of the default (1024, 2).",
+        "",
+        "`sweep.states_per_s` (jaxkin.sweep around the same kernel, random states drawn per "
+        "chunk, reductions and chunk files, compile excluded) is below the bare kernel's rate: "
+        "the host-side numpy work per chunk (drawing 45 random numbers per state, the partial "
+        "reductions, the .npz) runs between the kernel calls and is not hidden by the one-chunk "
+        "look-ahead when it is slower than the kernel.",
     ]
     lines += notes
     (out / "notes.md").write_text("\n".join(lines) + "\n")
