@@ -21,11 +21,13 @@ VARIANTS = (
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory):
+    # ~60 s CPU: one XLA compilation per arm structure (5 variants, E3, E4, E6)
     out = tmp_path_factory.mktemp("redundant_arm")
     summary = run_study("redundant_arm", out, smoke=True)
     return summary, out / "redundant_arm"
 
 
+@pytest.mark.slow
 def test_summary_keys_and_values(smoke):
     s, out = smoke
     for idx in ("load", "vel", "acc"):
