@@ -159,6 +159,7 @@ def test_de_leva_table_option():
 # ----------------------------------------------------------------------------- 13.1 reference agreement
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("side", ["left", "right"])
 @pytest.mark.parametrize("added", [0.0, 4.0])
 def test_reference_agreement_pinocchio(side, added, rng):
@@ -177,6 +178,7 @@ def test_reference_agreement_pinocchio(side, added, rng):
     assert abs(float(gc.build(d, side).mass[gc.BODY_SH]) - (2.358 + added)) < 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_reference_agreement_craig_numpy(side, rng):
     """Spec 6 (Craig's form) written independently in NumPy, base chain and spec 11.4b2 chain."""
@@ -236,6 +238,7 @@ def _mujoco_inverse_with_wrench(model, states, foot):
     return np.array(out)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_reference_agreement_mujoco(side, rng):
     d = _geometry_design(added_mass=4.0 if side == "left" else 0.0, added_mass_frac=0.3)
