@@ -323,7 +323,7 @@ class OptimizationConfig:
     learning_rate: float = 0.02
     seed: int = 0
     drop_height: float = 1.0
-    steps: tuple[int, int, int, int] = (150, 25, 200, 400)
+    steps: tuple[int, int, int, int] = (450, 50, 200, 800)
     weights: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 100.0, 100.0)
     lean_range_deg: tuple[float, float] = (0.0, 40.0)
     hip_range_deg: tuple[float, float] = (0.0, 90.0)
@@ -472,8 +472,8 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
         "",
         "The objective is w_toe |P_toe| + w_heel |P_heel| + w_int max |P_joint| + w_phi int "
         "relu(0.2 - Phi_x)^2 dt + w_tau int sum relu(|tau|/tau_max - 1)^2 dt (weights "
-        f"{tuple(cfg.weights)}). The optimisation uses coarser steps than the simulation study "
-        "(phase durations are fixed by the impacts, so only the resolution changes). The answer "
+        f"{tuple(cfg.weights)}). Starts whose landing diverges (non-finite objective) are "
+        "given the objective 1e6 and a zero gradient. The answer "
         "depends on the joint condition: with free joints the impulses are a few N s and the "
         "penalties dominate; with locked joints the impulses are two orders of magnitude larger.",
     ]

@@ -60,7 +60,7 @@ import impact
 import jaxkin as jk
 from jaxkin.mechanisms import landing_body as lb
 from zmp.nullspace import resolve, small_solve, zmp_constraint
-from zmp.zmp import stability_index
+from zmp.zmp import stability_index, zmp_from_planar_wrench
 
 __all__ = [
     "LandingResult",
@@ -578,7 +578,7 @@ def _landing(
             heel = impact.contact_impulse(
                 M6, lb.foot_jacobian(design, q), qd, (0.0, 1.0), restitution, "flat", lock, mu
             )
-            cop = toe_xz[0] + st["M_root"] / st["F_root"][1]
+            cop = zmp_from_planar_wrench(st["F_root"], st["M_root"], toe_xz)
             x_zmp = st["x_zmp"]
             out = dict(
                 t=T1 + t,
@@ -679,7 +679,7 @@ def _landing(
             q, qd, qdd = _floating_state(chain3, phi, phid, phidd, psi_ft)
             Fz = st["F_root"][1] + design.mass[3] * g
             M_a = st["M_root"] + (x_ft - ankle_xz[0]) * design.mass[3] * g
-            cop = ankle_xz[0] + M_a / Fz
+            cop = zmp_from_planar_wrench(jnp.stack([st["F_root"][0], Fz]), M_a, ankle_xz)
             # phase 3: minus the vertical momentum of the moving links (the stop impulse)
             ih = jnp.where(in3, -jnp.sum(chain3.mass * (st["Jz"] @ phid)), nan)
             out = dict(

@@ -19,6 +19,13 @@ def test_damped_pinv_and_projector(rng):
     assert_close(N @ N, N, atol=TOL_F64)
     with pytest.raises(ValueError, match="A must"):
         zmp.damped_pinv(jnp.zeros(3))
+    for n in (1, 2, 3, 4):  # closed-form adjugates and the LU fallback
+        G, B = rng.normal(size=(n, n)), rng.normal(size=(n, 2))
+        assert_close(
+            zmp.nullspace.small_solve(jnp.asarray(G), jnp.asarray(B)),
+            np.linalg.solve(G, B),
+            atol=1e-9,
+        )
 
 
 def test_resolve_meets_task_and_secondary_condition(rng):
