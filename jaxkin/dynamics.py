@@ -15,12 +15,14 @@ References:
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import jax.scipy.linalg as jsl
+import numpy as np
 
 from jaxkin.kinematics import joint_frames, motion_subspace
 from jaxkin.model import Model, check_q
-from jaxkin.spatial import skew
+from jaxkin.spatial import rot_axis, skew
 
 __all__ = [
     "rnea",
@@ -97,8 +99,19 @@ def _body_force(model: Model, R, p, V, A, i):
     return jnp.concatenate([n, F])
 
 
+# Trees with more bodies than this run the recursion as a lax.scan over the bodies (one compiled
+# step, see _transmitted_scan) instead of unrolled straight-line code: XLA:CPU fuses the unrolled
+# recursion by duplicating shared work into every output (~4x the flops, and compile times of
+# tens of seconds for 15 bodies); the scan carry is a real materialisation point. Small trees
+# stay unrolled, with the structure folded at trace time. Use jaxkin.batched.rnea for the
+# fastest large batches.
+UNROLL_MAX_BODIES = 6
+
+
 def _transmitted(model: Model, q, qd, qdd, f_ext):
     """Inward pass: the wrench each joint transmits (about the world origin) and S, p."""
+    if model.nb > UNROLL_MAX_BODIES:
+        return _transmitted_scan(model, q, qd, qdd, f_ext)
     R, p, s, S, V, A = _spatial_kinematics(model, q, qd, qdd)
     f_ext = _check_fext(model, f_ext, R.dtype)
     f = []
@@ -112,6 +125,83 @@ def _transmitted(model: Model, q, qd, qdd, f_ext):
         if k >= 0:
             f[k] = f[k] + f[i]
     return jnp.stack(f), S, p
+
+
+def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
+    """_transmitted as two lax.scan passes over the bodies (same equations, generic axes).
+
+    The carry holds every body's pose, velocity and acceleration in slots (nb + 1 rows; the last
+    one is the world), so a body reads its parent's row by index: the topology enters as a
+    constant index array, the kinds as 0/1 weights.
+    """
+    q = check_q(model, q)
+    qd = check_q(model, qd, "qd")
+    qdd = check_q(model, qdd, "qdd")
+    nb = model.nb
+    dt = jnp.result_type(q.dtype, model.origin.dtype)
+    f_ext = _check_fext(model, f_ext, dt)
+    parent = np.array([nb if k < 0 else k for k in model.parents], dtype=np.int32)
+    rev = np.array([k == "revolute" for k in model.kinds], dtype=bool)
+    world_R = jnp.eye(3, dtype=dt)
+    a0 = jnp.concatenate([jnp.zeros(3, dt), -model.gravity.astype(dt)])
+    carry0 = (
+        jnp.broadcast_to(world_R, (nb + 1, 3, 3)),
+        jnp.zeros((nb + 1, 3), dt),
+        jnp.zeros((nb + 1, 6), dt),
+        jnp.broadcast_to(a0, (nb + 1, 6)),
+    )
+    axis = model.axis.astype(dt)
+    xs = (
+        jnp.arange(nb),
+        jnp.asarray(parent),
+        jnp.asarray(rev),
+        axis,
+        model.origin.astype(dt),
+        model.rotation.astype(dt),
+        model.mass.astype(dt),
+        model.com.astype(dt),
+        model.inertia.astype(dt),
+        q.astype(dt),
+        qd.astype(dt),
+        qdd.astype(dt),
+        jnp.zeros((nb, 6), dt) if f_ext is None else f_ext,
+    )
+
+    def outward(carry, x):
+        Rs, ps, Vs, As = carry
+        i, k, is_rev, ax, o, rot, m, com, inertia, qi, qdi, qddi, fx = x
+        Rp, pp = Rs[k], ps[k]
+        Rf = Rp @ rot
+        pj = pp + Rp @ o
+        s_w = Rf @ ax
+        R = Rf @ rot_axis(ax, jnp.where(is_rev, qi, 0.0))
+        p = pj + jnp.where(is_rev, 0.0, qi) * s_w
+        S = jnp.where(is_rev, jnp.concatenate([s_w, jnp.cross(p, s_w)]), jnp.concatenate([jnp.zeros(3, dt), s_w]))
+        vJ = S * qdi
+        V = Vs[k] + vJ
+        A = As[k] + S * qddi + _crm_mul(V, vJ)
+        # body force about the world origin, eq. f = I a + v x* I v
+        c = p + R @ com
+        Ic = R @ inertia @ R.T
+        w, v0 = V[:3], V[3:]
+        L = m * (v0 + jnp.cross(w, c))
+        H = Ic @ w + jnp.cross(c, L)
+        F_lin = m * (A[3:] + jnp.cross(A[:3], c))
+        n = Ic @ A[:3] + jnp.cross(c, F_lin) + jnp.cross(w, H) + jnp.cross(v0, L)
+        f = jnp.concatenate([n, F_lin + jnp.cross(w, L)]) - fx
+        carry = (Rs.at[i].set(R), ps.at[i].set(p), Vs.at[i].set(V), As.at[i].set(A))
+        return carry, (S, p, f)
+
+    _, (S, p, f) = jax.lax.scan(outward, carry0, xs)
+
+    def inward(F, x):
+        i, k = x
+        F = F.at[k].add(F[i])
+        return F, None
+
+    F0 = jnp.concatenate([f, jnp.zeros((1, 6), dt)])
+    F, _ = jax.lax.scan(inward, F0, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
+    return F[:nb], S, p
 
 
 def rnea(model: Model, q, qd, qdd, f_ext=None):
