@@ -83,24 +83,26 @@ def test_identities(seed):
     nb = int(rng.integers(2, 16))
     model = random_tree(seed, nb, depth_first=False)
     q, qd, qdd = _state(rng, nb)
-    M = np.asarray(jk.mass_matrix(model, q))
+    # jitted (eager op-by-op dispatch of a 15-body recursion is slow); jit = eager is tested below
+    rnea = jax.jit(jk.rnea)
+    M = np.asarray(jax.jit(jk.mass_matrix)(model, q))
     # M symmetric positive definite
     assert_close(M, M.T, TOL_IDENTITY)
     assert np.linalg.eigvalsh(M).min() > 0
     z = np.zeros(nb)
-    g = jk.rnea(model, q, z, z)
-    b = jk.rnea(model, q, qd, z)
-    assert_close(jk.gravity_torques(model, q), g, TOL_IDENTITY)
-    assert_close(jk.bias_torques(model, q, qd), b, TOL_IDENTITY)
+    g = rnea(model, q, z, z)
+    b = rnea(model, q, qd, z)
+    assert_close(jax.jit(jk.gravity_torques)(model, q), g, TOL_IDENTITY)
+    assert_close(jax.jit(jk.bias_torques)(model, q, qd), b, TOL_IDENTITY)
     # rnea is affine in qdd with slope M
-    assert_close(jk.rnea(model, q, qd, qdd), M @ qdd + b, TOL_IDENTITY)
+    assert_close(rnea(model, q, qd, qdd), M @ qdd + b, TOL_IDENTITY)
     # kinetic energy 1/2 qd^T M qd
-    assert_close(jk.kinetic_energy(model, q, qd), 0.5 * qd @ M @ qd, TOL_IDENTITY)
+    assert_close(jax.jit(jk.kinetic_energy)(model, q, qd), 0.5 * qd @ M @ qd, TOL_IDENTITY)
     # gravity torques are the gradient of the potential energy
-    assert_close(jax.grad(lambda x: jk.potential_energy(model, x))(q), g, TOL_IDENTITY)
+    assert_close(jax.jit(jax.grad(lambda x: jk.potential_energy(model, x)))(q), g, TOL_IDENTITY)
     # forward dynamics inverts inverse dynamics
-    tau = jk.rnea(model, q, qd, qdd)
-    assert_close(jk.forward_dynamics(model, q, qd, tau), qdd, 1e-8)
+    tau = rnea(model, q, qd, qdd)
+    assert_close(jax.jit(jk.forward_dynamics)(model, q, qd, tau), qdd, 1e-8)
 
 
 def test_lagrange_equations_by_autodiff():
@@ -114,9 +116,9 @@ def test_lagrange_equations_by_autodiff():
         return jk.kinetic_energy(model, q, qd) - jk.potential_energy(model, q)
 
     dL_dqd = jax.grad(lagrangian, argnums=1)
-    d2_qd = jax.jacfwd(dL_dqd, argnums=1)(q, qd)
-    d2_q = jax.jacfwd(dL_dqd, argnums=0)(q, qd)
-    dL_dq = jax.grad(lagrangian, argnums=0)(q, qd)
+    d2_qd = jax.jit(jax.jacfwd(dL_dqd, argnums=1))(q, qd)
+    d2_q = jax.jit(jax.jacfwd(dL_dqd, argnums=0))(q, qd)
+    dL_dq = jax.jit(jax.grad(lagrangian, argnums=0))(q, qd)
     tau_lagrange = d2_qd @ qdd + d2_q @ qd - dL_dq
     assert_close(jk.rnea(model, q, qd, qdd), tau_lagrange, TOL_IDENTITY)
 
@@ -208,8 +210,11 @@ def test_transforms_jit_vmap_one_trace_and_float32():
     out = f(model, Q, QD, QDD)
     out2 = f(model, Q + 1.0, QD, QDD)  # new values, same shapes: no retrace
     assert counter.count == 1
-    loop = np.stack([np.asarray(jk.rnea(model, Q[k], QD[k], QDD[k])) for k in range(n)])
+    single = jax.jit(jk.rnea)
+    loop = np.stack([np.asarray(single(model, Q[k], QD[k], QDD[k])) for k in range(n)])
     assert_close(out, loop, 1e-12)
+    # jit = eager (op by op) on one state
+    assert_close(jk.rnea(model, Q[0], QD[0], QDD[0]), loop[0], 1e-12)
     assert not np.allclose(out, out2)
     # vmap over designs (in_axes=(0, None, ...)): a batch of models with different masses
     models = jax.tree_util.tree_map(lambda x: jnp.stack([x, x * 1.0]), model)
