@@ -18,7 +18,9 @@ def main(argv=None) -> int:
     r.add_argument("target", nargs="+")
     r.add_argument("--smoke", action="store_true", help="apply the config's [smoke] table")
     r.add_argument("--out", default="results", type=Path)
-    r.add_argument("--keep-going", action="store_true", help="with several targets, go on after a failure")
+    r.add_argument(
+        "--keep-going", action="store_true", help="with several targets, go on after a failure"
+    )
     p = sub.add_parser("report", help="gather results into DIR/REPORT.md")
     p.add_argument("--out", default="results", type=Path)
     args = ap.parse_args(argv)

@@ -20,7 +20,9 @@ def to_pinocchio(model: Model):
     axis = np.asarray(model.axis, float)
     for i in range(model.nb):
         parent = 0 if model.parents[i] < 0 else ids[model.parents[i]]
-        placement = pin.SE3(np.asarray(model.rotation[i], float), np.asarray(model.origin[i], float))
+        placement = pin.SE3(
+            np.asarray(model.rotation[i], float), np.asarray(model.origin[i], float)
+        )
         ax = axis[i]
         if model.kinds[i] == "revolute":
             jm = pin.JointModelRevoluteUnaligned(ax)
@@ -28,7 +30,9 @@ def to_pinocchio(model: Model):
             jm = pin.JointModelPrismaticUnaligned(ax)
         jid = pm.addJoint(parent, jm, placement, f"j{i}")
         inertia = pin.Inertia(
-            float(model.mass[i]), np.asarray(model.com[i], float), np.asarray(model.inertia[i], float)
+            float(model.mass[i]),
+            np.asarray(model.com[i], float),
+            np.asarray(model.inertia[i], float),
         )
         pm.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
         ids.append(jid)
@@ -48,7 +52,10 @@ def pinocchio_rnea(pm, q, qd, qdd, f_ext_world=None):
     fext = pin.StdVec_Force()
     fext.append(pin.Force.Zero())
     for i in range(1, pm.njoints):
-        n_O, F = np.asarray(f_ext_world[i - 1, :3], float), np.asarray(f_ext_world[i - 1, 3:], float)
+        n_O, F = (
+            np.asarray(f_ext_world[i - 1, :3], float),
+            np.asarray(f_ext_world[i - 1, 3:], float),
+        )
         oMi = data.oMi[i]
         # world wrench about the origin -> local frame about the joint origin
         f_world = pin.Force(F, n_O)

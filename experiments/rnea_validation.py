@@ -87,7 +87,9 @@ def run(cfg: Config, out: Path) -> dict:
         for k, m in enumerate(models):
             pm = peers.to_pinocchio(m)
             e[0] = max(e[0], np.abs(tau[k] - peers.pinocchio_rnea(pm, Q[k], QD[k], QDD[k])).max())
-            e[1] = max(e[1], np.abs(tau_fx[k] - peers.pinocchio_rnea(pm, Q[k], QD[k], QDD[k], FX[k])).max())
+            e[1] = max(
+                e[1], np.abs(tau_fx[k] - peers.pinocchio_rnea(pm, Q[k], QD[k], QDD[k], FX[k])).max()
+            )
             e[2] = max(e[2], np.abs(Ms[k] - peers.pinocchio_crba(pm, Q[k])).max())
             e[3] = max(e[3], np.abs(tau[k] - peers.mujoco_inverse(m, Q[k], QD[k], QDD[k])).max())
         # jit(vmap) against the eager single call, on the first design (eager op-by-op
@@ -124,7 +126,9 @@ def run(cfg: Config, out: Path) -> dict:
     summary["max_abs_err_vmap_vs_eager"] = float(np.max(rows["vmap_loop"]))
     summary["n_trees"] = n_designs
     worst_pin = max(summary[f"max_abs_err_{k}"] for k in CHECKS if k != "rnea_mujoco")
-    summary["all_within_tolerance"] = bool(worst_pin < 1e-9 and summary["max_abs_err_rnea_mujoco"] < 1e-8)
+    summary["all_within_tolerance"] = bool(
+        worst_pin < 1e-9 and summary["max_abs_err_rnea_mujoco"] < 1e-8
+    )
     lines = [
         f"{n_designs} random kinematic trees of 1 to {cfg.max_bodies} bodies "
         f"({cfg.topologies_per_size} topologies per size x {cfg.designs_per_topology} random designs, "

@@ -98,8 +98,12 @@ def _check_type(name: str, value, typ):
         args = typing.get_args(typ)
         if origin is tuple and args and args[-1] is not Ellipsis:
             if len(args) != len(value):
-                raise ValueError(f"config key {name!r} must have {len(args)} entries, got {value!r}")
-            return tuple(_check_type(f"{name}[{i}]", v, t) for i, (v, t) in enumerate(zip(value, args)))
+                raise ValueError(
+                    f"config key {name!r} must have {len(args)} entries, got {value!r}"
+                )
+            return tuple(
+                _check_type(f"{name}[{i}]", v, t) for i, (v, t) in enumerate(zip(value, args))
+            )
         elt = args[0] if args else typing.Any
         out = [_check_type(f"{name}[{i}]", v, elt) for i, v in enumerate(value)]
         return tuple(out) if origin is tuple else out

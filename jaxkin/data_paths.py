@@ -21,7 +21,10 @@ def external_dir(*parts: str, must_exist: bool = True) -> Path:
     env = os.environ.get("JAXKIN_EXTERNAL_DATA")
     candidates = [Path(env)] if env else []
     here = Path(__file__).resolve().parent.parent
-    candidates += [here.parent / "shared" / "data" / "external", here / "shared" / "data" / "external"]
+    candidates += [
+        here.parent / "shared" / "data" / "external",
+        here / "shared" / "data" / "external",
+    ]
     for c in candidates:
         if c.is_dir():
             p = c.joinpath(*parts)

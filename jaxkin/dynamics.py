@@ -176,7 +176,11 @@ def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
         s_w = Rf @ ax
         R = Rf @ rot_axis(ax, jnp.where(is_rev, qi, 0.0))
         p = pj + jnp.where(is_rev, 0.0, qi) * s_w
-        S = jnp.where(is_rev, jnp.concatenate([s_w, jnp.cross(p, s_w)]), jnp.concatenate([jnp.zeros(3, dt), s_w]))
+        S = jnp.where(
+            is_rev,
+            jnp.concatenate([s_w, jnp.cross(p, s_w)]),
+            jnp.concatenate([jnp.zeros(3, dt), s_w]),
+        )
         vJ = S * qdi
         V = Vs[k] + vJ
         A = As[k] + S * qddi + _crm_mul(V, vJ)

@@ -49,6 +49,7 @@ def to_mjcf(model: Model, name: str = "model", timestep: float = 0.001) -> str:
                 f"body {i} is massless with {len(children[i])} children: MuJoCo cannot "
                 "represent it; give it a small mass"
             )
+
     def emit(i, indent):
         # chain of merged massless bodies i -> ... -> last (a body with mass)
         chain = [i]

@@ -102,8 +102,14 @@ def payload_split(J, n_lin: int = 3) -> dict:
     """
     Jv, Jw = split_jacobian(J, n_lin)
     s, sv, sw = singular_values(J), singular_values(Jv), singular_values(Jw)
-    return {"max": s[0], "min": s[-1], "force_max": sv[0], "force_min": sv[-1],
-            "torque_max": sw[0], "torque_min": sw[-1]}
+    return {
+        "max": s[0],
+        "min": s[-1],
+        "force_max": sv[0],
+        "force_min": sv[-1],
+        "torque_max": sw[0],
+        "torque_min": sw[-1],
+    }
 
 
 def _ratio(s):
@@ -113,8 +119,11 @@ def _ratio(s):
 def isotropy_split(J, n_lin: int = 3) -> dict:
     """Local isotropy 1/CN of J (``full``), of J_v (``pos``) and of J_w (``ori``), each in [0, 1]."""
     Jv, Jw = split_jacobian(J, n_lin)
-    return {"full": _ratio(singular_values(J)), "pos": _ratio(singular_values(Jv)),
-            "ori": _ratio(singular_values(Jw))}
+    return {
+        "full": _ratio(singular_values(J)),
+        "pos": _ratio(singular_values(Jv)),
+        "ori": _ratio(singular_values(Jw)),
+    }
 
 
 def _batched(Js):

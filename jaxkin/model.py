@@ -184,7 +184,9 @@ class Model:
             else:
                 rmat = jnp.asarray(jt.rotation, dtype=dtype)
                 if rmat.shape != (3, 3):
-                    raise ValueError(f"joints[{i}].rotation must have shape (3, 3), got {rmat.shape}")
+                    raise ValueError(
+                        f"joints[{i}].rotation must have shape (3, 3), got {rmat.shape}"
+                    )
                 rc = _concrete(jt.rotation)
                 ident = False
                 if rc is not None:
@@ -204,7 +206,9 @@ class Model:
             c = jnp.asarray(bd.com, dtype=dtype)
             if c.shape != (3,):
                 raise ValueError(f"bodies[{i}].com must have shape (3,), got {c.shape}")
-            inert = jnp.zeros((3, 3), dtype) if bd.inertia is None else jnp.asarray(bd.inertia, dtype)
+            inert = (
+                jnp.zeros((3, 3), dtype) if bd.inertia is None else jnp.asarray(bd.inertia, dtype)
+            )
             if inert.shape == (3,):
                 inert = jnp.diag(inert)
             if inert.shape != (3, 3):
@@ -216,7 +220,9 @@ class Model:
                 ic = ic.astype(float)
                 if np.abs(ic - ic.T).max() > 1e-9 * max(1.0, np.abs(ic).max()):
                     raise ValueError(f"bodies[{i}].inertia must be symmetric")
-                if np.linalg.eigvalsh(0.5 * (ic + ic.T)).min() < -1e-12 * max(1.0, np.abs(ic).max()):
+                if np.linalg.eigvalsh(0.5 * (ic + ic.T)).min() < -1e-12 * max(
+                    1.0, np.abs(ic).max()
+                ):
                     raise ValueError(f"bodies[{i}].inertia must be positive semi-definite")
                 if zero_mass and np.abs(ic).max() > 0:
                     zero_mass = False

@@ -50,7 +50,9 @@ class OptResult(NamedTuple):
     best_loss: jax.Array
 
 
-def minimize(loss_fn, params0, optimizer: optax.GradientTransformation, steps: int = 200) -> OptResult:
+def minimize(
+    loss_fn, params0, optimizer: optax.GradientTransformation, steps: int = 200
+) -> OptResult:
     """Minimise ``loss_fn(params)`` from ``params0`` with ``steps`` optax updates (lax.scan).
 
     Non-finite losses or gradients leave the parameters unchanged for that step (the step is
@@ -91,7 +93,9 @@ def hist_dtype(params):
     return jnp.result_type(*leaves) if leaves else jnp.result_type(float)
 
 
-def multistart(loss_fn, starts, optimizer: optax.GradientTransformation, steps: int = 200) -> OptResult:
+def multistart(
+    loss_fn, starts, optimizer: optax.GradientTransformation, steps: int = 200
+) -> OptResult:
     """:func:`minimize` from every start of a batch (leading axis of every leaf of ``starts``)."""
     return jax.vmap(lambda p: minimize(loss_fn, p, optimizer, steps))(starts)
 

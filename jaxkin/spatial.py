@@ -17,11 +17,35 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 __all__ = [
-    "rotx", "roty", "rotz", "rot_axis", "skew", "unskew", "exp_so3", "log_so3",
-    "euler_to_matrix", "matrix_to_euler", "EULER_ORDERS", "safe_norm", "safe_div",
-    "crm", "crf", "xlt", "rot", "plux", "inv_plux", "transform_motion", "transform_force",
-    "shift_wrench", "planar_rot", "planar_xlt", "planar_plux", "planar_crm", "planar_crf",
-    "quat_to_matrix", "matrix_to_quat",
+    "rotx",
+    "roty",
+    "rotz",
+    "rot_axis",
+    "skew",
+    "unskew",
+    "exp_so3",
+    "log_so3",
+    "euler_to_matrix",
+    "matrix_to_euler",
+    "EULER_ORDERS",
+    "safe_norm",
+    "safe_div",
+    "crm",
+    "crf",
+    "xlt",
+    "rot",
+    "plux",
+    "inv_plux",
+    "transform_motion",
+    "transform_force",
+    "shift_wrench",
+    "planar_rot",
+    "planar_xlt",
+    "planar_plux",
+    "planar_crm",
+    "planar_crf",
+    "quat_to_matrix",
+    "matrix_to_quat",
 ]
 
 
@@ -303,8 +327,9 @@ def planar_plux(theta, r):
     zz = jnp.zeros_like(theta)
     # v_B = E (v_A - r x w), with w = w_y e_y: r x w = (-w z, w x) in (x, z)
     top = jnp.stack([o, zz, zz])
-    rows = jnp.stack([E[0, 0] * z - E[0, 1] * x, E[0, 0], E[0, 1]]), jnp.stack(
-        [E[1, 0] * z - E[1, 1] * x, E[1, 0], E[1, 1]]
+    rows = (
+        jnp.stack([E[0, 0] * z - E[0, 1] * x, E[0, 0], E[0, 1]]),
+        jnp.stack([E[1, 0] * z - E[1, 1] * x, E[1, 0], E[1, 1]]),
     )
     return jnp.stack([top, rows[0], rows[1]])
 

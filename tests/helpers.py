@@ -42,11 +42,12 @@ def check_jit_vmap(fn, batched_args, in_axes, atol=TOL_F64):
     out1 = jf(*batched_args)
     out2 = jf(*batched_args)
     assert counter.count == 1, f"traced {counter.count} times for one batch shape"
-    n = next(
-        np.shape(a)[0] for a, ax in zip(batched_args, in_axes) if ax is not None
-    )
+    n = next(np.shape(a)[0] for a, ax in zip(batched_args, in_axes) if ax is not None)
     for k in range(n):
-        args_k = [a if ax is None else jax.tree_util.tree_map(lambda x: x[k], a) for a, ax in zip(batched_args, in_axes)]
+        args_k = [
+            a if ax is None else jax.tree_util.tree_map(lambda x: x[k], a)
+            for a, ax in zip(batched_args, in_axes)
+        ]
         ref = fn(*args_k)
         jax.tree_util.tree_map(
             lambda x, y: np.testing.assert_allclose(np.asarray(x)[k], np.asarray(y), atol=atol),

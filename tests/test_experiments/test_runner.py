@@ -60,7 +60,7 @@ def test_run_study_writes_outputs_and_report(tmp_path):
     out = tmp_path / "res" / "tmp_runner_study"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["n_times_two"] == 2 and summary["nan_is_null"] is None
-    assert 'n = 1' in (out / "config.toml").read_text()
+    assert "n = 1" in (out / "config.toml").read_text()
     report = runner.write_report(tmp_path / "res").read_text()
     assert "tmp notes" in report and "`n_times_two` | 2" in report
     bad = tmp_path / "bad.toml"

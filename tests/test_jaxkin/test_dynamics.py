@@ -70,9 +70,16 @@ def test_mjcf_merges_massless_bodies():
 
 
 def test_massless_branching_body_is_rejected_by_export():
-    joints = [jk.Joint("revolute", (0, 0, 1)), jk.Joint("revolute", (1, 0, 0), parent=0),
-              jk.Joint("revolute", (1, 0, 0), parent=0)]
-    bodies = [jk.Body(0.0), jk.Body(1.0, inertia=np.eye(3) * 0.01), jk.Body(1.0, inertia=np.eye(3) * 0.01)]
+    joints = [
+        jk.Joint("revolute", (0, 0, 1)),
+        jk.Joint("revolute", (1, 0, 0), parent=0),
+        jk.Joint("revolute", (1, 0, 0), parent=0),
+    ]
+    bodies = [
+        jk.Body(0.0),
+        jk.Body(1.0, inertia=np.eye(3) * 0.01),
+        jk.Body(1.0, inertia=np.eye(3) * 0.01),
+    ]
     with pytest.raises(ValueError, match="massless"):
         jk.export.to_mjcf(jk.Model.from_tree(joints, bodies))
 
@@ -180,8 +187,14 @@ def test_structure_folding_does_not_change_results():
 def test_planar_model_matches_closed_form_double_pendulum():
     """A planar 2-link arm (axes along y, motion in x-z) against the textbook closed form."""
     l1, m1, m2, lc1, lc2, I1, I2, g = 0.7, 2.0, 1.5, 0.3, 0.25, 0.08, 0.05, 9.81
-    joints = [jk.Joint("revolute", (0, 1, 0)), jk.Joint("revolute", (0, 1, 0), parent=0, origin=(l1, 0, 0))]
-    bodies = [jk.Body(m1, (lc1, 0, 0), np.diag([0.01, I1, 0.01])), jk.Body(m2, (lc2, 0, 0), np.diag([0.01, I2, 0.01]))]
+    joints = [
+        jk.Joint("revolute", (0, 1, 0)),
+        jk.Joint("revolute", (0, 1, 0), parent=0, origin=(l1, 0, 0)),
+    ]
+    bodies = [
+        jk.Body(m1, (lc1, 0, 0), np.diag([0.01, I1, 0.01])),
+        jk.Body(m2, (lc2, 0, 0), np.diag([0.01, I2, 0.01])),
+    ]
     model = jk.Model.from_tree(joints, bodies, gravity=(0, 0, -g))
     q, qd, qdd = np.array([0.3, -0.8]), np.array([1.1, -0.4]), np.array([0.5, 2.0])
     # rotation about +y by q takes +x towards -z: the angle below horizontal is q, so the
@@ -192,10 +205,15 @@ def test_planar_model_matches_closed_form_double_pendulum():
     M22 = I2 + m2 * lc2**2
     h = m2 * l1 * lc2 * s2
     C = np.array([-h * qd[1] * (2 * qd[0] + qd[1]), h * qd[0] ** 2])
-    gq = np.array(
-        [(m1 * lc1 + m2 * l1) * g * np.cos(q[0]) + m2 * lc2 * g * np.cos(q[0] + q[1]),
-         m2 * lc2 * g * np.cos(q[0] + q[1])]
-    ) * -1.0
+    gq = (
+        np.array(
+            [
+                (m1 * lc1 + m2 * l1) * g * np.cos(q[0]) + m2 * lc2 * g * np.cos(q[0] + q[1]),
+                m2 * lc2 * g * np.cos(q[0] + q[1]),
+            ]
+        )
+        * -1.0
+    )
     tau = np.array([[M11, M12], [M12, M22]]) @ qdd + C + gq
     assert_close(jk.rnea(model, q, qd, qdd), tau, 1e-12)
 

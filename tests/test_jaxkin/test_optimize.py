@@ -21,6 +21,7 @@ def test_minimize_and_multistart_find_minimum():
     r = optimize.minimize(loss, jnp.zeros(2), optax.adam(0.05), steps=400)
     np.testing.assert_allclose(r.best_params, target, atol=TOL_OPT)
     assert r.history.shape == (400,) and float(r.history[-1]) < float(r.history[0])
+
     # multistart of a double well: the best start finds the deeper well at x = -1
     def well(x):
         return (x[0] ** 2 - 1.0) ** 2 + 0.3 * x[0]

@@ -34,7 +34,7 @@ def test_euler_round_trip_and_scipy(order, rng):
 def test_euler_gimbal_lock_branch(order, rng):
     proper = order[0].lower() == order[2].lower()
     a = rng.uniform(-1, 1, 3)
-    for mid in ([0.0, np.pi] if proper else [np.pi / 2, -np.pi / 2]):
+    for mid in [0.0, np.pi] if proper else [np.pi / 2, -np.pi / 2]:
         a[1] = mid
         R = sp.euler_to_matrix(a, order)
         b, singular = sp.matrix_to_euler(R, order)
@@ -95,9 +95,11 @@ def test_planar_algebra_matches_spatial(rng):
     th = 0.4
     r = rng.normal(size=2)
     v = rng.normal(size=3)
+
     # embed: planar (w_y, v_x, v_z) <-> spatial [0, w_y, 0, v_x, 0, v_z]
     def emb(p):
         return np.array([0, p[0], 0, p[1], 0, p[2]])
+
     E = np.asarray(sp.roty(th)).T
     X6 = sp.plux(E, np.array([r[0], 0, r[1]]))
     X3 = sp.planar_plux(th, r)
