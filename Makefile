@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 XLA_ENV := XLA_FLAGS="--xla_force_host_platform_device_count=2 --xla_cpu_use_fusion_emitters=false"
 PYTEST_WORKERS ?= 2
 
-.PHONY: demo test bench lint venv clean report
+.PHONY: demo test test-slow test-all bench lint venv clean report
 
 $(STAMP): pyproject.toml
 	@command -v $(PY) >/dev/null 2>&1 || { echo "need $(PY) (Python 3.11) on PATH"; exit 1; }
@@ -25,7 +25,14 @@ demo: $(STAMP)
 	$(BIN)/python -m experiments report
 	@echo "report: results/REPORT.md"
 
+# the suite (under 10 minutes on 2 cores); long checks are marked slow and run by test-slow
 test: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) -m "not slow" --durations=15
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) -m slow --durations=15
+
+test-all: $(STAMP)
 	$(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --durations=15
 
 bench: $(STAMP)

@@ -13,6 +13,7 @@ from experiments.runner import run_study
 TOL_IDENTITY = 1e-9
 
 
+@pytest.mark.slow
 def test_gait_studies_smoke(tmp_path):
     s = run_study("gait_studies", tmp_path, smoke=True)
     out = tmp_path / "gait_studies"

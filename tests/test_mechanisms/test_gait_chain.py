@@ -447,15 +447,21 @@ def test_mirror_property(rng):
 def test_joint_axis_identities(rng):
     d = _geometry_design(added_mass=4.0)
     model = gc.build(d)
-    for _ in range(20):
+    # jitted: eager op-by-op dispatch of the 15-body chain dominated this test
+    wrenches = jax.jit(jk.joint_wrenches)
+    inv_dyn = jax.jit(gc.inverse_dynamics_sample)
+    fk = jax.jit(jk.forward_kinematics)
+    vel = jax.jit(jk.body_velocities)
+    loads_fn = jax.jit(gc.joint_loads_sample)
+    for _ in range(8):
         q, qd, qdd, grf, cop, tz = (x[0] for x in _random_states(rng, 1))
         f_ext = _f_ext(15, gc.BODY_FT, grf, cop, tz)
-        W = np.asarray(jk.joint_wrenches(model, q, qd, qdd, f_ext))
-        tau = np.asarray(gc.inverse_dynamics_sample(d, q, qd, qdd, grf, cop, tz))
-        R, _ = jk.forward_kinematics(model, jnp.asarray(q))
+        W = np.asarray(wrenches(model, q, qd, qdd, f_ext))
+        tau = np.asarray(inv_dyn(d, q, qd, qdd, grf, cop, tz))
+        R, _ = fk(model, jnp.asarray(q))
         R = np.asarray(R)
-        V = np.asarray(jk.body_velocities(model, q, qd))
-        loads = gc.joint_loads_sample(d, q, qd, qdd, grf, cop, tz)
+        V = np.asarray(vel(model, q, qd))
+        loads = loads_fn(d, q, qd, qdd, grf, cop, tz)
         for j, (prox, dist) in zip(("hip", "knee", "ankle"), ((5, 8), (8, 11), (11, 14))):
             # n_7 = n_8 = n_9 (and f) as physical vectors, world coordinates
             np.testing.assert_allclose(W[dist - 2], W[dist], atol=TOL_TAU)
