@@ -159,40 +159,10 @@ def _gait_model():
 
 
 def _pinocchio_aligned(model):
-    """A Pinocchio model of ``model`` with aligned joints (RX/RY/RZ, PX/PY/PZ) where possible."""
-    import pinocchio as pin
+    """A Pinocchio model of ``model`` with aligned joints where possible (see peers.to_pinocchio)."""
+    from experiments.peers import to_pinocchio
 
-    pm = pin.Model()
-    ids = []
-    axis = np.asarray(model.axis, float)
-    for i in range(model.nb):
-        parent = 0 if model.parents[i] < 0 else ids[model.parents[i]]
-        placement = pin.SE3(
-            np.asarray(model.rotation[i], float), np.asarray(model.origin[i], float)
-        )
-        code, sign = model.axis_code[i], model.axis_sign[i]
-        rev = model.kinds[i] == "revolute"
-        if code >= 0 and sign > 0:
-            cls = (
-                (pin.JointModelRX, pin.JointModelRY, pin.JointModelRZ)
-                if rev
-                else (pin.JointModelPX, pin.JointModelPY, pin.JointModelPZ)
-            )
-            jm = cls[code]()
-        else:
-            jm = (pin.JointModelRevoluteUnaligned if rev else pin.JointModelPrismaticUnaligned)(
-                axis[i]
-            )
-        jid = pm.addJoint(parent, jm, placement, f"j{i}")
-        inertia = pin.Inertia(
-            float(model.mass[i]),
-            np.asarray(model.com[i], float),
-            np.asarray(model.inertia[i], float),
-        )
-        pm.appendBodyToJoint(jid, inertia, pin.SE3.Identity())
-        ids.append(jid)
-    pm.gravity = pin.Motion(np.asarray(model.gravity, float), np.zeros(3))
-    return pm
+    return to_pinocchio(model, aligned=True)
 
 
 # ----------------------------------------------------------------------------- the study

@@ -11,8 +11,13 @@ import numpy as np
 from jaxkin.model import Model
 
 
-def to_pinocchio(model: Model):
-    """A Pinocchio model with the same joints, placements, inertias and gravity."""
+def to_pinocchio(model: Model, aligned: bool = False):
+    """A Pinocchio model with the same joints, placements, inertias and gravity.
+
+    ``aligned=True`` uses Pinocchio's aligned joints (RX/RY/RZ, PX/PY/PZ) where an axis is +x,
+    +y or +z, as a Pinocchio user would (the fair choice for benchmarks); otherwise every joint is
+    Pinocchio's generic unaligned joint.
+    """
     import pinocchio as pin
 
     pm = pin.Model()
@@ -24,7 +29,16 @@ def to_pinocchio(model: Model):
             np.asarray(model.rotation[i], float), np.asarray(model.origin[i], float)
         )
         ax = axis[i]
-        if model.kinds[i] == "revolute":
+        rev = model.kinds[i] == "revolute"
+        code, sign = model.axis_code[i], model.axis_sign[i]
+        if aligned and code >= 0 and sign > 0:
+            cls = (
+                (pin.JointModelRX, pin.JointModelRY, pin.JointModelRZ)
+                if rev
+                else (pin.JointModelPX, pin.JointModelPY, pin.JointModelPZ)
+            )
+            jm = cls[code]()
+        elif rev:
             jm = pin.JointModelRevoluteUnaligned(ax)
         else:
             jm = pin.JointModelPrismaticUnaligned(ax)

@@ -33,6 +33,7 @@ Deviation from ARCHITECTURE.md: this module calls ``jax.jit`` (it is the batchin
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 import hashlib
 import json
@@ -63,18 +64,18 @@ FORMAT_VERSION = 1
 # ----------------------------------------------------------------------------- spaces
 
 
-class Space:
+class Space(abc.ABC):
     """A finite, indexable set of points. Subclasses define ``size``, ``points`` and ``describe``."""
 
     size: int
 
+    @abc.abstractmethod
     def points(self, start: int, stop: int):
         """Points ``start..stop-1`` as a pytree of numpy arrays with a leading batch axis."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def describe(self) -> dict:
         """A JSON-able description; its hash guards a resumed sweep against a changed space."""
-        raise NotImplementedError
 
 
 def _digest(arrays) -> str:
