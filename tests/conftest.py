@@ -1,10 +1,37 @@
-"""Test configuration: float64 on for every test (never on import of the library), fixed seeds."""
+"""Test configuration: float64 on for every test (never on import of the library), fixed seeds, and
+JAX's persistent compilation cache in a user cache folder, so a second run of the suite reuses the
+compiled kernels of the first.
+
+The cache folder is ``$JAXKIN_JAX_CACHE`` if set (``off`` disables the cache), else
+``$XDG_CACHE_HOME/jaxkin/jax`` (``~/.cache/jaxkin/jax``). Entries are keyed by the computation, the
+JAX/XLA version and the XLA flags, so a stale entry is never used for another setting.
+"""
+
+import os
+from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+
+def _cache_dir() -> Path | None:
+    env = os.environ.get("JAXKIN_JAX_CACHE")
+    if env:
+        return None if env.lower() == "off" else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "jaxkin" / "jax"
+
+
+_CACHE = _cache_dir()
+if _CACHE is not None:
+    _CACHE.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(_CACHE))
+    # cache every compilation: most of the suite's time is many small compiles
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 @pytest.fixture
