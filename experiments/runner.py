@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 CONFIG_DIR = Path(__file__).parent / "configs"
-RESERVED_KEYS = ("study", "module", "smoke", "description")
+RESERVED_KEYS = ("study", "module", "smoke", "description", "expected_s", "long")
 
 _REGISTRY: dict[str, tuple[type, Callable]] = {}
 
@@ -282,8 +282,125 @@ def run_study(name_or_path: str, out_root: Path, smoke: bool = False, overrides=
     summary = dict(summary)
     summary.setdefault("wall_time_s", elapsed)
     write_summary(out, summary)
+    record_timing(out_root, name, smoke, elapsed)
     print(f"[{name}] done in {elapsed:.1f} s", file=sys.stderr, flush=True)
     return summary
+
+
+# ----------------------------------------------------------------------------- timings
+
+TIMINGS = "timings.json"
+
+
+def read_timings(out_root: Path) -> dict:
+    """The wall times of earlier runs in ``out_root`` (``{"full": {study: s}, "smoke": {...}}``)."""
+    p = Path(out_root) / TIMINGS
+    try:
+        d = json.loads(p.read_text())
+        return d if isinstance(d, dict) else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def record_timing(out_root: Path, name: str, smoke: bool, seconds: float) -> None:
+    d = read_timings(out_root)
+    d.setdefault("smoke" if smoke else "full", {})[name] = round(float(seconds), 1)
+    p = Path(out_root) / TIMINGS
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(".tmp")
+    tmp.write_text(json.dumps(d, indent=2, sort_keys=True) + "\n")
+    tmp.replace(p)
+
+
+def expected_seconds(name_or_path: str, out_root: Path, smoke: bool) -> tuple[float | None, str]:
+    """A study's expected wall time and where the estimate comes from.
+
+    The last run recorded in ``out_root/timings.json`` if there is one, else the config's
+    ``expected_s`` (the full run's time measured on the project's 2-core machine; full runs only).
+    """
+    path = config_path(name_or_path)
+    raw = read_toml(path) if path is not None else {}
+    name = raw.get("study", name_or_path)
+    last = read_timings(out_root).get("smoke" if smoke else "full", {}).get(name)
+    if last is not None:
+        return float(last), "last run here"
+    if not smoke and raw.get("expected_s") is not None:
+        return float(raw["expected_s"]), "measured on 2 cores"
+    return None, ""
+
+
+def long_note(name_or_path: str) -> str | None:
+    """The config's ``long`` key: why the study must take long (printed before it starts)."""
+    path = config_path(name_or_path)
+    return read_toml(path).get("long") if path is not None else None
+
+
+def fmt_duration(s: float | None) -> str:
+    if s is None:
+        return "unknown"
+    s = float(s)
+    return f"{s:.0f} s" if s < 90 else f"{s / 60:.1f} min"
+
+
+# ----------------------------------------------------------------------------- comparing runs
+
+# keys that measure the machine, not the result: left out of a comparison
+TIMING_KEY_PARTS = (
+    "wall",
+    "per_s",
+    "compile",
+    "elapsed",
+    "time_s",
+    "seconds",
+    "speedup",
+    "ratio_vs",
+)
+
+
+def is_timing_key(key: str) -> bool:
+    return any(part in key for part in TIMING_KEY_PARTS)
+
+
+def compare_summaries(before: dict, after: dict, rtol: float = 1e-6, atol: float = 1e-9):
+    """Differences between two summaries: a list of ``(key, before, after)`` (timing keys left out).
+
+    Numbers compare within ``rtol``/``atol``; anything else must be equal; a key present on one
+    side only is a difference.
+    """
+    diffs = []
+    for k in sorted(set(before) | set(after)):
+        if is_timing_key(k):
+            continue
+        if k not in before or k not in after:
+            diffs.append((k, before.get(k, "<absent>"), after.get(k, "<absent>")))
+            continue
+        x, y = before[k], after[k]
+        num = (int, float)
+        if isinstance(x, num) and isinstance(y, num) and not isinstance(x, bool):
+            if not math.isclose(x, y, rel_tol=rtol, abs_tol=atol):
+                diffs.append((k, x, y))
+        elif x != y:
+            diffs.append((k, x, y))
+    return diffs
+
+
+def compare_runs(before_root: Path, after_root: Path, rtol: float = 1e-6, atol: float = 1e-9):
+    """Compare every study's ``summary.json`` in two result folders: ``{study: diffs}``."""
+    out = {}
+    before_root, after_root = Path(before_root), Path(after_root)
+    names = sorted(
+        {p.parent.name for p in before_root.glob("*/summary.json")}
+        | {p.parent.name for p in after_root.glob("*/summary.json")}
+    )
+    for name in names:
+        a, b = before_root / name / "summary.json", after_root / name / "summary.json"
+        if not a.exists() or not b.exists():
+            out[name] = [("<summary.json>", str(a.exists()), str(b.exists()))]
+            continue
+        out[name] = compare_summaries(
+            json.loads(a.read_text()), json.loads(b.read_text()), rtol, atol
+        )
+    return out
 
 
 # ----------------------------------------------------------------------------- report

@@ -101,3 +101,42 @@ def test_rnea_validation_smoke(tmp_path):
     for k in ("rnea_pin", "rnea_fext_pin", "crba_pin", "rnea_mujoco"):
         assert s[f"max_abs_err_{k}"] < 1e-9
     assert (tmp_path / "rnea_validation" / "errors_vs_size.png").exists()
+
+
+def test_timings_recorded_and_used_as_estimate(tmp_path):
+    _register_tmp_study()
+    cfg_file = tmp_path / "c.toml"
+    cfg_file.write_text(
+        'study = "tmp_runner_study"\nexpected_s = 42\nlong = "why"\n[smoke]\nn = 1\n'
+    )
+    est, src = runner.expected_seconds(str(cfg_file), tmp_path / "res", smoke=False)
+    assert est == 42.0 and "measured" in src
+    assert runner.expected_seconds(str(cfg_file), tmp_path / "res", smoke=True) == (None, "")
+    assert runner.long_note(str(cfg_file)) == "why"
+    runner.run_study(str(cfg_file), tmp_path / "res", smoke=True)
+    t = runner.read_timings(tmp_path / "res")
+    assert set(t) == {"smoke"} and t["smoke"]["tmp_runner_study"] >= 0.0
+    est, src = runner.expected_seconds(str(cfg_file), tmp_path / "res", smoke=True)
+    assert est == t["smoke"]["tmp_runner_study"] and src == "last run here"
+    assert runner.fmt_duration(30) == "30 s" and runner.fmt_duration(150) == "2.5 min"
+
+
+def test_compare_summaries_and_runs(tmp_path):
+    before = {"a": 1.0, "b": "x", "wall_time_s": 3.0, "rate.states_per_s": 1e6, "gone": 1}
+    after = {"a": 1.0 + 1e-9, "b": "x", "wall_time_s": 9.0, "rate.states_per_s": 2e6, "new": 2}
+    diffs = runner.compare_summaries(before, after)
+    # timing keys are left out; a key on one side only is a difference
+    assert [d[0] for d in diffs] == ["gone", "new"]
+    assert runner.compare_summaries({"a": 1.0}, {"a": 1.001}) == [("a", 1.0, 1.001)]
+    assert runner.compare_summaries({"a": 1.0}, {"a": 1.001}, rtol=1e-2) == []
+    for root, s in (("b", before), ("c", before), ("d", after)):
+        (tmp_path / root / "st").mkdir(parents=True)
+        (tmp_path / root / "st" / "summary.json").write_text(json.dumps(s))
+    assert runner.compare_runs(tmp_path / "b", tmp_path / "c") == {"st": []}
+    assert len(runner.compare_runs(tmp_path / "b", tmp_path / "d")["st"]) == 2
+    r = subprocess.run(
+        [sys.executable, "-m", "experiments", "compare", str(tmp_path / "b"), str(tmp_path / "d")],
+        capture_output=True,
+        text=True,
+    )
+    assert r.returncode == 1 and "st: 2 differ" in r.stdout
