@@ -20,9 +20,16 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
 
-from jaxkin.kinematics import joint_frames, motion_subspace
+from jaxkin.kinematics import (
+    body_motion,
+    joint_frame,
+    joint_frames,
+    motion_axis,
+    motion_step,
+    motion_subspace,
+)
 from jaxkin.model import Model, check_q
-from jaxkin.spatial import rot_axis, skew
+from jaxkin.spatial import skew
 
 __all__ = [
     "rnea",
@@ -35,6 +42,8 @@ __all__ = [
     "kinetic_energy",
     "potential_energy",
     "center_of_mass",
+    "world_inertia",
+    "body_force",
 ]
 
 
@@ -50,46 +59,40 @@ def _check_fext(model: Model, f_ext, dtype):
     return f_ext
 
 
-def _crm_mul(V, M):
-    """crm(V) @ M for spatial vectors V = [w; v], M = [m_w; m_v]."""
-    w, v = V[:3], V[3:]
-    return jnp.concatenate([jnp.cross(w, M[:3]), jnp.cross(w, M[3:]) + jnp.cross(v, M[:3])])
+def world_inertia(mass, com, inertia, R, p):
+    """One body's inertia in the world: (m, c, I_c) from its body-frame parameters and pose.
 
-
-def _spatial_kinematics(model: Model, q, qd, qdd, gravity: bool = True):
-    """Outward pass: (R, p, s, S, V, A) with V, A spatial at the world origin, world frame."""
-    q = check_q(model, q)
-    qd = check_q(model, qd, "qd")
-    qdd = check_q(model, qdd, "qdd")
-    R, p, s = joint_frames(model, q)
-    S = motion_subspace(model, p, s)
-    dt = R.dtype
-    a0 = jnp.concatenate([jnp.zeros(3, dt), -model.gravity.astype(dt)]) if gravity else None
-    V, A = [], []
-    for i in range(model.nb):
-        k = model.parents[i]
-        vJ = S[i] * qd[i]
-        vi = vJ if k < 0 else V[k] + vJ
-        ai = S[i] * qdd[i] + _crm_mul(vi, vJ)
-        base = (a0 if a0 is not None else None) if k < 0 else A[k]
-        ai = ai if base is None else base + ai
-        V.append(vi)
-        A.append(ai)
-    return R, p, s, S, jnp.stack(V), jnp.stack(A)
+    Args:
+        mass: scalar (kg); com: (3,) centre of mass, body frame (m); inertia: (3, 3) about the
+            COM, body frame (kg m^2).
+        R, p: (3, 3), (3,) the body's world orientation and origin (m).
+    Returns:
+        (m, c (3,), I_c (3, 3)): mass, world COM c = p + R com, world inertia about the COM
+        I_c = R inertia R^T.
+    """
+    return mass, p + R @ com, R @ inertia @ R.T
 
 
 def _body_inertia_world(model: Model, R, p, i):
-    """(m, c, Ic) of body i: mass, world COM, world inertia about the COM."""
-    c = p[i] + R[i] @ model.com[i]
-    Ic = R[i] @ model.inertia[i] @ R[i].T
-    return model.mass[i], c, Ic
+    """:func:`world_inertia` of body i of a tree posed at (R, p)."""
+    return world_inertia(model.mass[i], model.com[i], model.inertia[i], R[i], p[i])
 
 
-def _body_force(model: Model, R, p, V, A, i):
-    """f_i = I_i a_i + v_i x* (I_i v_i): net spatial force on body i, about the world origin."""
-    m, c, Ic = _body_inertia_world(model, R, p, i)
-    w, v0 = V[i][:3], V[i][3:]
-    al, a0 = A[i][:3], A[i][3:]
+def body_force(m, c, Ic, V, A):
+    """One body-force step: f = I a + v x* (I v), the net spatial force on a body (eq. 5.9).
+
+    Written through the momentum h = [H_O; L], L = m (v_O + omega x c), H_O = I_c omega + c x L,
+    about the world origin, world frame.
+
+    Args:
+        m, c, Ic: the body's mass, world COM (3,) and world inertia about the COM (3, 3)
+            (:func:`world_inertia`).
+        V, A: (6,) its spatial velocity and acceleration at the world origin.
+    Returns:
+        (6,) [moment about the world origin; force] (N m, N).
+    """
+    w, v0 = V[:3], V[3:]
+    al, a0 = A[:3], A[3:]
     L = m * (v0 + jnp.cross(w, c))
     H = Ic @ w + jnp.cross(c, L)
     F_lin = m * (a0 + jnp.cross(al, c))
@@ -99,12 +102,24 @@ def _body_force(model: Model, R, p, V, A, i):
     return jnp.concatenate([n, F])
 
 
+def _inward_step(f_parent, f_child):
+    """One inward step: the parent transmits its own net force plus its child's, f_k += f_i."""
+    return f_parent + f_child
+
+
+def _base_acceleration(model: Model):
+    """[0; -g]: gravity as a fictitious acceleration of the world (Featherstone sec. 5.3)."""
+    g = model.gravity
+    return jnp.concatenate([jnp.zeros(3, g.dtype), -g])
+
+
 # Trees with more bodies than this run the recursion as a lax.scan over the bodies (one compiled
 # step, see _transmitted_scan) instead of unrolled straight-line code: XLA:CPU fuses the unrolled
 # recursion by duplicating shared work into every output (~4x the flops, and compile times of
 # tens of seconds for 15 bodies); the scan carry is a real materialisation point. Small trees
-# stay unrolled, with the structure folded at trace time. Use jaxkin.batched.rnea for the
-# fastest large batches.
+# stay unrolled, with the structure folded at trace time. Both forms run the same per-body steps
+# (kinematics.joint_frame, motion_axis, motion_step; world_inertia, body_force, _inward_step).
+# Use jaxkin.batched.rnea for the fastest large batches.
 UNROLL_MAX_BODIES = 6
 
 
@@ -112,27 +127,30 @@ def _transmitted(model: Model, q, qd, qdd, f_ext):
     """Inward pass: the wrench each joint transmits (about the world origin) and S, p."""
     if model.nb > UNROLL_MAX_BODIES:
         return _transmitted_scan(model, q, qd, qdd, f_ext)
-    R, p, s, S, V, A = _spatial_kinematics(model, q, qd, qdd)
+    R, p, _, S, V, A = body_motion(model, q, qd, qdd, _base_acceleration(model))
     f_ext = _check_fext(model, f_ext, R.dtype)
     f = []
     for i in range(model.nb):
-        fi = jnp.zeros(6, R.dtype) if model.massless[i] else _body_force(model, R, p, V, A, i)
+        if model.massless[i]:
+            fi = jnp.zeros(6, R.dtype)
+        else:
+            fi = body_force(*_body_inertia_world(model, R, p, i), V[i], A[i])
         if f_ext is not None:
             fi = fi - f_ext[i]
         f.append(fi)
     for i in reversed(range(model.nb)):
         k = model.parents[i]
         if k >= 0:
-            f[k] = f[k] + f[i]
+            f[k] = _inward_step(f[k], f[i])
     return jnp.stack(f), S, p
 
 
 def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
-    """_transmitted as two lax.scan passes over the bodies (same equations, generic axes).
+    """_transmitted as two lax.scan passes over the bodies (the same steps, generic axes).
 
     The carry holds every body's pose, velocity and acceleration in slots (nb + 1 rows; the last
     one is the world), so a body reads its parent's row by index: the topology enters as a
-    constant index array, the kinds as 0/1 weights.
+    constant index array, the kinds as traced booleans.
     """
     q = check_q(model, q)
     qd = check_q(model, qd, "qd")
@@ -142,20 +160,17 @@ def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
     f_ext = _check_fext(model, f_ext, dt)
     parent = np.array([nb if k < 0 else k for k in model.parents], dtype=np.int32)
     rev = np.array([k == "revolute" for k in model.kinds], dtype=bool)
-    world_R = jnp.eye(3, dtype=dt)
-    a0 = jnp.concatenate([jnp.zeros(3, dt), -model.gravity.astype(dt)])
     carry0 = (
-        jnp.broadcast_to(world_R, (nb + 1, 3, 3)),
+        jnp.broadcast_to(jnp.eye(3, dtype=dt), (nb + 1, 3, 3)),
         jnp.zeros((nb + 1, 3), dt),
         jnp.zeros((nb + 1, 6), dt),
-        jnp.broadcast_to(a0, (nb + 1, 6)),
+        jnp.broadcast_to(_base_acceleration(model).astype(dt), (nb + 1, 6)),
     )
-    axis = model.axis.astype(dt)
     xs = (
         jnp.arange(nb),
         jnp.asarray(parent),
         jnp.asarray(rev),
-        axis,
+        model.axis.astype(dt),
         model.origin.astype(dt),
         model.rotation.astype(dt),
         model.mass.astype(dt),
@@ -169,30 +184,11 @@ def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
 
     def outward(carry, x):
         Rs, ps, Vs, As = carry
-        i, k, is_rev, ax, o, rot, m, com, inertia, qi, qdi, qddi, fx = x
-        Rp, pp = Rs[k], ps[k]
-        Rf = Rp @ rot
-        pj = pp + Rp @ o
-        s_w = Rf @ ax
-        R = Rf @ rot_axis(ax, jnp.where(is_rev, qi, 0.0))
-        p = pj + jnp.where(is_rev, 0.0, qi) * s_w
-        S = jnp.where(
-            is_rev,
-            jnp.concatenate([s_w, jnp.cross(p, s_w)]),
-            jnp.concatenate([jnp.zeros(3, dt), s_w]),
-        )
-        vJ = S * qdi
-        V = Vs[k] + vJ
-        A = As[k] + S * qddi + _crm_mul(V, vJ)
-        # body force about the world origin, eq. f = I a + v x* I v
-        c = p + R @ com
-        Ic = R @ inertia @ R.T
-        w, v0 = V[:3], V[3:]
-        L = m * (v0 + jnp.cross(w, c))
-        H = Ic @ w + jnp.cross(c, L)
-        F_lin = m * (A[3:] + jnp.cross(A[:3], c))
-        n = Ic @ A[:3] + jnp.cross(c, F_lin) + jnp.cross(w, H) + jnp.cross(v0, L)
-        f = jnp.concatenate([n, F_lin + jnp.cross(w, L)]) - fx
+        i, k, is_rev, axis, origin, rotation, m, com, inertia, qi, qdi, qddi, fx = x
+        R, p, s = joint_frame(Rs[k], ps[k], rotation, origin, axis, qi, is_rev)
+        S = motion_axis(p, s, is_rev)
+        V, A = motion_step(S, qdi, qddi, Vs[k], As[k])
+        f = body_force(*world_inertia(m, com, inertia, R, p), V, A) - fx
         carry = (Rs.at[i].set(R), ps.at[i].set(p), Vs.at[i].set(V), As.at[i].set(A))
         return carry, (S, p, f)
 
@@ -200,8 +196,7 @@ def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
 
     def inward(F, x):
         i, k = x
-        F = F.at[k].add(F[i])
-        return F, None
+        return F.at[k].set(_inward_step(F[k], F[i])), None
 
     F0 = jnp.concatenate([f, jnp.zeros((1, 6), dt)])
     F, _ = jax.lax.scan(inward, F0, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
@@ -298,10 +293,7 @@ def forward_dynamics(model: Model, q, qd, tau, f_ext=None):
 
 def kinetic_energy(model: Model, q, qd):
     """Kinetic energy (J) summed over bodies, from the body velocities."""
-    from jaxkin.kinematics import body_velocities
-
-    R, p = joint_frames(model, q)[:2]
-    V = body_velocities(model, q, qd)
+    R, p, _, _, V, _ = body_motion(model, q, qd)
     T = jnp.zeros((), R.dtype)
     for i in range(model.nb):
         m, c, Ic = _body_inertia_world(model, R, p, i)

@@ -8,7 +8,11 @@ the velocity of the body-fixed point that coincides with the world origin. Use
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
+import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxkin.model import Model, check_q
 from jaxkin.spatial import rot_axis
@@ -17,6 +21,12 @@ __all__ = [
     "forward_kinematics",
     "joint_frames",
     "body_velocities",
+    "body_motion",
+    "BodyMotion",
+    "joint_frame",
+    "motion_axis",
+    "motion_subspace",
+    "motion_step",
     "point_position",
     "point_velocity",
     "point_acceleration",
@@ -43,8 +53,68 @@ def _rmul_elementary(M, code: int, c, s):
     return jnp.stack(cols, axis=1)
 
 
+def joint_frame(
+    R_parent,
+    p_parent,
+    rotation,
+    origin,
+    axis,
+    q,
+    revolute,
+    axis_code: int = -1,
+    axis_sign: float = 1.0,
+    rot_identity: bool = False,
+):
+    """One outward step of the pose pass: a body's world pose and joint axis from its parent's.
+
+    R = R_parent R_0 R_joint(q) (revolute) or R_parent R_0 (prismatic), p = p_parent + R_parent o
+    (+ s q for a prismatic joint), s = R_parent R_0 a, with (o, R_0) the joint frame in the parent
+    frame at q = 0 and a the joint axis in that frame.
+
+    Args:
+        R_parent, p_parent: (3, 3), (3,) the parent body's world orientation and origin (m), or
+            None for the world (identity, origin: the products are skipped at trace time).
+        rotation: (3, 3) R_0; origin: (3,) o (m); axis: (3,) unit a, joint frame.
+        q: scalar joint coordinate (rad or m).
+        revolute: the joint kind, a Python bool (branch folded at trace time) or a traced bool
+            scalar (both kinds evaluated, one selected: for a ``lax.scan`` over mixed bodies).
+        axis_code: 0/1/2 when ``axis`` is known at trace time to be +-x/+-y/+-z (elementary
+            rotation, static bool ``revolute`` only), -1 generic (Rodrigues).
+        axis_sign: the sign of that coordinate axis (used with ``axis_code`` >= 0).
+        rot_identity: True when ``rotation`` is known to be the identity (product skipped).
+    Returns:
+        (R (3, 3), p (3,), s (3,)): the body's world orientation, origin (m) and unit joint
+        axis, world frame.
+    """
+    # joint frame at zero displacement
+    if rot_identity:
+        Rf = R_parent
+    else:
+        Rf = rotation if R_parent is None else R_parent @ rotation
+    pj = origin if R_parent is None else p_parent + R_parent @ origin
+    code, sign = axis_code, axis_sign
+    if code >= 0:
+        s_w = (jnp.eye(3, dtype=q.dtype)[code] if Rf is None else Rf[:, code]) * sign
+    else:
+        s_w = axis if Rf is None else Rf @ axis
+    if not isinstance(revolute, (bool, np.bool_)):
+        # traced kind: a zero angle (prismatic) or a zero displacement (revolute)
+        Rj = rot_axis(axis, jnp.where(revolute, q, 0.0))
+        R = Rj if Rf is None else Rf @ Rj
+        return R, pj + jnp.where(revolute, 0.0, q) * s_w, s_w
+    if revolute:
+        if code >= 0:
+            R = _rmul_elementary(Rf, code, jnp.cos(q), sign * jnp.sin(q))
+        else:
+            Rj = rot_axis(axis, q)
+            R = Rj if Rf is None else Rf @ Rj
+        return R, pj, s_w
+    R = jnp.eye(3, dtype=q.dtype) if Rf is None else Rf
+    return R, pj + s_w * q, s_w
+
+
 def joint_frames(model: Model, q):
-    """Per-body world pose and world joint axis.
+    """Per-body world pose and world joint axis (the pose pass, :func:`joint_frame` per body).
 
     Args:
         model: the tree.
@@ -57,33 +127,21 @@ def joint_frames(model: Model, q):
     Rs, ps, ss = [], [], []
     for i in range(model.nb):
         k = model.parents[i]
-        Rp = None if k < 0 else Rs[k]
-        pp = None if k < 0 else ps[k]
-        # joint frame at zero displacement
-        if model.rot_identity[i]:
-            Rf = Rp
-        else:
-            Rf = model.rotation[i] if Rp is None else Rp @ model.rotation[i]
-        o = model.origin[i]
-        pj = o if Rp is None else pp + Rp @ o
-        code, sign = model.axis_code[i], model.axis_sign[i]
-        if code >= 0:
-            s_w = (jnp.eye(3, dtype=q.dtype)[code] if Rf is None else Rf[:, code]) * sign
-        else:
-            s_w = model.axis[i] if Rf is None else Rf @ model.axis[i]
-        if model.kinds[i] == "revolute":
-            if code >= 0:
-                R = _rmul_elementary(Rf, code, jnp.cos(q[i]), sign * jnp.sin(q[i]))
-            else:
-                Rj = rot_axis(model.axis[i], q[i])
-                R = Rj if Rf is None else Rf @ Rj
-            p = pj
-        else:
-            R = jnp.eye(3, dtype=q.dtype) if Rf is None else Rf
-            p = pj + s_w * q[i]
+        R, p, s = joint_frame(
+            None if k < 0 else Rs[k],
+            None if k < 0 else ps[k],
+            model.rotation[i],
+            model.origin[i],
+            model.axis[i],
+            q[i],
+            model.kinds[i] == "revolute",
+            axis_code=model.axis_code[i],
+            axis_sign=model.axis_sign[i],
+            rot_identity=model.rot_identity[i],
+        )
         Rs.append(R)
         ps.append(p)
-        ss.append(s_w)
+        ss.append(s)
     return jnp.stack(Rs), jnp.stack(ps), jnp.stack(ss)
 
 
@@ -100,28 +158,116 @@ def forward_kinematics(model: Model, q):
     return R, p
 
 
+def motion_axis(p, s, revolute):
+    """World-frame motion subspace of one joint at the world origin: [s; p x s] or [0; s].
+
+    Args:
+        p: (3,) the joint's world position (m); s: (3,) its unit world axis.
+        revolute: Python bool (folded at trace time) or traced bool scalar (selected).
+    Returns:
+        S (6,) [angular; linear]: the body's spatial velocity at the world origin per unit rate.
+    """
+    if isinstance(revolute, (bool, np.bool_)):
+        if revolute:
+            return jnp.concatenate([s, jnp.cross(p, s)])
+        return jnp.concatenate([jnp.zeros_like(s), s])
+    return jnp.where(
+        revolute, jnp.concatenate([s, jnp.cross(p, s)]), jnp.concatenate([jnp.zeros_like(s), s])
+    )
+
+
 def motion_subspace(model: Model, p, s):
     """World-frame motion subspaces S (nb, 6) = [s; p x s] (revolute) or [0; s] (prismatic)."""
-    cols = []
+    return jnp.stack(
+        [motion_axis(p[i], s[i], model.kinds[i] == "revolute") for i in range(model.nb)]
+    )
+
+
+def _crm_mul(V, M):
+    """crm(V) @ M = V x M for spatial motion vectors V = [w; v], M = [m_w; m_v]."""
+    w, v = V[:3], V[3:]
+    return jnp.concatenate([jnp.cross(w, M[:3]), jnp.cross(w, M[3:]) + jnp.cross(v, M[:3])])
+
+
+def motion_step(S, qd, qdd, V_parent, A_parent):
+    """One outward step of the velocity / acceleration pass (Featherstone eq. 5.7, world frame).
+
+    v_i = v_parent + S qd,  a_i = a_parent + (S qdd + v_i x S qd), spatial at the world origin
+    (S is constant in the body, so its rate is v_i x S).
+
+    Args:
+        S: (6,) the joint's motion subspace (:func:`motion_axis`).
+        qd, qdd: scalar joint rate and acceleration; ``qdd`` None skips the acceleration.
+        V_parent, A_parent: (6,) the parent's spatial velocity and acceleration, or None for
+            the world at rest (``A_parent`` carries a base acceleration such as [0; -g]).
+    Returns:
+        (V (6,), A (6,) or None).
+    """
+    vJ = S * qd
+    V = vJ if V_parent is None else V_parent + vJ
+    if qdd is None:
+        return V, None
+    A = S * qdd + _crm_mul(V, vJ)
+    return V, (A if A_parent is None else A_parent + A)
+
+
+class BodyMotion(NamedTuple):
+    """Every body's pose and spatial motion (world frame; spatial vectors at the world origin).
+
+    Attributes:
+        R: (nb, 3, 3) orientations. p: (nb, 3) origins (m). s: (nb, 3) unit joint axes.
+        S: (nb, 6) motion subspaces. V: (nb, 6) spatial velocities [omega; v_O].
+        A: (nb, 6) spatial accelerations [omega_dot; a_O] (None when no qdd was given).
+    """
+
+    R: jax.Array
+    p: jax.Array
+    s: jax.Array
+    S: jax.Array
+    V: jax.Array
+    A: jax.Array | None
+
+
+def body_motion(model: Model, q, qd, qdd=None, base_acceleration=None) -> BodyMotion:
+    """The outward pass: poses, velocities and (optionally) accelerations of every body.
+
+    Unrolled at trace time (:func:`joint_frame` and :func:`motion_step` per body, in body order).
+
+    Args:
+        model: the tree.
+        q, qd: (nb,) joint coordinates and rates.
+        qdd: optional (nb,) joint accelerations (None: no accelerations).
+        base_acceleration: optional (6,) spatial acceleration of the world [angular; linear],
+            e.g. [0; -g] to fold gravity into the accelerations (Featherstone sec. 5.3); None =
+            an inertial world.
+    Returns:
+        :class:`BodyMotion`; the accelerations (including ``base_acceleration``) give the
+        classical point accelerations by :func:`point_acceleration`'s formula.
+    """
+    qd = check_q(model, qd, "qd")
+    if qdd is not None:
+        qdd = check_q(model, qdd, "qdd")
+    R, p, s = joint_frames(model, q)
+    S = motion_subspace(model, p, s)
+    a0 = None if base_acceleration is None else jnp.asarray(base_acceleration).astype(R.dtype)
+    V, A = [], []
     for i in range(model.nb):
-        if model.kinds[i] == "revolute":
-            cols.append(jnp.concatenate([s[i], jnp.cross(p[i], s[i])]))
-        else:
-            cols.append(jnp.concatenate([jnp.zeros_like(s[i]), s[i]]))
-    return jnp.stack(cols)
+        k = model.parents[i]
+        Vi, Ai = motion_step(
+            S[i],
+            qd[i],
+            None if qdd is None else qdd[i],
+            None if k < 0 else V[k],
+            a0 if k < 0 else A[k],
+        )
+        V.append(Vi)
+        A.append(Ai)
+    return BodyMotion(R, p, s, S, jnp.stack(V), None if qdd is None else jnp.stack(A))
 
 
 def body_velocities(model: Model, q, qd):
     """Spatial velocity of every body at the world origin, [omega; v_O], world frame (nb, 6)."""
-    qd = check_q(model, qd, "qd")
-    _, p, s = joint_frames(model, q)
-    S = motion_subspace(model, p, s)
-    V = []
-    for i in range(model.nb):
-        k = model.parents[i]
-        vi = S[i] * qd[i]
-        V.append(vi if k < 0 else V[k] + vi)
-    return jnp.stack(V)
+    return body_motion(model, q, qd).V
 
 
 def point_position(model: Model, q, body: int, point):
@@ -139,9 +285,7 @@ def point_velocity(model: Model, q, qd, body: int, point):
 
 def point_acceleration(model: Model, q, qd, qdd, body: int, point):
     """World (classical) acceleration of ``point`` on ``body`` (no gravity), m/s^2."""
-    from jaxkin.dynamics import _spatial_kinematics
-
-    R, p, s, S, V, A = _spatial_kinematics(model, q, qd, qdd, gravity=False)
+    R, p, _, _, V, A = body_motion(model, q, qd, qdd)
     x = p[body] + R[body] @ jnp.asarray(point, dtype=R.dtype)
     w, v0 = V[body][:3], V[body][3:]
     al, a0 = A[body][:3], A[body][3:]

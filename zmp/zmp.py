@@ -24,7 +24,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxkin.dynamics import _body_inertia_world, _spatial_kinematics
+from jaxkin.dynamics import world_inertia
+from jaxkin.kinematics import body_motion
 from jaxkin.model import Model
 from jaxkin.spatial import safe_div
 
@@ -46,14 +47,14 @@ def inertial_wrench(model: Model, q, qd, qdd):
     Returns:
         (6,) world frame: ``sum_k [c_k x f_k - dH_k; f_k]`` with ``f_k = m_k (g - a_ck)``.
     """
-    R, p, s, S, V, A = _spatial_kinematics(model, q, qd, qdd, gravity=False)
+    R, p, _, _, V, A = body_motion(model, q, qd, qdd)
     g = model.gravity.astype(R.dtype)
     n = jnp.zeros(3, R.dtype)
     F = jnp.zeros(3, R.dtype)
     for i in range(model.nb):
         if model.massless[i]:
             continue
-        m, c, Ic = _body_inertia_world(model, R, p, i)
+        m, c, Ic = world_inertia(model.mass[i], model.com[i], model.inertia[i], R[i], p[i])
         w, v0 = V[i][:3], V[i][3:]
         al, a0 = A[i][:3], A[i][3:]
         ac = a0 + jnp.cross(al, c) + jnp.cross(w, v0 + jnp.cross(w, c))  # COM acceleration
