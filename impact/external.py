@@ -77,7 +77,16 @@ class ImpactResult(NamedTuple):
     in_cone: jax.Array
 
 
-def _as_mask(mask, n, name):
+def coordinate_mask(mask, n: int, name: str = "locked"):
+    """A boolean mask over the n coordinates of q, or None (shared by the impact modules).
+
+    Args:
+        mask: None, or (n,) booleans (a list, numpy array or a traced array).
+        n: the number of coordinates.
+        name: the parameter's name for the ValueError.
+    Returns:
+        None, or the (n,) bool array.
+    """
     if mask is None:
         return None
     if isinstance(mask, jax.Array | np.ndarray) or hasattr(mask, "shape"):
@@ -89,8 +98,18 @@ def _as_mask(mask, n, name):
     return m.astype(bool)
 
 
-def _minv_jt(M, J, locked):
-    """M^-1 J^T (n, k) with locked coordinates held fixed."""
+def impulse_response(M, J, locked=None):
+    """X = M^-1 J^T (n, k) with locked coordinates held fixed: the velocity jump dqd = X P.
+
+    Solved with the projected matrix ``Pf M Pf + Pl`` (Pf, Pl the diagonal free/locked masks),
+    so the mask may be traced.
+
+    Args:
+        M: (n, n) mass matrix; J: (k, n) contact Jacobian.
+        locked: None or (n,) bool mask (:func:`coordinate_mask`) of the rigid coordinates.
+    Returns:
+        X (n, k), zero on the locked rows.
+    """
     if locked is None:
         return jnp.linalg.solve(M, J.T)
     free = (~locked).astype(M.dtype)
@@ -101,8 +120,8 @@ def _minv_jt(M, J, locked):
 def effective_mass(M, J, normal=(0.0, 1.0), locked=None):
     """Walker's effective mass ``1 / (n^T J M^-1 J^T n)`` (kg) at a contact, along ``normal``."""
     M, J, n = _check(M, J, None, normal)
-    locked = _as_mask(locked, M.shape[0], "locked")
-    W = J @ _minv_jt(M, J, locked)
+    locked = coordinate_mask(locked, M.shape[0], "locked")
+    W = J @ impulse_response(M, J, locked)
     nk = jnp.zeros(J.shape[0], W.dtype).at[: n.shape[0]].set(n)
     return 1.0 / (nk @ W @ nk)
 
@@ -196,11 +215,11 @@ def contact_impulse(
             f"J must have {d} rows (the contact point's linear velocity) for contact={contact!r} "
             f"with a {d}-D normal, got {k}"
         )
-    locked = _as_mask(locked, nq, "locked")
+    locked = coordinate_mask(locked, nq, "locked")
     e = jnp.asarray(restitution, M.dtype)
     nk = jnp.zeros(k, M.dtype).at[:d].set(n)  # the normal in J's row space
     v_minus = J @ qd_minus
-    X = _minv_jt(M, J, locked)  # dqd = X P
+    X = impulse_response(M, J, locked)  # dqd = X P
     W = J @ X  # W = J M^-1 J^T (locked coordinates removed)
     in_cone = jnp.asarray(True)
 

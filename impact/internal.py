@@ -28,6 +28,7 @@ import jax
 import jax.numpy as jnp
 
 import jaxkin as jk
+from impact.external import coordinate_mask, impulse_response
 from jaxkin.model import Model, check_q
 
 __all__ = ["joint_impulses", "contact_wrench"]
@@ -127,12 +128,10 @@ def joint_impulses(
         return wrenches_of(dqd, P), None
     # S = dF_int/dP with dqd(P) = X J_c^T P: the same pass on the unit impulses, batched with the
     # actual one (everything is linear in (dqd, P))
-    from impact.external import _as_mask, _minv_jt
-
     k = P.shape[0]
     Jc = _contact_jacobian(model0, q, contact_body, contact_point, k)
     M = jk.mass_matrix(model0, q) if mass_matrix is None else jnp.asarray(mass_matrix, q.dtype)
-    X = _minv_jt(M, Jc, _as_mask(locked, model.nb, "locked"))  # dqd = X P
+    X = impulse_response(M, Jc, coordinate_mask(locked, model.nb, "locked"))  # dqd = X P
     dq_cols = jnp.concatenate([dqd[None], X.T], axis=0)
     P_cols = jnp.concatenate([P[None], jnp.eye(k, dtype=q.dtype)], axis=0)
     Wall = jax.vmap(wrenches_of)(dq_cols, P_cols)
