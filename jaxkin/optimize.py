@@ -107,16 +107,39 @@ def best_of(result: OptResult):
     return jax.tree_util.tree_map(lambda x: x[k], result.best_params), losses[k], k
 
 
-def soft_min(x, temperature: float = 0.01, axis=None):
-    """Smooth minimum -t log mean exp(-x / t): tends to min(x) as t -> 0, differentiable."""
+def soft_min(x, temperature: float = 0.01, axis=None, normalization: str = "mean"):
+    """Smooth minimum of ``x`` (log-sum-exp), differentiable; tends to min(x) as t -> 0.
+
+    With t = ``temperature`` (in the units of ``x``: values within about t of the minimum share
+    the weight, the gradient is softmax(-x / t)) and n the number of entries reduced:
+
+    - ``"mean"`` (default): -t log mean exp(-x / t), in [min x, min x + t log n]; a constant
+      array gives its value back;
+    - ``"sum"``: -t log sum exp(-x / t) = the "mean" value - t log n, in [min x - t log n, min x]
+      (a lower bound of the minimum).
+
+    Args:
+        x: array of values.
+        temperature: t > 0, units of ``x``.
+        axis: the axis reduced (None: all entries).
+        normalization: "mean" or "sum", see above.
+    Returns:
+        the smooth minimum, the shape of ``x`` without ``axis``.
+    """
+    if normalization not in ("mean", "sum"):
+        raise ValueError(f'normalization must be "mean" or "sum", got {normalization!r}')
     x = jnp.asarray(x)
+    lse = jax.nn.logsumexp(-x / temperature, axis=axis)
+    if normalization == "sum":
+        return -temperature * lse
     n = x.size if axis is None else x.shape[axis]
-    return -temperature * (jax.nn.logsumexp(-x / temperature, axis=axis) - jnp.log(n))
+    return -temperature * (lse - jnp.log(n))
 
 
-def soft_max(x, temperature: float = 0.01, axis=None):
-    """Smooth maximum, -soft_min(-x)."""
-    return -soft_min(-jnp.asarray(x), temperature, axis)
+def soft_max(x, temperature: float = 0.01, axis=None, normalization: str = "mean"):
+    """Smooth maximum, -soft_min(-x): t log mean exp(x / t) ("mean") or t log sum exp(x / t)
+    ("sum", an upper bound of the maximum); arguments as :func:`soft_min`."""
+    return -soft_min(-jnp.asarray(x), temperature, axis, normalization)
 
 
 def hinge_penalty(x, bound, weight: float = 1.0, upper: bool = True):
