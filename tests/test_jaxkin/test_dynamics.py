@@ -84,32 +84,51 @@ def test_massless_branching_body_is_rejected_by_export():
         jk.export.to_mjcf(jk.Model.from_tree(joints, bodies))
 
 
+def _identity_terms(model, q, qd, qdd):
+    """Every quantity the identities compare, as one program (one compilation per tree)."""
+    z = jnp.zeros_like(q)
+    tau = jk.rnea(model, q, qd, qdd)
+    return dict(
+        M=jk.mass_matrix(model, q),
+        g=jk.rnea(model, q, z, z),
+        b=jk.rnea(model, q, qd, z),
+        gravity_torques=jk.gravity_torques(model, q),
+        bias_torques=jk.bias_torques(model, q, qd),
+        tau=tau,
+        kinetic_energy=jk.kinetic_energy(model, q, qd),
+        grad_potential=jax.grad(lambda x: jk.potential_energy(model, x))(q),
+        forward_dynamics=jk.forward_dynamics(model, q, qd, tau),
+    )
+
+
+@pytest.fixture(scope="module")
+def identity_terms():
+    # jitted once for the module (eager op-by-op dispatch of a 15-body recursion is slow; jit =
+    # eager is tested below); each tree's topology compiles once, all terms together
+    return jax.jit(_identity_terms)
+
+
 @pytest.mark.parametrize("seed", SEEDS)
-def test_identities(seed):
+def test_identities(seed, identity_terms):
     rng = np.random.default_rng(300 + seed)
     nb = int(rng.integers(2, 16))
     model = random_tree(seed, nb, depth_first=False)
     q, qd, qdd = _state(rng, nb)
-    # jitted (eager op-by-op dispatch of a 15-body recursion is slow); jit = eager is tested below
-    rnea = jax.jit(jk.rnea)
-    M = np.asarray(jax.jit(jk.mass_matrix)(model, q))
+    t = {k: np.asarray(v) for k, v in identity_terms(model, q, qd, qdd).items()}
+    M, g, b = t["M"], t["g"], t["b"]
     # M symmetric positive definite
     assert_close(M, M.T, TOL_IDENTITY)
     assert np.linalg.eigvalsh(M).min() > 0
-    z = np.zeros(nb)
-    g = rnea(model, q, z, z)
-    b = rnea(model, q, qd, z)
-    assert_close(jax.jit(jk.gravity_torques)(model, q), g, TOL_IDENTITY)
-    assert_close(jax.jit(jk.bias_torques)(model, q, qd), b, TOL_IDENTITY)
+    assert_close(t["gravity_torques"], g, TOL_IDENTITY)
+    assert_close(t["bias_torques"], b, TOL_IDENTITY)
     # rnea is affine in qdd with slope M
-    assert_close(rnea(model, q, qd, qdd), M @ qdd + b, TOL_IDENTITY)
+    assert_close(t["tau"], M @ qdd + b, TOL_IDENTITY)
     # kinetic energy 1/2 qd^T M qd
-    assert_close(jax.jit(jk.kinetic_energy)(model, q, qd), 0.5 * qd @ M @ qd, TOL_IDENTITY)
+    assert_close(t["kinetic_energy"], 0.5 * qd @ M @ qd, TOL_IDENTITY)
     # gravity torques are the gradient of the potential energy
-    assert_close(jax.jit(jax.grad(lambda x: jk.potential_energy(model, x)))(q), g, TOL_IDENTITY)
+    assert_close(t["grad_potential"], g, TOL_IDENTITY)
     # forward dynamics inverts inverse dynamics
-    tau = rnea(model, q, qd, qdd)
-    assert_close(jax.jit(jk.forward_dynamics)(model, q, qd, tau), qdd, 1e-8)
+    assert_close(t["forward_dynamics"], qdd, 1e-8)
 
 
 def test_lagrange_equations_by_autodiff():
@@ -234,11 +253,17 @@ def test_transforms_jit_vmap_one_trace_and_float32():
     # jit = eager (op by op) on one state
     assert_close(jk.rnea(model, Q[0], QD[0], QDD[0]), loop[0], 1e-12)
     assert not np.allclose(out, out2)
-    # vmap over designs (in_axes=(0, None, ...)): a batch of models with different masses
+    # vmap over designs (in_axes=(0, None, ...)): a batch of two models, the second with every
+    # mass and inertia doubled. tau is linear in the inertial parameters (m, m c, I), gravity
+    # included (its torques are m g terms), so the doubled design needs exactly twice the torques
     models = jax.tree_util.tree_map(lambda x: jnp.stack([x, x * 1.0]), model)
-    models = models.replace(mass=models.mass.at[1].multiply(2.0))
+    models = models.replace(
+        mass=models.mass.at[1].multiply(2.0), inertia=models.inertia.at[1].multiply(2.0)
+    )
     tau_d = jax.vmap(jk.rnea, in_axes=(0, None, None, None))(models, Q[0], QD[0], QDD[0])
     assert_close(tau_d[0], out[0], 1e-12)
+    assert_close(tau_d[1], 2.0 * tau_d[0], 1e-12 * (1 + np.abs(out[0]).max()))
+    assert not np.allclose(tau_d[1], tau_d[0])
     # float32 end to end
     m32 = model.astype(jnp.float32)
     t32 = jax.jit(jk.rnea)(m32, *(jnp.asarray(x[0], jnp.float32) for x in (Q, QD, QDD)))

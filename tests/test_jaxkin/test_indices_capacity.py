@@ -1,4 +1,5 @@
-"""jaxkin.indices capability indices and sizing (redundant_arm spec 6-7), generic inputs.
+"""jaxkin.capacity (re-exported by jaxkin.indices): capability indices and sizing (redundant_arm
+spec 6-7), generic inputs.
 
 References: brute force over task directions, scipy's generalized symmetric eigensolver, the
 definitions (round trips), facet enumeration by sampling for the zonogon.
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from jaxkin import indices
+from jaxkin import capacity, indices, optimize
 
 N_DIR = 20000
 # sampled directions: O(dt^2) error at a smooth minimum (spec T6)
@@ -158,6 +159,24 @@ def test_smooth_min():
     x = jnp.array([3.0, 1.0, 2.0])
     s = indices.smooth_min(x, 0.1)
     assert float(s) <= 1.0 and float(s) >= 1.0 - 0.1 * np.log(3)
+    # the alias of the one smooth minimum, "sum" normalisation, to the bit
+    assert float(s) == float(optimize.soft_min(x, 0.1, normalization="sum"))
+    # "mean" = "sum" + t log n, and lies above the minimum; soft_max mirrors soft_min
+    mean = optimize.soft_min(x, 0.1)
+    np.testing.assert_allclose(mean - s, 0.1 * np.log(3), rtol=1e-12)
+    assert 1.0 <= float(mean) <= 1.0 + 0.1 * np.log(3)
+    for norm in ("mean", "sum"):
+        mx = optimize.soft_max(x, 0.1, normalization=norm)
+        assert float(mx) == -float(optimize.soft_min(-x, 0.1, normalization=norm))
+    assert 3.0 <= float(optimize.soft_max(x, 0.1, normalization="sum")) <= 3.0 + 0.1 * np.log(3)
+    with pytest.raises(ValueError, match="normalization"):
+        optimize.soft_min(x, 0.1, normalization="max")
+
+
+def test_indices_reexports_capacity():
+    for name in capacity.__all__:
+        assert getattr(indices, name) is getattr(capacity, name)
+        assert name in indices.__all__
 
 
 def test_value_errors():
