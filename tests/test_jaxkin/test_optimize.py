@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+import pytest
 
 from jaxkin import optimize
 from tests.helpers import TraceCounter
@@ -55,3 +56,39 @@ def test_soft_min_max_box():
     np.testing.assert_allclose(optimize.unbox(b, 1.0, 2.0), u, atol=1e-9)
     assert float(optimize.hinge_penalty(jnp.array(3.0), 2.0, 10.0)) == 10.0
     assert float(optimize.hinge_penalty(jnp.array(1.0), 2.0)) == 0.0
+
+
+def test_history_progress_and_nonfinite_modes(capsys):
+    # history[k] is the loss at the k-th iterate, before its update: plain gradient descent on
+    # (x - 1)^2 with rate 0.25 halves the error every step (x_k = 1 - 2^-k from x_0 = 0)
+    def loss(x):
+        return jnp.sum((x - 1.0) ** 2)
+
+    run = jax.jit(lambda x0: optimize.minimize(loss, x0, optax.sgd(0.25), steps=6))
+    r = run(jnp.zeros(1))
+    np.testing.assert_allclose(r.history, 0.25 ** np.arange(6), rtol=1e-12)
+    np.testing.assert_allclose(r.loss, 0.25**6, rtol=1e-12)
+    # the progress bar ticks on stderr and changes nothing
+    rp = optimize.minimize(loss, jnp.zeros(1), optax.sgd(0.25), steps=6, progress="fit")
+    jax.effects_barrier()
+    assert "fit" in capsys.readouterr().err
+    np.testing.assert_array_equal(rp.history, r.history)
+    np.testing.assert_array_equal(rp.params, r.params)
+    res = optimize.multistart(loss, jnp.zeros((3, 1)), optax.sgd(0.25), 6, progress=True)
+    jax.effects_barrier()
+    assert res.history.shape == (3, 6) and "6/6" in capsys.readouterr().err
+
+    # a NaN in one gradient entry: "step" drops the whole step, "entry" only that entry
+    def half_bad(x):
+        return (x[0] - 1.0) ** 2 + 0.0 * jnp.sqrt(x[1])
+
+    x0 = jnp.array([0.0, -1.0])
+    step = optimize.minimize(half_bad, x0, optax.sgd(0.25), steps=6)
+    entry = optimize.minimize(half_bad, x0, optax.sgd(0.25), steps=6, nonfinite="entry")
+    np.testing.assert_array_equal(step.params, x0)
+    np.testing.assert_allclose(entry.params, [1.0 - 0.5**6, -1.0], rtol=1e-12)
+    assert not np.isfinite(float(step.best_loss))  # no iterate had a finite loss
+    with pytest.raises(ValueError, match="nonfinite"):
+        optimize.minimize(loss, x0, optax.sgd(0.1), steps=2, nonfinite="skip")
+    with pytest.raises(ValueError, match="steps"):
+        optimize.minimize(loss, x0, optax.sgd(0.1), steps=0)
