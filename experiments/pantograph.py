@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from experiments.runner import figure, progress, study, write_csv
-from jaxkin import indices
+from jaxkin import indices, optimize
 from jaxkin import workspace as ws
 from jaxkin.mechanisms import haptic_rivals as hr
 from jaxkin.mechanisms import pantograph_haptic as ph
@@ -215,11 +215,21 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
     plt = _plt()
     devices = {n: _device(n) for n in DEVICES}
     rows = _axis_curves(cfg, devices)
-    # tables
+    summary = _axis_summary(out, cfg, rows)
+    _plot_axis_curves(plt, out, cfg, rows)
+    cows = _comparison_cows(out, cfg, devices, summary)
+    _plot_cows(plt, out, cfg, cows)
+    ows = _comparison_ows(cfg, devices, summary)
+    _plot_ows(plt, out, cfg, ows, summary)
+    _comparison_notes(out, cfg, summary, rows, list(cows), devices)
+    return summary
+
+
+def _axis_summary(out, cfg, rows):
+    """Axis tables (CSV per device) and the ratio / mean summary keys of the axis curves."""
     for name in DEVICES:
         cols = {k: [r[k] for r in rows[name]] for k in rows[name][0]}
         write_csv(out / f"axis_indices_{name}.csv", cols)
-    oz = np.array(cfg.oz_mm)
     summary: dict = {}
     rf = _ratio_best(rows, "gpi_force_max")
     rt = _ratio_best(rows, "gpi_torque_max")
@@ -239,7 +249,12 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
         summary[f"cube_feasible_fraction_min_{name}"] = float(
             min(r["n_feasible"] / r["n_samples"] for r in rows[name])
         )
-    # index figures against height
+    return summary
+
+
+def _plot_axis_curves(plt, out, cfg, rows):
+    """Figure axis_indices.png: every index against the height O_z, one line per device."""
+    oz = np.array(cfg.oz_mm)
     panels = [
         ("gpi_force_max", "GPI force, max [N/(N m)]"),
         ("gpi_force_min", "GPI force, min [N/(N m)]"),
@@ -259,10 +274,16 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
         ax.set_title(lab, fontsize=9)
         ax.grid(alpha=0.3)
     axs[0, 0].legend()
-    fig.suptitle("Indices along the axis (30 mm cube averages; sensitivity at the centre)")
+    fig.suptitle(
+        f"Indices along the axis ({cfg.cube_mm:g} mm cube averages; sensitivity at the centre)"
+    )
     fig.tight_layout()
     figure(out / "axis_indices.png", fig)
-    # constant-orientation workspaces
+
+
+def _comparison_cows(out, cfg, devices, summary):
+    """Constant-orientation workspaces of every case (R = I): volumes and projection measures
+    into the summary and cow_volumes.csv. Returns {case: COW}."""
     h = cfg.h_mm * 1e-3
     cows = {}
     cows["proposed"] = ws.constant_orientation_workspace(_feas_prop, devices["proposed"], h=h)
@@ -297,12 +318,17 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
         vol_rows["x_extent_mm"].append(pm["x_extent_m"] * 1e3)
         vol_rows["y_extent_mm"].append(pm["y_extent_m"] * 1e3)
         vol_rows["disc_diameter_mm"].append(pm["disc_diameter_m"] * 1e3)
-    summary["cow_volume_L_proposed_rrr20"] = summary.pop("cow_volume_L_proposed_rrr")
-    summary["cow_disc_diameter_mm_proposed_rrr20"] = summary.pop(
+    tag = f"rrr{cfg.theta_lim_deg:g}"
+    summary[f"cow_volume_L_proposed_{tag}"] = summary.pop("cow_volume_L_proposed_rrr")
+    summary[f"cow_disc_diameter_mm_proposed_{tag}"] = summary.pop(
         "cow_disc_diameter_mm_proposed_rrr"
     )
     write_csv(out / "cow_volumes.csv", vol_rows)
-    case_names = list(cows)
+    return cows
+
+
+def _plot_cows(plt, out, cfg, cows):
+    """Figures cow_sections.png (x-y and x-z projections) and cow_slices_proposed.png."""
     show = [
         "proposed",
         "proposed_rrr",
@@ -342,7 +368,11 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
         )
         ax.set_title(f"proposed, z = {z:.0f} mm", fontsize=8)
     figure(out / "cow_slices_proposed.png", fig)
-    # orientation workspaces at (0, 0, 230 mm)
+
+
+def _comparison_ows(cfg, devices, summary):
+    """Orientation workspaces at ow_position_mm: tilt capability and reach into the summary.
+    Returns {case: orientation workspace}."""
     p_ow = np.array(cfg.ow_position_mm) * 1e-3
     steps = dict(
         phi_step=cfg.phi_step_deg * DEG,
@@ -368,6 +398,11 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
     lim0 = f"ball{cfg.ball_limits_deg[0]:g}"
     for name in ("uci", "kaist"):
         summary[f"tilt_capability_deg_{name}"] = summary[f"tilt_capability_deg_{name}_{lim0}"]
+    return ows
+
+
+def _plot_ows(plt, out, cfg, ows, summary):
+    """Figures orientation_workspace.png (projected, polar) and the proposed device's 3-D one."""
     fig, axs = plt.subplots(
         1, len(ows), subplot_kw={"projection": "polar"}, figsize=(3.6 * len(ows), 3.8)
     )
@@ -407,15 +442,21 @@ def run_comparison(cfg: ComparisonConfig, out: Path) -> dict:
     ax.set_zlabel("sigma [deg]")
     ax.set_title("proposed: orientation workspace (tilt-and-torsion)", fontsize=9)
     figure(out / "orientation_workspace_3d_proposed.png", fig)
-    _comparison_notes(out, cfg, summary, rows, case_names)
-    return summary
 
 
-def _comparison_notes(out, cfg, s, rows, case_names):
+def _mm(x):
+    return f"{float(x) * 1e3:g}"
+
+
+def _comparison_notes(out, cfg, s, rows, case_names, devices):
     lim0 = f"ball{cfg.ball_limits_deg[0]:g}"
+    rrr = f"rrr{cfg.theta_lim_deg:g}"
+    p, u, k = devices["proposed"], devices["uci"], devices["kaist"]
     lines = [
-        "Three devices with base radius = handle radius = 128 mm (spec 11.1): proposed "
-        "(L1 = L2 = 80, L3 = 160 mm), UCI (L1 = L2 = 190 mm), KAIST (L1 = L2 = 190, B = 60 mm); "
+        f"Three devices with base radius R0 = {_mm(p.R0)} / {_mm(u.R0)} / {_mm(k.R0)} mm and "
+        f"handle radius R1 = {_mm(p.R1)} / {_mm(u.R1)} / {_mm(k.R1)} mm (spec 11.1): proposed "
+        f"(L1 = {_mm(p.L1)}, L2 = {_mm(p.L2)}, L3 = {_mm(p.L3)} mm), UCI (L1 = {_mm(u.L1)}, "
+        f"L2 = {_mm(u.L2)} mm), KAIST (L1 = {_mm(k.L1)}, L2 = {_mm(k.L2)}, B = {_mm(k.B)} mm); "
         "rival legs modelled as in spec 11.2 (tangential base hinge, ball joint at the tip).",
         f"Axis curves: O_z in {min(cfg.oz_mm):g}..{max(cfg.oz_mm):g} mm, indices averaged over a "
         f"{cfg.cube_mm:g} mm cube ({cfg.cube_n}^3 samples, R = I); sensitivities at the cube "
@@ -429,14 +470,14 @@ def _comparison_notes(out, cfg, s, rows, case_names):
         f"{s['gpi_torque_max_ratio_max']:.3f} |",
         f"| S_z ratio, max over O_z | {s['sensitivity_z_ratio_max']:.3f} |",
         f"| S_gamma ratio, max over O_z | {s['sensitivity_gamma_ratio_max']:.3f} |",
-        f"| COW volume proposed / + RRR 20 deg [L] | {s['cow_volume_L_proposed']:.2f} / "
-        f"{s['cow_volume_L_proposed_rrr20']:.2f} |",
+        f"| COW volume proposed / + RRR {cfg.theta_lim_deg:g} deg [L] | "
+        f"{s['cow_volume_L_proposed']:.2f} / {s['cow_volume_L_proposed_' + rrr]:.2f} |",
         f"| COW volume UCI: free / {lim0} [L] | {s['cow_volume_L_uci']:.2f} / "
         f"{s['cow_volume_L_uci_' + lim0]:.2f} |",
         f"| COW volume KAIST: free / {lim0} [L] | {s['cow_volume_L_kaist']:.2f} / "
         f"{s['cow_volume_L_kaist_' + lim0]:.2f} |",
-        f"| tilt capability at (0, 0, 230 mm): proposed / UCI / KAIST ({lim0}) [deg] | "
-        f"{s['tilt_capability_deg_proposed']:.0f} / {s['tilt_capability_deg_uci']:.0f} / "
+        f"| tilt capability at {tuple(cfg.ow_position_mm)} mm: proposed / UCI / KAIST ({lim0}) "
+        f"[deg] | {s['tilt_capability_deg_proposed']:.0f} / {s['tilt_capability_deg_uci']:.0f} / "
         f"{s['tilt_capability_deg_kaist']:.0f} |",
         "",
         "The source reports the comparison only as curves (GPI and sensitivity against height); "
@@ -445,7 +486,7 @@ def _comparison_notes(out, cfg, s, rows, case_names):
         "their workspaces in particular depend on the hinge and ball-range readings, reported "
         "for both ball readings. The proposed device's larger GPI follows from its shorter "
         "links (J scales with 1/length); the rivals' much larger unlimited COW comes from their "
-        "190 mm links and is cut by the ball-joint range.",
+        f"{_mm(u.L1)} mm links and is cut by the ball-joint range.",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
 
@@ -492,23 +533,22 @@ SWEEP_PARAM = {"S1": "L1/L2", "S2": "(L1+L2)/L3", "S3": "R0/R1", "S4-A": "SL1_mm
 def _sweep_designs(cfg):
     """(sweep, q, design, theta_lim or None) for every design of spec 10."""
     base = ph.Design.paper()
+    L12 = base.L1 + base.L2
     qs = np.linspace(cfg.q_lo, cfg.q_hi, cfg.n_values)
     out = []
     for sw in cfg.sweeps:
-        if sw == "S1":
-            out += [
-                (sw, q, base.replace(L1=0.16 * q / (1 + q), L2=0.16 / (1 + q)), None) for q in qs
-            ]
-        elif sw == "S2":
-            out += [(sw, q, base.replace(L3=0.16 / q), None) for q in qs]
-        elif sw == "S3":
-            out += [(sw, q, base.replace(R0=0.128 * q), None) for q in qs]
+        if sw == "S1":  # L1 / L2 = q at fixed L1 + L2
+            out += [(sw, q, base.replace(L1=L12 * q / (1 + q), L2=L12 / (1 + q)), None) for q in qs]
+        elif sw == "S2":  # (L1 + L2) / L3 = q
+            out += [(sw, q, base.replace(L3=L12 / q), None) for q in qs]
+        elif sw == "S3":  # R0 / R1 = q
+            out += [(sw, q, base.replace(R0=base.R1 * q), None) for q in qs]
         elif sw == "S4-A":
             out += [(sw, sl, base.replace(SL1=sl * 1e-3), None) for sl in cfg.sl1_mm]
         else:
             for sl in cfg.sl1_mm:
                 lim = float(ph.rrr_limit_angle(cfg.p_d_mm * 1e-3, cfg.t_mm * 1e-3, sl * 1e-3))
-                d = base.replace(R0=0.128 + sl * 1e-3, SL1=sl * 1e-3)  # R_Q fixed at 128 mm
+                d = base.replace(R0=base.R0 + sl * 1e-3, SL1=sl * 1e-3)  # R_Q = base R0
                 out.append((sw, sl, d, lim))
     return out
 
@@ -561,46 +601,69 @@ INDEX_KEYS = [
 def run_design_study(cfg: DesignStudyConfig, out: Path) -> dict:
     jax.config.update("jax_enable_x64", True)
     plt = _plt()
-    h = cfg.h_mm * 1e-3
     table = []
     for sw, q, d, lim in progress(_sweep_designs(cfg), desc="designs"):
-        if lim is None:
-            cow = ws.constant_orientation_workspace(_feas_prop, d, h=h)
-        else:
-            cow = ws.constant_orientation_workspace(_feas_prop_lim, d, lim, h=h)
-        row = {
-            "sweep": sw,
-            "q": float(q),
-            "L1_mm": float(d.L1) * 1e3,
-            "L2_mm": float(d.L2) * 1e3,
-            "L3_mm": float(d.L3) * 1e3,
-            "R0_mm": float(d.R0) * 1e3,
-            "R1_mm": float(d.R1) * 1e3,
-            "SL1_mm": float(d.SL1) * 1e3,
-            "theta_lim_deg": math.nan if lim is None else lim / DEG,
-            "cow_volume_L": cow.volume * 1e3,
-            "cow_area_cm2": ws.projection_measures(cow)["area_m2"] * 1e4,
-        }
-        pts = cow.points
-        lim_arg = math.pi if lim is None else lim  # cos(pi) = -1: F6 never binds
-        if len(pts):
-            loc = ws.evaluate(_local_prop, pts, np.eye(3), d, lim_arg)
-            row.update(_summ_local(loc))
-        else:
-            row.update(_summ_local({"max": np.zeros(0)}, np.zeros(0, bool)))
-        # secondary: the 30 mm cube at the reference pose
-        p_ref, _, _ = ph.reference_pose(d)
-        cube = _cube(np.asarray(p_ref), 0.5 * cfg.cube_mm * 1e-3, cfg.cube_n)
-        locc = ws.evaluate(_local_prop, cube, np.eye(3), d, lim_arg)
-        sc = _summ_local(locc, locc["feasible"])
-        for k in ("gpi_force_max", "gpi_torque_max", "gci_pos", "gci_ori", "S_trans_mean"):
-            row["cube_" + k] = sc[k]
-        table.append(row)
+        table.append(_design_row(cfg, sw, q, d, lim))
     # CSV (sweep index as a number) and markdown
-    sweep_ids = {s: k for k, s in enumerate(("S1", "S2", "S3", "S4-A", "S4-B"))}
+    sweep_ids = {s: k for k, s in enumerate(SWEEP_PARAM)}
     cols = {k: [sweep_ids[r[k]] if k == "sweep" else r[k] for r in table] for k in table[0]}
     write_csv(out / "design_study.csv", cols)
     summary: dict = {}
+    trend_lines = _sweep_trends(plt, out, cfg, table, summary)
+    L_sel = _selected_design(cfg, table, summary)
+    _design_notes(out, cfg, table, trend_lines, L_sel, summary)
+    return summary
+
+
+def _design_row(cfg, sw, q, d, lim):
+    """One design of the sweeps: its COW (R = I) and the COW- and cube-averaged indices."""
+    h = cfg.h_mm * 1e-3
+    if lim is None:
+        cow = ws.constant_orientation_workspace(_feas_prop, d, h=h)
+    else:
+        cow = ws.constant_orientation_workspace(_feas_prop_lim, d, lim, h=h)
+    row = {
+        "sweep": sw,
+        "q": float(q),
+        "L1_mm": float(d.L1) * 1e3,
+        "L2_mm": float(d.L2) * 1e3,
+        "L3_mm": float(d.L3) * 1e3,
+        "R0_mm": float(d.R0) * 1e3,
+        "R1_mm": float(d.R1) * 1e3,
+        "SL1_mm": float(d.SL1) * 1e3,
+        "theta_lim_deg": math.nan if lim is None else lim / DEG,
+        "cow_volume_L": cow.volume * 1e3,
+        "cow_area_cm2": ws.projection_measures(cow)["area_m2"] * 1e4,
+    }
+    pts = cow.points
+    lim_arg = math.pi if lim is None else lim  # cos(pi) = -1: F6 never binds
+    if len(pts):
+        loc = ws.evaluate(_local_prop, pts, np.eye(3), d, lim_arg)
+        row.update(_summ_local(loc))
+    else:
+        row.update(_summ_local({"max": np.zeros(0)}, np.zeros(0, bool)))
+    # secondary: the cube at the reference pose
+    p_ref, _, _ = ph.reference_pose(d)
+    cube = _cube(np.asarray(p_ref), 0.5 * cfg.cube_mm * 1e-3, cfg.cube_n)
+    locc = ws.evaluate(_local_prop, cube, np.eye(3), d, lim_arg)
+    sc = _summ_local(locc, locc["feasible"])
+    for k in ("gpi_force_max", "gpi_torque_max", "gci_pos", "gci_ori", "S_trans_mean"):
+        row["cube_" + k] = sc[k]
+    return row
+
+
+SWEEP_TAG = {
+    "S1": "L1_over_L2",
+    "S2": "L12_over_L3",
+    "S3": "R0_over_R1",
+    "S4-A": "SL1_mm_A",
+    "S4-B": "SL1_mm_B",
+}
+
+
+def _sweep_trends(plt, out, cfg, table, summary):
+    """Per sweep: the trend of every index (markdown rows, returned), the argmax of the COW
+    volume and of the GCI (summary) and the figure design_study.png."""
     trend_lines = [
         "| sweep | parameter | " + " | ".join(INDEX_KEYS) + " |",
         "|---|---|" + "---|" * len(INDEX_KEYS),
@@ -612,13 +675,7 @@ def run_design_study(cfg: DesignStudyConfig, out: Path) -> dict:
         trends = [_trend(q, [r[k] for r in rs]) for k in INDEX_KEYS]
         trend_lines.append(f"| {sw} | {SWEEP_PARAM[sw]} | " + " | ".join(trends) + " |")
         vol = np.array([r["cow_volume_L"] for r in rs])
-        tag = {
-            "S1": "L1_over_L2",
-            "S2": "L12_over_L3",
-            "S3": "R0_over_R1",
-            "S4-A": "SL1_mm_A",
-            "S4-B": "SL1_mm_B",
-        }[sw]
+        tag = SWEEP_TAG[sw]
         summary[f"cow_argmax_{tag}"] = (
             float(q[int(np.nanargmax(vol))]) if np.any(vol > 0) else math.nan
         )
@@ -646,7 +703,13 @@ def run_design_study(cfg: DesignStudyConfig, out: Path) -> dict:
             ax.set_xlabel(SWEEP_PARAM[sw])
             ax.grid(alpha=0.3)
     figure(out / "design_study.png", fig)
-    # the selected design: baseline geometry, bracket offset L from (P28) for theta_lim
+    return trend_lines
+
+
+def _selected_design(cfg, table, summary):
+    """The selected design (baseline geometry, bracket offset L from (P28) for theta_lim): its
+    workspaces at h_final, the RRR-limit study of spec 9.2 and the grid-convergence check.
+    Returns L in m."""
     L_sel = float(
         ph.rrr_offset_for_limit(cfg.theta_lim_deg * DEG, cfg.p_d_mm * 1e-3, cfg.t_mm * 1e-3)
     )
@@ -693,7 +756,12 @@ def run_design_study(cfg: DesignStudyConfig, out: Path) -> dict:
     summary["selected_tilt_reach_max_deg"] = ow.capability()[1] / DEG
     summary["n_designs"] = len(table)
     summary["n_empty_cow"] = int(sum(r["cow_volume_L"] == 0 for r in table))
-    # notes: numeric table + trends
+    return L_sel
+
+
+def _design_notes(out, cfg, table, trend_lines, L_sel, summary):
+    """notes.md of the design study: the numeric table, the trends and the selected design."""
+    base = ph.Design.paper()
     show = [
         "cow_volume_L",
         "gpi_force_max",
@@ -742,9 +810,9 @@ def run_design_study(cfg: DesignStudyConfig, out: Path) -> dict:
             ", ".join(f"{r['sweep']} q = {r['q']:g}" for r in table if r["cow_volume_L"] == 0)
             or "none"
         )
-        + ". Under S4-A with R1 = R0 = 128 mm, the plane condition (P2) at R = I needs "
-        "n_i.p <= L3 - SL1 on every leg; for SL1 >= L3 = 160 mm that is impossible because "
-        "sum_i n_i.p = 0.",
+        + f". Under S4-A with R1 = R0 = {_mm(base.R0)} mm, the plane condition (P2) at R = I "
+        f"needs n_i.p <= L3 - SL1 on every leg; for SL1 >= L3 = {_mm(base.L3)} mm that is "
+        "impossible because sum_i n_i.p = 0.",
         "",
         "The source's Table 1 gives trends only qualitatively and the spec quotes none of "
         "its numbers, so no published values are tabulated beside ours. Under S4-B the "
@@ -752,7 +820,6 @@ def run_design_study(cfg: DesignStudyConfig, out: Path) -> dict:
         "theta_lim = 180 deg by (P28) (no clearance), hence an empty COW and NaN indices.",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
-    return summary
 
 
 # ----------------------------------------------------------------------------- optimisation
@@ -788,6 +855,10 @@ class OptimizeConfig:
                 raise ValueError(f"config key {k!r} must be positive")
 
 
+LENGTHS = ("L1", "L2", "L3", "R0", "R1")  # the design variables of pantograph_optimize
+REGION_INDICES = ("gpi_force_min", "gpi_torque_min", "gci_pos", "gci_ori")
+
+
 def _region(cfg):
     """Fixed region samples: offsets (n, 3) from the reference pose and rotations (n, 3, 3)."""
     rng = np.random.default_rng(cfg.seed)
@@ -799,14 +870,14 @@ def _region(cfg):
 
 
 def _design_from(z, lo, hi):
-    L = lo + (hi - lo) * jax.nn.sigmoid(z)
-    return ph.Design(L1=L[0], L2=L[1], L3=L[2], R0=L[3], R1=L[4])
+    """The design of the unconstrained variables z (5,): every length boxed to (lo, hi) m."""
+    L = optimize.box(z, lo, hi)
+    return ph.Design.paper().replace(**{n: L[k] for k, n in enumerate(LENGTHS)})
 
 
 def _z_from(d, lo, hi):
-    L = np.array([d.L1, d.L2, d.L3, d.R0, d.R1], float)
-    u = (L - lo) / (hi - lo)
-    return jnp.asarray(np.log(u / (1 - u)))
+    """Inverse of :func:`_design_from` for the lengths of design d."""
+    return optimize.unbox(jnp.asarray([getattr(d, n) for n in LENGTHS], float), lo, hi)
 
 
 def _region_terms(d, off, Rs):
@@ -837,93 +908,128 @@ def _region_terms(d, off, Rs):
     return jnp.mean(vals, axis=0), jnp.mean(viol)
 
 
+def _region_feasible(d, off, Rs):
+    """Fraction of the region poses (around d's reference pose) where d is exactly feasible."""
+    p_ref, _, _ = ph.reference_pose(d)
+    return jnp.mean(jax.vmap(lambda o, R: ph.feasible(d, p_ref + o, R))(off, Rs))
+
+
 @study("pantograph_optimize", OptimizeConfig)
 def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
-    import optax
-
     jax.config.update("jax_enable_x64", True)
-    plt = _plt()
     lo, hi = (b * 1e-3 for b in cfg.bounds_mm)
     off, Rs = _region(cfg)
-    w = jnp.array([cfg.w_gpi_force, cfg.w_gpi_torque, cfg.w_gci_pos, cfg.w_gci_ori])
     paper = ph.Design.paper()
-    ref_vals, ref_viol = jax.jit(_region_terms)(paper, off, Rs)
-
-    def objective(z):
-        """Weighted region-averaged index relative to the source's design (1 = paper)."""
-        vals, viol = _region_terms(_design_from(z, lo, hi), off, Rs)
-        return jnp.sum(w * vals / ref_vals) / jnp.sum(w), viol
-
-    def loss(z):
-        f, viol = objective(z)
-        return -f + cfg.penalty * viol
-
-    opt = optax.adam(cfg.learning_rate)
-    rng = np.random.default_rng(cfg.seed + 1)
-    z0 = np.concatenate(
-        [np.asarray(_z_from(paper, lo, hi))[None], rng.normal(0.0, 1.0, (cfg.n_starts, 5))]
-    )
-    Z = jnp.asarray(z0)
-    state = jax.vmap(opt.init)(Z)
-
-    @jax.jit
-    def step(Z, state):
-        val, g = jax.vmap(jax.value_and_grad(loss))(Z)
-        g = jnp.where(jnp.isfinite(g), g, 0.0)
-        upd, state = jax.vmap(opt.update)(g, state, Z)
-        return optax.apply_updates(Z, upd), state, val
-
-    history = []
-    for _ in progress(range(cfg.n_steps), desc="optax"):
-        Z, state, val = step(Z, state)
-        history.append(np.asarray(val))
-    history = np.array(history)
-    f_all, viol_all = jax.jit(jax.vmap(objective))(Z)
-    f_all, viol_all = np.asarray(f_all), np.asarray(viol_all)
-
+    ref_vals, _ = jax.jit(_region_terms)(paper, off, Rs)
+    objective, of_design = _objective(cfg, off, Rs, ref_vals)
+    Z, history = _optimize_starts(cfg, objective, paper, lo, hi)
+    f_all, viol_all = (np.asarray(x) for x in jax.jit(jax.vmap(objective))(Z))
     # exact feasibility of the region for every final design
-    def region_feasible(z):
-        d = _design_from(z, lo, hi)
-        p_ref, _, _ = ph.reference_pose(d)
-        return jnp.mean(jax.vmap(lambda o, R: ph.feasible(d, p_ref + o, R))(off, Rs))
-
-    frac = np.asarray(jax.jit(jax.vmap(region_feasible))(Z))
+    frac = np.asarray(
+        jax.jit(jax.vmap(lambda z: _region_feasible(_design_from(z, lo, hi), off, Rs)))(Z)
+    )
     ok = frac >= 1.0
     score = np.where(ok & np.isfinite(f_all), f_all, -np.inf)
     best = int(np.argmax(score))
     d_best = _design_from(Z[best], lo, hi)
     vals_best, _ = jax.jit(_region_terms)(d_best, off, Rs)
-    frac_paper = float(
-        jax.jit(
-            lambda: jnp.mean(
-                jax.vmap(lambda o, R: ph.feasible(paper, ph.reference_pose(paper)[0] + o, R))(
-                    off, Rs
-                )
-            )
-        )()
-    )
-    # reported workspaces (COW at R = I) and COW-averaged indices
-    h = cfg.h_mm * 1e-3
+    # the source's design under the same objective (the normalisation makes it 1)
+    f_paper, _ = jax.jit(of_design)(paper)
     summary: dict = {
-        "objective_paper": 1.0,
+        "objective_paper": float(f_paper),
         "objective_best": float(f_all[best]),
-        "improvement_pct": 100.0 * (float(f_all[best]) - 1.0),
+        "improvement_pct": 100.0 * (float(f_all[best]) / float(f_paper) - 1.0),
         "best_start": best,
         "n_feasible_optima": int(ok.sum()),
-        "region_feasible_fraction_paper": frac_paper,
+        "region_feasible_fraction_paper": float(jax.jit(_region_feasible)(paper, off, Rs)),
         "region_feasible_fraction_best": float(frac[best]),
         "penalty_best": float(viol_all[best]),
     }
-    for name in ("L1", "L2", "L3", "R0", "R1"):
+    for name in LENGTHS:
         summary[f"best_{name}_mm"] = float(getattr(d_best, name)) * 1e3
-    names = ("gpi_force_min", "gpi_torque_min", "gci_pos", "gci_ori")
-    for k, n in enumerate(names):
+    for k, n in enumerate(REGION_INDICES):
         summary[f"region_{n}_paper"] = float(ref_vals[k])
         summary[f"region_{n}_best"] = float(vals_best[k])
+    summary.update(_optimum_workspaces(cfg, paper, d_best))
+    write_csv(
+        out / "optima.csv",
+        {
+            "start": np.arange(len(f_all)),
+            "objective": f_all,
+            "penalty": viol_all,
+            "region_feasible_fraction": frac,
+            **{
+                f"{n}_mm": [float(getattr(_design_from(z, lo, hi), n)) * 1e3 for z in Z]
+                for n in LENGTHS
+            },
+        },
+    )
+    write_csv(
+        out / "loss_history.csv",
+        {
+            "step": np.arange(len(history)),
+            **{f"start{k}": history[:, k] for k in range(history.shape[1])},
+        },
+    )
+    _plot_loss_history(out, history, best)
+    _optimize_notes(out, cfg, summary)
+    return summary
+
+
+def _objective(cfg, off, Rs, ref_vals):
+    """(objective, of_design): objective(z) -> (f, violation) with f = sum_k w_k I_k / I_k(paper)
+    / sum_k w_k over the region (1 for the source's design) and violation the mean smooth
+    constraint violation; of_design(d) the same for a design d."""
+    w = jnp.array([cfg.w_gpi_force, cfg.w_gpi_torque, cfg.w_gci_pos, cfg.w_gci_ori])
+    lo, hi = (b * 1e-3 for b in cfg.bounds_mm)
+
+    def of_design(d):
+        vals, viol = _region_terms(d, off, Rs)
+        return jnp.sum(w * vals / ref_vals) / jnp.sum(w), viol
+
+    def objective(z):
+        return of_design(_design_from(z, lo, hi))
+
+    return objective, of_design
+
+
+def _optimize_starts(cfg, objective, paper, lo, hi):
+    """Adam from the source's design and cfg.n_starts random starts at once (optimize.multistart)
+    on loss = -f + penalty x violation. Returns the final z (n, 5) and the loss history
+    (n_steps, n)."""
+    import optax
+
+    def loss(z):
+        f, viol = objective(z)
+        return -f + cfg.penalty * viol
+
+    rng = np.random.default_rng(cfg.seed + 1)
+    z0 = jnp.concatenate(
+        [_z_from(paper, lo, hi)[None], jnp.asarray(rng.normal(0.0, 1.0, (cfg.n_starts, 5)))]
+    )
+    run = jax.jit(
+        lambda z0: optimize.multistart(
+            loss,
+            z0,
+            optax.adam(cfg.learning_rate),
+            cfg.n_steps,
+            progress="optax",
+            nonfinite="entry",
+        )
+    )
+    res = run(z0)
+    return res.params, np.asarray(res.history).T
+
+
+def _optimum_workspaces(cfg, paper, d_best):
+    """COW volume (R = I, spacing h_mm) and COW-averaged indices of the source's design and the
+    optimum."""
+    h = cfg.h_mm * 1e-3
+    out = {}
     for tag, d in (("paper", paper), ("best", d_best)):
         dn = jax.tree_util.tree_map(np.asarray, d)
         cow = ws.constant_orientation_workspace(_feas_prop, dn, h=h)
-        summary[f"cow_volume_L_{tag}"] = cow.volume * 1e3
+        out[f"cow_volume_L_{tag}"] = cow.volume * 1e3
         if len(cow.points):
             loc = ws.evaluate(_local_prop, cow.points, np.eye(3), dn, math.pi)
             s = _summ_local(loc)
@@ -935,27 +1041,12 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
                 "gci_pos",
                 "gci_ori",
             ):
-                summary[f"cow_{n}_{tag}"] = s[n]
-    write_csv(
-        out / "optima.csv",
-        {
-            "start": np.arange(len(f_all)),
-            "objective": f_all,
-            "penalty": viol_all,
-            "region_feasible_fraction": frac,
-            **{
-                f"{n}_mm": [float(getattr(_design_from(z, lo, hi), n)) * 1e3 for z in Z]
-                for n in ("L1", "L2", "L3", "R0", "R1")
-            },
-        },
-    )
-    write_csv(
-        out / "loss_history.csv",
-        {
-            "step": np.arange(len(history)),
-            **{f"start{k}": history[:, k] for k in range(history.shape[1])},
-        },
-    )
+                out[f"cow_{n}_{tag}"] = s[n]
+    return out
+
+
+def _plot_loss_history(out, history, best):
+    plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4))
     ax.plot(history, lw=0.8)
     ax.plot(history[:, best], "k-", lw=2, label=f"best (start {best})")
@@ -963,27 +1054,34 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
     ax.set_ylabel("loss = -objective + penalty")
     ax.legend()
     figure(out / "loss_history.png", fig)
+
+
+def _optimize_notes(out, cfg, summary):
+    th_ref = np.degrees(np.asarray(ph.reference_theta())[:2])
     lines = [
         "Beyond the source: adam on (L1, L2, L3, R0, R1), each bounded to "
         f"[{cfg.bounds_mm[0]:g}, {cfg.bounds_mm[1]:g}] mm by a sigmoid, for the objective "
         "sum_k w_k I_k / I_k(paper) with I = (GPI_force,min, GPI_torque,min, GCI_pos, GCI_ori) "
         f"averaged over {cfg.n_region} fixed random poses within +-{cfg.region_half_mm:g} mm and "
-        f"+-{cfg.region_tilt_deg:g} deg of each design's reference pose (theta = 45/135 deg). "
+        f"+-{cfg.region_tilt_deg:g} deg of each design's reference pose (theta = "
+        f"{th_ref[0]:g}/{th_ref[1]:g} deg). "
         "A smooth penalty (softplus of the F1-F4 margins) keeps that working region feasible; "
-        f"{cfg.n_starts + 1} starts (the source's design first) run at once under vmap.",
+        f"{cfg.n_starts + 1} starts (the source's design first) run at once under vmap, "
+        f"{cfg.n_steps} steps at learning rate {cfg.learning_rate:g}, penalty weight "
+        f"{cfg.penalty:g}.",
         "",
         "| | paper | optimum |",
         "|---|---|---|",
         *[
             f"| region {n} | {summary[f'region_{n}_paper']:.4g} | {summary[f'region_{n}_best']:.4g} |"
-            for n in names
+            for n in REGION_INDICES
         ],
         f"| COW volume [L] | {summary['cow_volume_L_paper']:.3g} | {summary['cow_volume_L_best']:.3g} |",
-        f"| objective | 1 | {summary['objective_best']:.4f} |",
+        f"| objective | {summary['objective_paper']:.4f} | {summary['objective_best']:.4f} |",
         "",
-        f"Optimum (start {best}): L1 = {summary['best_L1_mm']:.1f}, L2 = {summary['best_L2_mm']:.1f}, "
-        f"L3 = {summary['best_L3_mm']:.1f}, R0 = {summary['best_R0_mm']:.1f}, "
-        f"R1 = {summary['best_R1_mm']:.1f} mm; improvement {summary['improvement_pct']:.1f} %. "
+        f"Optimum (start {summary['best_start']}): "
+        + ", ".join(f"{n} = {summary[f'best_{n}_mm']:.1f}" for n in LENGTHS)
+        + f" mm; improvement {summary['improvement_pct']:.1f} %. "
         "The GPI terms reward smaller devices (J scales with 1/length) and are held back only "
         "by the working-region constraint; a different region or weights give a different "
         "optimum, so this is a demonstration of the differentiable pipeline, not a redesign. "
@@ -993,4 +1091,3 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
         "volume surrogate, which is not attempted here.",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
-    return summary

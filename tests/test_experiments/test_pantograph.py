@@ -78,7 +78,8 @@ def test_pantograph_optimize_smoke(tmp_path):
         "region_gci_pos_best",
     ):
         assert k in s and np.isfinite(s[k]), k
-    assert s["objective_paper"] == 1.0
+    # the objective is normalised by the source's design: computed for it, it is 1
+    assert s["objective_paper"] == pytest.approx(1.0, abs=1e-12)
     lo, hi = 40.0, 250.0
     for n in ("L1", "L2", "L3", "R0", "R1"):
         assert lo <= s[f"best_{n}_mm"] <= hi
