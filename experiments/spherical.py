@@ -36,6 +36,7 @@ SOURCE_VALUES = {
     "balance_pitch.plate_torque_n.tend": -217.2,
     "load_pitch_bangbang.subject_torque_n.min": -52.4,
 }
+SOURCE_PEAK_TIME_S = 1.0  # spec 14: time of that peak in the source's figure
 
 
 def _jax():
@@ -438,8 +439,9 @@ def run_balance(cfg: BalanceConfig, out: Path) -> dict:
     )
     _write_extremes(out, rows)
     notes = [
-        "Balance tests of spec 10.1-10.2 (paper Figs. 3-8): cubic rotation -20 -> +20 deg about "
-        f"n (pitch) / o (roll), T = {cfg.T} s (and roll with T = {cfg.T_short} s), dt = {cfg.dt} s; "
+        "Balance tests of spec 10.1-10.2 (paper Figs. 3-8): cubic rotation "
+        f"{cfg.q0_deg:g} -> {cfg.q1_deg:+g} deg about n (pitch) / o (roll), T = {cfg.T} s "
+        f"(and roll with T = {cfg.T_short} s), dt = {cfg.dt} s; "
         "subject of paper Table 2, COM inertia used about O (no parallel-axis term, as the paper), "
         f"g = {cfg.g} m/s^2, working mode {cfg.branch}. Plate torque = T_in - T_grav in plate "
         "coordinates; input torques split into inertial G^-T T_in and gravity -G^-T T_grav parts.",
@@ -568,7 +570,8 @@ def run_load(cfg: LoadConfig, out: Path) -> dict:
     ]
     if "derived.load_pitch_bangbang.peak_torque_t_s" in summary:
         notes += [
-            "The source's peak subject torque about n in the pitch bang-bang run is at t = 1 s; "
+            "The source's peak subject torque about n in the pitch bang-bang run is at "
+            f"t = {SOURCE_PEAK_TIME_S:g} s; "
             f"ours is at t = {summary['derived.load_pitch_bangbang.peak_torque_t_s']:.3f} s "
             f"(q = {summary['derived.load_pitch_bangbang.peak_torque_angle_deg']:.2f} deg).",
             "",
@@ -637,7 +640,8 @@ def run_cone(cfg: ConeConfig, out: Path) -> dict:
         )
     _write_extremes(out, rows)
     notes = [
-        "Cone load test of spec 10.4 (paper Figs. 13-15): start tilted Rx(-20 deg), one turn about Z. "
+        f"Cone load test of spec 10.4 (paper Figs. 13-15): start tilted Rx(-{cfg.tilt_deg:g} deg), "
+        "one turn about Z. "
         "V1 rigid rotation about Z; V2 precession without spin; V3 (the tests `cone_nominal` and "
         "`cone_paper`) the poses of V2 evaluated with omega = rate e_Z, the paper-faithful evaluation. "
         f"Rates 2 pi / {cfg.period_nominal} (nominal) and 2 pi / {cfg.period_paper} rad/s (paper). "
@@ -659,7 +663,8 @@ def run_cone(cfg: ConeConfig, out: Path) -> dict:
             "as s3 approaches -s1 near half a turn, and the torques grow accordingly: physically "
             "consistent but outside the usable workspace (spec 10.4). V2 is kinematically consistent "
             "but its angular speed is only 2 sin(beta/2) x rate. V3 is the paper-faithful evaluation; "
-            "the paper's values correspond to the rate 2 pi / 9.8 rad/s (`cone_paper`).",
+            f"the paper's values correspond to the rate 2 pi / {cfg.period_paper:g} rad/s "
+            "(`cone_paper`).",
         ]
     (out / "notes.md").write_text("\n".join(notes) + "\n")
     return summary
@@ -820,10 +825,14 @@ class OptimizeConfig:
     n_tilt: int = 5
     n_torsion: int = 5
     n_balance: int = 41  # samples per balance test in the torque penalty
+    balance_q_deg: tuple[float, float] = (-20.0, 20.0)  # the balance tests (cubic, pitch/roll)
+    balance_T: float = 2.0  # s
     softmin_temperature: float = 0.02  # of the inverse condition number
+    peak_temperature: float = 0.01  # smooth max of the torque ratios |tau| / bound
     torque_bound_factor: float = 1.0  # peak input torque <= factor x the paper design's peak
     torque_penalty: float = 10.0
     reach_margin: float = 0.05  # D_m^2 margin from the leg boundaries
+    reach_penalty: float = 10.0
     steps: int = 300
     learning_rate: float = 0.02
     n_starts: int = 4  # the paper design plus random starts
@@ -837,32 +846,57 @@ class OptimizeConfig:
             )
         if self.steps < 1 or self.n_starts < 1:
             raise ValueError("config keys 'steps' and 'n_starts' must be >= 1")
-        if self.softmin_temperature <= 0:
-            raise ValueError("config key 'softmin_temperature' must be > 0")
+        for k in ("softmin_temperature", "peak_temperature", "balance_T"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"config key {k!r} must be > 0")
+        if self.n_balance < 2:
+            raise ValueError("config key 'n_balance' must be >= 2")
 
 
-def _balance_samples(n):
-    """Poses, omega, omega_dot of the pitch and roll balance tests (cubic, +-20 deg, 2 s)."""
+def _balance_samples(n, q_deg=(-20.0, 20.0), T=2.0):
+    """Poses, omega, omega_dot of the pitch and roll balance tests (cubic q_deg[0] -> q_deg[1]
+    in T s, n samples each), stacked pitch first: (2n, 3, 3), (2n, 3), (2n, 3)."""
+    import jax
     import jax.numpy as jnp
 
     _, spatial, trajectory = _mods()
-    t = jnp.linspace(0.0, 2.0, n)
-    q, qd, qdd = trajectory.cubic(t, -math.radians(20), math.radians(20), 2.0)
+    t = jnp.linspace(0.0, T, n)
+    q, qd, qdd = trajectory.cubic(t, math.radians(q_deg[0]), math.radians(q_deg[1]), T)
     Rs, ws, wds = [], [], []
     for rot, k in ((spatial.rotx, 0), (spatial.roty, 1)):
-        import jax
-
         Rs.append(jax.vmap(rot)(q))
         ws.append(jnp.zeros((n, 3)).at[:, k].set(qd))
         wds.append(jnp.zeros((n, 3)).at[:, k].set(qdd))
     return jnp.concatenate(Rs), jnp.concatenate(ws), jnp.concatenate(wds)
 
 
-@study("spherical_optimize", OptimizeConfig)
-def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
+def _lse_max(x, t):
+    """The smooth maximum t logsumexp(x / t) (>= max x) from ``optimize.soft_max``.
+
+    soft_max(0_n, t) is the library's value for n equal entries (its normalisation: 0 for the
+    mean form t log mean exp, t log n for the sum form), so the difference below is the sum
+    form whichever the library uses, and the study's numbers do not depend on it.
+    """
+    import jax.numpy as jnp
+
+    from jaxkin import optimize
+
+    x = jnp.ravel(x)
+    return optimize.soft_max(x, t) - optimize.soft_max(jnp.zeros_like(x), t) + t * math.log(x.size)
+
+
+def _alpha_problem(cfg):
+    """(design_of, objective, evaluate, x_paper) of the twist-angle optimisation.
+
+    design_of(x): the design of the unconstrained x (4,) (alpha boxed to alpha_bounds_deg);
+    objective(x, bound): -smooth worst inverse condition (Frobenius) over the workspace grid +
+    torque and reach penalties; evaluate(x, bound): jitted dict of the reported measures;
+    x_paper: the source's design in x.
+    """
     jax = _jax()
     import jax.numpy as jnp
-    import optax
+
+    from jaxkin import optimize
 
     sm, _, _ = _mods()
     subject = sm.Subject.paper()
@@ -876,10 +910,10 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
         math.radians(cfg.torsion_deg),
     )
     Rw = jax.vmap(tilt_torsion)(jnp.asarray(phi), jnp.asarray(th), jnp.asarray(ta))
-    Rb, wb, wdb = _balance_samples(cfg.n_balance)
+    Rb, wb, wdb = _balance_samples(cfg.n_balance, cfg.balance_q_deg, cfg.balance_T)
 
     def design_of(x):
-        a = jnp.asarray(lo) + (jnp.asarray(hi) - jnp.asarray(lo)) * jax.nn.sigmoid(x)
+        a = optimize.box(x, lo, hi)
         return sm.Design(a[0], a[1], a[2], a[3])
 
     def inv_cond_F(d, R):
@@ -893,15 +927,12 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
         tau = jax.vmap(lambda R, w, wd: sm.input_torques(d, R, w, wd, subject))(Rb, wb, wdb)
         return inv, reach, tau
 
-    def smooth_max(x, temp):
-        return temp * jax.nn.logsumexp(x / temp)
-
     def objective(x, bound):
         inv, reach, tau = parts(design_of(x))
-        soft_worst = -smooth_max(-inv, cfg.softmin_temperature)
-        peak = smooth_max(jnp.abs(tau).ravel() / bound, 0.01)
+        soft_worst = -_lse_max(-inv, cfg.softmin_temperature)
+        peak = _lse_max(jnp.abs(tau) / bound, cfg.peak_temperature)
         pen_tau = cfg.torque_penalty * jax.nn.relu(peak - 1.0) ** 2
-        pen_reach = 10.0 * jnp.sum(jax.nn.relu(cfg.reach_margin - reach) ** 2)
+        pen_reach = cfg.reach_penalty * jnp.sum(jax.nn.relu(cfg.reach_margin - reach) ** 2)
         return -soft_worst + pen_tau + pen_reach
 
     @jax.jit
@@ -921,27 +952,36 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
             "alpha_deg": jnp.degrees(jnp.stack([d.alpha0, d.alpha1, d.alpha2, d.alpha3])),
         }
 
-    a_paper = np.array([math.pi / 4, math.pi / 2, math.pi / 2, math.pi / 4])
-    x_paper = np.log((a_paper - lo) / (hi - a_paper))
+    p = sm.Design.paper()
+    a_paper = np.array([p.alpha0, p.alpha1, p.alpha2, p.alpha3], float)
+    x_paper = np.asarray(optimize.unbox(a_paper, lo, hi))
+    return design_of, objective, evaluate, x_paper
+
+
+@study("spherical_optimize", OptimizeConfig)
+def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
+    jax = _jax()
+    import jax.numpy as jnp
+    import optax
+
+    from jaxkin import optimize
+
+    _, objective, evaluate, x_paper = _alpha_problem(cfg)
     paper = evaluate(jnp.asarray(x_paper), 1.0)
     bound = cfg.torque_bound_factor * float(paper["peak_input_torque_Nm"])
     rng = np.random.default_rng(cfg.seed)
     x0 = np.vstack([x_paper] + [rng.normal(size=4) for _ in range(cfg.n_starts - 1)])
-    opt = optax.adam(cfg.learning_rate)
-
-    @jax.jit
-    def step(x, state):
-        val, g = jax.vmap(jax.value_and_grad(objective), in_axes=(0, None))(x, bound)
-        upd, state = opt.update(g, state, x)
-        return optax.apply_updates(x, upd), state, val
-
-    x = jnp.asarray(x0)
-    state = opt.init(x)
-    hist = []
-    for _ in progress(range(cfg.steps), desc="optimize"):
-        x, state, val = step(x, state)
-        hist.append(np.asarray(val))
-    hist = np.array(hist)
+    run = jax.jit(
+        lambda x0, b: optimize.multistart(
+            lambda x: objective(x, b),
+            x0,
+            optax.adam(cfg.learning_rate),
+            cfg.steps,
+            progress="optimize",
+        )
+    )
+    res = run(jnp.asarray(x0), bound)
+    x, hist = res.params, np.asarray(res.history).T
     finals = [evaluate(x[i], bound) for i in range(x.shape[0])]
     best = int(np.argmin([float(f["objective"]) for f in finals]))
     summary = {}
@@ -960,6 +1000,12 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
         out / "history.csv",
         {"step": np.arange(len(hist)), **{f"start{i}": hist[:, i] for i in range(hist.shape[1])}},
     )
+    _plot_history(out, hist)
+    _optimize_notes(out, cfg, summary, finals, best)
+    return summary
+
+
+def _plot_history(out, hist):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -973,16 +1019,24 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
     ax.legend()
     ax.grid(True, alpha=0.3)
     figure(out / "history.png", fig)
+
+
+def _optimize_notes(out, cfg, summary, finals, best):
+    q0, q1 = cfg.balance_q_deg
     notes = [
         "Twist-angle optimisation (beyond the source; the paper names it as future work). Variables "
         "alpha0..alpha3 (bounded by a sigmoid map to alpha_bounds_deg); objective = -softmin (temperature "
         f"{cfg.softmin_temperature}) of the Frobenius inverse condition number 3/(|G|_F |G^-1|_F) "
         f"over the rehabilitation workspace (tilt <= {cfg.tilt_deg} deg in {cfg.n_dir} directions, torsion "
-        f"+-{cfg.torsion_deg} deg) + a quadratic penalty when the smooth peak input torque of the "
-        f"pitch/roll balance tests exceeds {cfg.torque_bound_factor} x the paper design's peak "
-        f"({bound:.1f} N m) + a penalty keeping D_m^2 >= {cfg.reach_margin}. The Frobenius form is used "
+        f"+-{cfg.torsion_deg} deg) + a quadratic penalty (weight {cfg.torque_penalty:g}) when the "
+        f"smooth peak (temperature {cfg.peak_temperature:g}) input torque of the pitch/roll "
+        f"balance tests (cubic {q0:g} -> {q1:g} deg in {cfg.balance_T:g} s, {cfg.n_balance} "
+        f"samples each) exceeds {cfg.torque_bound_factor} x the paper design's peak "
+        f"({summary['torque_bound_Nm']:.1f} N m) + a penalty (weight {cfg.reach_penalty:g}) "
+        f"keeping D_m^2 >= {cfg.reach_margin}. The Frobenius form is used "
         "because it is smooth where singular values coincide (the 2-norm inverse condition is reported too). "
-        f"Adam, {cfg.steps} steps, {cfg.n_starts} starts (start 0 = paper design).",
+        f"Adam (learning rate {cfg.learning_rate:g}), {cfg.steps} steps, {cfg.n_starts} starts "
+        "(start 0 = paper design).",
         "",
         "| | alpha0 | alpha1 | alpha2 | alpha3 | worst inv cond (F) | worst inv cond (2) | peak torque (N m) |",
         "|---|---|---|---|---|---|---|---|",
@@ -1002,4 +1056,3 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
         f"{summary['paper.worst_cond']:.3f}, optimum {summary['optimum.worst_cond']:.3f}.",
     ]
     (out / "notes.md").write_text("\n".join(notes) + "\n")
-    return summary

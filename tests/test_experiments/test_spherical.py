@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from experiments import spherical as sp
-from experiments.runner import run_study
+from experiments.runner import load, run_study
 from jaxkin.mechanisms import spherical_module as sm
 
 # protocol identities are exact in exact arithmetic; float64 round-off on O(100) N m values
@@ -86,8 +86,23 @@ def test_cone_variants_kinematics():
     # same poses in V2 and V3 (same cond(G)); V1 gets closer to a singularity
     np.testing.assert_allclose(v2["cond_G"], v3["cond_G"], atol=1e-12)
     assert np.max(v1["cond_G"]) > 2 * np.max(v3["cond_G"])
-    # V3 total power = T . (rate e_Z) is <= 0 and constant up to the 3-fold symmetry
+    # V3 total power = T . (rate e_Z) is <= 0
     assert np.all(v3["power_total"] <= 0)
+    # ... and 3-fold periodic in psi: the V3 pose at psi + 120 deg is Q R(psi) Q^T with
+    # Q = Rz(120 deg), the paper design maps onto itself under Q (dyads permuted) and
+    # Q e_Z = e_Z, so T(psi + 120 deg) = Q T(psi) and T . e_Z repeats. 3 x 667 = 2001 poses
+    # (the load tests' batch shape: no new compilation)
+    _, _, trajectory = sp._mods()
+    psi = np.linspace(0.0, 2 * math.pi / 3, 667, endpoint=False)
+    psi = (psi[None] + 2 * math.pi / 3 * np.arange(3)[:, None]).ravel()
+    R, w, _ = trajectory.cone(psi / rate, math.radians(20.0), rate, "precession")
+    w = np.zeros_like(w)
+    w[:, 2] = rate  # V3: omega = rate e_Z
+    p = sp._damper_series(DESIGN, R, w, 100.0)["power_total"].reshape(3, 667)
+    np.testing.assert_allclose(p[1], p[0], atol=TOL_STRUCT)
+    np.testing.assert_allclose(p[2], p[0], atol=TOL_STRUCT)
+    assert p[0, 0] == pytest.approx(v3["power_total"][0], abs=TOL_STRUCT)  # psi = 0: V3 itself
+    assert np.ptp(p) > 1e-3 * np.max(np.abs(p))  # periodic, not trivially constant
     with pytest.raises(ValueError, match="variant"):
         sp.cone_test(DESIGN, "v4", rate)
 
@@ -164,4 +179,15 @@ def test_study_optimize_smoke(tmp_path):
     for i in range(4):
         assert np.isfinite(s[f"optimum.alpha{i}_deg"])
     assert s["optimum.objective"] <= s["paper.objective"] + 1e-12
-    assert s["paper.peak_input_torque_Nm"] == pytest.approx(s["torque_bound_Nm"])
+    # the paper design's peak input torque, recomputed by the balance protocol (balance_test,
+    # input_torque_parts) at the optimisation's samples: pitch and roll, n_balance samples each
+    _, cfg, _, _ = load("spherical_optimize", smoke=True)
+    q0, q1 = (math.radians(a) for a in cfg.balance_q_deg)
+    dt = cfg.balance_T / (cfg.n_balance - 1)
+    peak = 0.0
+    for axis in ("pitch", "roll"):
+        r = sp.balance_test(DESIGN, SUBJECT, axis, cfg.balance_T, q0, q1, dt)
+        assert r["t"].size == cfg.n_balance
+        peak = max(peak, *(np.max(np.abs(r[f"input_torque_d{m}"])) for m in (1, 2, 3)))
+    assert s["paper.peak_input_torque_Nm"] == pytest.approx(peak, rel=TOL_STRUCT)
+    assert s["torque_bound_Nm"] == pytest.approx(cfg.torque_bound_factor * peak, rel=TOL_STRUCT)

@@ -574,3 +574,18 @@ def test_grad_wrt_design_matches_finite_differences():
         e = jnp.zeros(4).at[i].set(FD_H)
         fd = (f(x0 + e) - f(x0 - e)) / (2 * FD_H)
         np.testing.assert_allclose(g[i], fd, rtol=1e-6, atol=1e-7)
+
+
+def test_ik_three_fold_symmetry_of_the_paper_design():
+    # the dyads sit at gamma = 0, 120, 240 deg and the plate axes at the same angles, so
+    # conjugating the pose by Q = Rz(120 deg) carries dyad m onto dyad m + 1: in the symmetric
+    # working mode 0, ik(Q R Q^T)[m] = ik(R)[m - 1] (joint angles are relative to the dyad frames)
+    Q = spatial.rotz(2 * math.pi / 3)
+    Rs = _poses(8, 60)
+    ik = jax.jit(jax.vmap(lambda R: sm.ik(PAPER, R, 0)))
+    th, ok = ik(Rs)
+    th_q, ok_q = ik(jnp.einsum("ij,njk,lk->nil", Q, Rs, Q))
+    assert np.all(np.asarray(ok)) and np.all(np.asarray(ok_q))
+    d = np.asarray(th_q) - np.roll(np.asarray(th), 1, axis=1)
+    d = (d + np.pi) % (2 * np.pi) - np.pi  # angles in (-pi, pi]: compare modulo 2 pi
+    assert np.max(np.abs(d)) < TOL_CLOSURE
