@@ -36,6 +36,7 @@ VARIANT_KEYS = (
 )
 INDEX_KEYS = ("load", "vel", "acc")
 CRITERIA = ("gravity", "load", "vel_paper", "vel_tight", "acc")
+SPEC_TORQUE_LIMITS_NM = (13500.0, 7500.0)  # spec 2.4: equivalent-lever shoulder / elbow limits
 
 
 @dataclasses.dataclass(frozen=True)
@@ -190,7 +191,9 @@ def _stats(x):
     )
 
 
-def _hand(grid, l1=1.10, l2=1.40):
+def _hand(grid, design):
+    """Hand position (x, y) in m of every posture of the grid (n, 2), links l1, l2 of design."""
+    l1, l2 = float(design.l1), float(design.l2)
     t1, t2 = grid[:, 0], grid[:, 1]
     x = l1 * np.cos(t1) + l2 * np.cos(t1 + t2)
     y = l1 * np.sin(t1) + l2 * np.sin(t1 + t2)
@@ -288,10 +291,19 @@ def _sizing(ra, design, grid, cfg, chunk):
 # ----------------------------------------------------------------------------- E6
 
 
-def _e6(ra, cfg, base, out):
+def e6_problem(ra, cfg, base):
+    """The E6 design problem on the grid of step cfg.e6_step_deg around the design ``base``.
+
+    Returns:
+        (objective, geom0, grid_values, sign0): ``objective(geom) -> (value, worst)`` with geom a
+        dict {leg name: (P (2,), Q (2,))} of attachment points (m) and worst the three smooth
+        worst cases (load, velocity, acceleration) relative to base's minima; value =
+        -mean(worst) + the lever-sign, length-ratio and shift penalties. ``geom0`` is base's
+        geometry; ``grid_values(geom) -> (F, V, A, lever arms, lengths)`` over the grid;
+        ``sign0`` (N_A, 2) the sign of each mean lever arm at geom0 (0 where it is ~0).
+    """
     import jax
     import jax.numpy as jnp
-    import optax
 
     from jaxkin import indices
 
@@ -332,19 +344,43 @@ def _e6(ra, cfg, base, out):
         )
         return -(worst[0] + worst[1] + worst[2]) / 3 + sign_pen + ratio_pen + 1e3 * shift, worst
 
+    return objective, geom0, grid_values, sign0
+
+
+E6_SIGN_TOL_M = 1e-3  # a lever arm may cross zero by this much and still count as "sign kept"
+
+
+def _e6(ra, cfg, base, out):
+    """E6: design gradients at base and cfg.e6_iterations Adam steps (optimize.minimize)."""
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from jaxkin import optimize
+
+    objective, geom0, grid_values, sign0 = e6_problem(ra, cfg, base)
+    names = list(geom0)
+    F0, V0, A0, _, _ = jax.jit(grid_values)(geom0)
     vg = jax.jit(jax.value_and_grad(objective, has_aux=True))
-    (obj0, worst0), g0 = vg(geom0)
+    (obj0, _), g0 = vg(geom0)
     gnorm = {n: float(jnp.sqrt(jnp.sum(g0[n][0] ** 2) + jnp.sum(g0[n][1] ** 2))) for n in names}
-    opt = optax.adam(cfg.e6_learning_rate)
-    geom = geom0
-    state = opt.init(geom)
+    # history: the objective at the start, then before every update (as optimize records it)
     hist = [float(obj0)]
-    for _ in progress(range(cfg.e6_iterations), desc="E6"):
-        (obj, _), g = vg(geom)
-        upd, state = opt.update(g, state, geom)
-        geom = optax.apply_updates(geom, upd)
-        hist.append(float(obj))
-    (obj1, worst1), _ = vg(geom)
+    geom = geom0
+    if cfg.e6_iterations > 0:
+        run = jax.jit(
+            lambda g: optimize.minimize(
+                lambda p: objective(p)[0],
+                g,
+                optax.adam(cfg.e6_learning_rate),
+                cfg.e6_iterations,
+                progress="E6",
+            )
+        )
+        res = run(geom0)
+        geom = res.params
+        hist += [float(v) for v in res.history]
+    (obj1, _), _ = vg(geom)
     F1, V1, A1, lev1, L1 = jax.jit(grid_values)(geom)
     rows = []
     for n in names:
@@ -371,7 +407,7 @@ def _e6(ra, cfg, base, out):
         "e6_acc_min_initial_mps2": float(jnp.min(A0)),
         "e6_acc_min_final_mps2": float(jnp.min(A1)),
         "e6_min_signed_lever_m": min_signed,
-        "e6_lever_signs_kept": bool(min_signed >= -1e-3),
+        "e6_lever_signs_kept": bool(min_signed >= -E6_SIGN_TOL_M),
         "e6_length_ratio_max_final": float(jnp.max(jnp.max(L1, 0) / jnp.min(L1, 0))),
         "e6_grad_finite": bool(all(np.isfinite(v) for v in gnorm.values())),
     }
@@ -383,7 +419,7 @@ def _e6(ra, cfg, base, out):
 # ----------------------------------------------------------------------------- figures
 
 
-def _figures(out, cfg, maps, t1, t2, grid, sing):
+def _figures(out, cfg, maps, t1, t2, hand, sing):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -391,7 +427,7 @@ def _figures(out, cfg, maps, t1, t2, grid, sing):
 
     n1, n2 = t1.size, t2.size
     X2, X1 = np.rad2deg(t2), np.rad2deg(t1)
-    hx, hy = _hand(grid)
+    hx, hy = hand
     hx, hy = hx.reshape(n1, n2), hy.reshape(n1, n2)
     units = dict(
         load="load capacity (N)",
@@ -477,7 +513,7 @@ def run(cfg: Config, out: Path) -> dict:
 
     # E1 maps
     maps = {k: _maps(ra, d, grid, cfg.chunk, f"E1 {k}") for k, d in designs.items()}
-    hx, hy = _hand(grid)
+    hx, hy = _hand(grid, designs["redundant4"])
     cols = dict(
         theta1_deg=np.rad2deg(grid[:, 0]), theta2_deg=np.rad2deg(grid[:, 1]), x_H_m=hx, y_H_m=hy
     )
@@ -615,7 +651,7 @@ def run(cfg: Config, out: Path) -> dict:
         summary[f"e7_load_exact_median_{k}"] = float(np.median(ex))
 
     if cfg.figures:
-        _figures(out, cfg, maps, t1, t2, grid, sing)
+        _figures(out, cfg, maps, t1, t2, (hx, hy), sing)
         import matplotlib.pyplot as plt
 
         fig, ax = plt.subplots(figsize=(5, 3.5))
@@ -636,7 +672,8 @@ def _notes(out, cfg, s):
         "compared is the source's qualitative claim (redundant actuation raises and evens out the capabilities).",
         "",
         f"Grid: {s['n_postures']} postures, step {cfg.step_deg:g} deg, theta1 {cfg.theta1_deg}, theta2 {cfg.theta2_deg} deg, W = I.",
-        f"Serial equivalent-lever torque limits: {f('serial_torque_limit_shoulder_Nm')} / {f('serial_torque_limit_elbow_Nm')} N m (spec: 13 500 / 7 500).",
+        f"Serial equivalent-lever torque limits: {f('serial_torque_limit_shoulder_Nm')} / {f('serial_torque_limit_elbow_Nm')} N m "
+        f"(spec 2.4: {SPEC_TORQUE_LIMITS_NM[0]:g} / {SPEC_TORQUE_LIMITS_NM[1]:g}).",
         "",
         "| index | serial (eq. lever) | serial (literal) | serial (linear) | bi-articular | redundant2 | redundant4 |",
         "|---|---|---|---|---|---|---|",
@@ -658,9 +695,9 @@ def _notes(out, cfg, s):
         f"{cfg.singular_step_deg:g} deg steps of theta2); median angle of the unresisted hand direction "
         f"{f('biarticular_unresisted_angle_deg_median')} deg; zero fraction of its maps {f('biarticular_zero_frac_all')}.",
         "",
-        "Sizing of redundant4 (N, grid maxima; no local refinement of the maxima was run):",
+        f"Sizing of redundant4 (N, maxima over the {cfg.step_deg:g} deg grid; no local refinement of the maxima was run):",
         "",
-        "| actuator | gravity | 100 N | 1 m/s paper | 1 m/s tight | 2 m/s^2 |",
+        f"| actuator | gravity | {cfg.F_req:g} N | {cfg.V_req:g} m/s paper | {cfg.V_req:g} m/s tight | {cfg.A_req:g} m/s^2 |",
         "|---|---|---|---|---|---|",
     ]
     for n in range(1, 7):
@@ -669,11 +706,11 @@ def _notes(out, cfg, s):
         "",
         f"E6: worst-case (grid {cfg.e6_step_deg:g} deg) load {f('e6_load_min_initial_N')} -> {f('e6_load_min_final_N')} N, velocity "
         f"{f('e6_vel_min_initial_mps')} -> {f('e6_vel_min_final_mps')} m/s, acceleration {f('e6_acc_min_initial_mps2')} -> "
-        f"{f('e6_acc_min_final_mps2')} m/s^2 after {cfg.e6_iterations} Adam steps (lever signs kept within 1 mm: {s['e6_lever_signs_kept']}; smallest signed lever {f('e6_min_signed_lever_m')} m).",
+        f"{f('e6_acc_min_final_mps2')} m/s^2 after {cfg.e6_iterations} Adam steps (lever signs kept within {E6_SIGN_TOL_M * 1e3:g} mm: {s['e6_lever_signs_kept']}; smallest signed lever {f('e6_min_signed_lever_m')} m).",
         f"E7: exact (zonogon) / min-norm load capacity, median: redundant2 {f('e7_ratio_median_redundant2')}, redundant4 "
         f"{f('e7_ratio_median_redundant4')}, bi-articular {f('e7_ratio_median_biarticular')} (must be 1: non-redundant).",
         "",
         "Gaps: all absolute numbers depend on the assumed attachment geometry, CoM positions and workspace; the",
-        "sizing maxima are grid maxima (1 deg), not refined by local optimisation.",
+        f"sizing maxima are grid maxima ({cfg.step_deg:g} deg), not refined by local optimisation.",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")

@@ -4,10 +4,17 @@ from __future__ import annotations
 
 import json
 
+import jax
 import numpy as np
 import pytest
 
+from experiments.redundant_arm import e6_problem
 from experiments.runner import load, run_study
+from jaxkin.mechanisms import redundant_arm as ra
+
+# central differences of the E6 objective (O(1) values) with h = 1e-6 m: O(h^2) truncation
+# (curvatures up to ~1e2 / m^2 near the penalties) + O(eps / h) round-off
+TOL_E6_FD, H_E6 = 1e-6, 1e-6
 
 VARIANTS = (
     "serial_equivalent_lever",
@@ -62,3 +69,33 @@ def test_config_errors():
         load("redundant_arm", overrides={"step_deg": -1.0})
     with pytest.raises(ValueError, match="unknown config key"):
         load("redundant_arm", overrides={"stepdeg": 1.0})
+
+
+def test_e6_design_gradient_matches_finite_differences():
+    # E6 follows jax.grad of its objective w.r.t. the attachment points: check it against central
+    # differences along random directions, at the study's start and at a displaced geometry where
+    # the shift penalty (moves > e6_max_shift) is active
+    _, cfg, _, _ = load("redundant_arm", smoke=True)
+    base = ra.Design.paper("redundant4", workspace_deg=(cfg.theta1_deg, cfg.theta2_deg))
+    objective, geom0, _, _ = e6_problem(ra, cfg, base)
+    value = jax.jit(lambda g: objective(g)[0])
+    grad = jax.jit(jax.grad(lambda g: objective(g)[0]))
+    rng = np.random.default_rng(7)
+
+    def along(g, v, t):
+        return jax.tree_util.tree_map(lambda x, d: x + t * d, g, v)
+
+    def random_dir():
+        return jax.tree_util.tree_map(lambda x: rng.normal(size=np.shape(x)), geom0)
+
+    far = along(geom0, random_dir(), 0.1)
+    for g in (geom0, far):
+        grads = grad(g)
+        for _ in range(2):
+            v = random_dir()
+            ad = sum(
+                float(np.sum(np.asarray(a) * b))
+                for a, b in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(v))
+            )
+            fd = (float(value(along(g, v, H_E6))) - float(value(along(g, v, -H_E6)))) / (2 * H_E6)
+            assert abs(fd - ad) <= TOL_E6_FD * max(1.0, abs(ad)), (fd, ad)
