@@ -71,6 +71,7 @@ def test_config_errors():
         load("redundant_arm", overrides={"stepdeg": 1.0})
 
 
+@pytest.mark.slow  # ~35 s: compiles the E6 objective and its gradient (12 postures, 6 legs)
 def test_e6_design_gradient_matches_finite_differences():
     # E6 follows jax.grad of its objective w.r.t. the attachment points: check it against central
     # differences along random directions, at the study's start and at a displaced geometry where
