@@ -63,19 +63,33 @@ def cubic(t, q0, q1, T):
     return _hold(t, T, q0, q1, q, qd, qdd)
 
 
-def quintic(t, q0, q1, T):
-    """Quintic polynomial with zero end rates and accelerations (minimum-jerk shape).
+def quintic(t, q0, q1, T, v0=0.0):
+    """Quintic polynomial from (q0, v0, zero acceleration) to (q1, rest, zero acceleration).
+
+    With the displacement ``D = q1 - q0 - v0 T`` left after the start rate and ``V = -v0 T``,
+    ``q = q0 + v0 T tau + c3 tau^3 + c4 tau^4 + c5 tau^5`` with ``c3 = 10 D - 4 V``,
+    ``c4 = -15 D + 7 V``, ``c5 = 6 D - 3 V`` (the six boundary conditions solved); with
+    ``v0 = 0`` it is the rest-to-rest minimum-jerk shape ``q0 + D (10 tau^3 - 15 tau^4 +
+    6 tau^5)``. Like every profile here it holds q0 (with zero rate) before 0 and q1 after T.
+
+    Args:
+        t: time samples, any shape (s).
+        q0, q1: start and end values (broadcast with t).
+        T: duration (s), > 0.
+        v0: start rate (units of q per s; 0: start at rest).
 
     Returns:
-        (q, qd, qdd): ``q = q0 + D (10 tau^3 - 15 tau^4 + 6 tau^5)``.
+        (q, qd, qdd).
     """
     _check_T(T)
     t = jnp.asarray(t)
-    D = q1 - q0
     tau = jnp.clip(t / T, 0.0, 1.0)
-    q = q0 + D * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
-    qd = (D / T) * (30 * tau**2 - 60 * tau**3 + 30 * tau**4)
-    qdd = (D / T**2) * (60 * tau - 180 * tau**2 + 120 * tau**3)
+    D = q1 - q0 - v0 * T
+    V = -v0 * T
+    c3, c4, c5 = 10 * D - 4 * V, -15 * D + 7 * V, 6 * D - 3 * V
+    q = q0 + v0 * T * tau + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
+    qd = v0 + (3 * c3 * tau**2 + 4 * c4 * tau**3 + 5 * c5 * tau**4) / T
+    qdd = (6 * c3 * tau + 12 * c4 * tau**2 + 20 * c5 * tau**3) / T**2
     return _hold(t, T, q0, q1, q, qd, qdd)
 
 

@@ -71,6 +71,31 @@ def test_closed_forms_of_spec_9():
     np.testing.assert_allclose(qdd, 0.0, atol=TOL_EXACT)
 
 
+def test_quintic_with_a_start_rate():
+    """From (q0, v0, 0) to (q1, rest, 0): boundary values, derivatives, the rest-to-rest case."""
+    q0, q1, v0, T = 1.0, 0.5, -2.0, 0.4
+    f = jax.jit(lambda t, v0: trajectory.quintic(t, q0, q1, T, v0))
+    q, qd, qdd = f(jnp.array([0.0, T]), v0)
+    np.testing.assert_allclose(q, [q0, q1], atol=TOL_EXACT)
+    np.testing.assert_allclose(qd, [v0, 0.0], atol=TOL_EXACT)
+    np.testing.assert_allclose(qdd, [0.0, 0.0], atol=1e-9)
+    ts = jnp.array([0.013, 0.11, 0.2, 0.29, 0.387])
+    q, qd, qdd = f(ts, v0)
+    qp, qdp, _ = f(ts + FD_H, v0)
+    qm, qdm, _ = f(ts - FD_H, v0)
+    np.testing.assert_allclose(qd, (qp - qm) / (2 * FD_H), atol=TOL_FD)
+    np.testing.assert_allclose(qdd, (qdp - qdm) / (2 * FD_H), atol=TOL_FD * 10)
+    # v0 = 0 is the rest-to-rest minimum-jerk profile D (10 tau^3 - 15 tau^4 + 6 tau^5)
+    tau = ts / T
+    np.testing.assert_allclose(
+        f(ts, 0.0)[0], q0 + (q1 - q0) * (10 * tau**3 - 15 * tau**4 + 6 * tau**5), atol=TOL_EXACT
+    )
+    # the displacement v0 T / 2 (the landing's phase-3 choice) is monotone
+    t = jnp.linspace(0, 0.4, 101)
+    _, qd, _ = trajectory.quintic(t, 0.0, -0.4, 0.4, -2.0)
+    assert np.all(np.asarray(qd) <= 1e-12)
+
+
 def test_trapezoid_total_displacement_by_integration():
     # integrating qd over [0, T] gives exactly D (the reason for v = D / (T - t_a))
     t = np.linspace(0, T, 200001)
