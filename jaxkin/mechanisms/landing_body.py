@@ -19,7 +19,10 @@ chain* (a revolute pivot at the toe, then ankle, knee, hip; coordinates
 ``phi = (psi_ft + pi, -theta3, -theta2, -theta1)``, the absolute direction toe -> ankle and the
 relative angles of the reversed chain) and the phase-3/4 *ankle chain* with the foot flat on the
 ground (``phi = (psi_ca + pi, -theta2, -theta1)``). Their bodies are the same links traversed
-from the ground, so each COM sits at ``(1 - c) l`` from the new proximal end.
+from the ground, so each COM sits at ``(1 - c) l`` from the new proximal end. Their planar
+kinematics in closed form (:func:`chain_points`) and the maps between chain and floating-base
+coordinates (:func:`q_to_toe_chain`, :func:`toe_chain_to_q`, :func:`q_to_ankle_chain`,
+:func:`ankle_chain_to_q`) serve the landing simulation (``zmp.landing``).
 
 References:
     B. R. So, B.-J. Yi, W. Kim, "Landing motion analysis of human-body model considering impact
@@ -35,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxkin as jk
+from jaxkin.numerics import concrete
 
 __all__ = [
     "Design",
@@ -55,6 +59,8 @@ __all__ = [
     "foot_jacobian",
     "toe_chain",
     "ankle_chain",
+    "CHAIN_LINKS",
+    "chain_points",
     "q_to_toe_chain",
     "toe_chain_to_q",
     "q_to_ankle_chain",
@@ -70,6 +76,8 @@ POSTURES = {"straight": (0.0, 5.0, 5.0, 30.0), "bent": (20.0, 45.0, 70.0, 30.0)}
 # coordinate masks over q: the floating base is passive, hip/knee/ankle actuated
 PASSIVE = (True, True, True, False, False, False)
 ACTUATED = tuple(not p for p in PASSIVE)
+# the links of the contact chains, in chain order from the ground (indices into LINKS)
+CHAIN_LINKS = {"toe": (3, 2, 1, 0), "ankle": (2, 1, 0)}
 _AXIS = (0.0, -1.0, 0.0)  # CCW in the x-z plane
 
 
@@ -117,9 +125,8 @@ def _check_design(design: Design):
                 f"design.{name} must have shape (4,) (upper body, thigh, calf, foot), "
                 f"got {jnp.shape(getattr(design, name))}"
             )
-    try:
-        lengths = np.asarray(design.length)
-    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
+    lengths = concrete(design.length)
+    if lengths is None:  # traced: checked at run time only through the model
         return
     if np.any(lengths <= 0):
         raise ValueError(f"design.length must be positive, got {lengths.tolist()}")
@@ -381,15 +388,52 @@ def q_to_toe_chain(q):
     return jnp.stack([psi_ft + jnp.pi, -q[5], -q[4], -q[3]])
 
 
+def chain_points(design: Design, kind: str, phi, root=(0.0, 0.0)):
+    """Closed-form planar forward kinematics of a contact chain (:func:`toe_chain`, :func:`ankle_chain`).
+
+    Link k of the chain (order :data:`CHAIN_LINKS`) has the absolute direction
+    ``psi_k = phi_0 + ... + phi_k`` and runs from its proximal joint ``j_k`` to
+    ``j_k + l_k (cos psi_k, sin psi_k)``; its COM sits at the fraction ``1 - c_k`` of its length
+    from that joint (the link is traversed from its distal end). The same points as
+    ``jk.forward_kinematics`` of the chain model, in closed form so that their derivatives stay
+    small inside a time loop.
+
+    Args:
+        design: the segment parameters.
+        kind: "toe" (phi (4,)) or "ankle" (phi (3,)).
+        phi: (K,) chain coordinates, rad.
+        root: (2,) m, the root joint's (x, z) (the toe or the ankle), world frame.
+    Returns:
+        (2 + 2K,): the top point (x, z), then the link COM x (K,) and z (K,), m, world frame.
+    Raises:
+        ValueError: an unknown ``kind`` or a wrong shape of ``phi``.
+    """
+    if kind not in CHAIN_LINKS:
+        raise ValueError(f"kind must be one of {sorted(CHAIN_LINKS)}, got {kind!r}")
+    idx = jnp.array(CHAIN_LINKS[kind])
+    phi = _check_q(phi, len(CHAIN_LINKS[kind]), "phi")
+    length = design.length[idx]
+    frac = 1.0 - design.com_fraction[idx]
+    root = jnp.asarray(root, dtype=design.length.dtype)
+    psi = jnp.cumsum(phi)
+    lx, lz = length * jnp.cos(psi), length * jnp.sin(psi)
+    jx = root[0] + jnp.cumsum(lx) - lx  # proximal joint of each link
+    jz = root[1] + jnp.cumsum(lz) - lz
+    comx = jx + frac * lx
+    comz = jz + frac * lz
+    top = jnp.stack([jx[-1] + lx[-1], jz[-1] + lz[-1]])
+    return jnp.concatenate([top, comx, comz])
+
+
 def toe_chain_to_q(design: Design, phi, toe=(0.0, 0.0)):
-    """q (6,) from the toe-chain coordinates phi (4,) and the toe's (x, z)."""
-    phi = _check_q(phi, 4, "phi")
-    model = toe_chain(design, toe)
-    top = jk.point_position(
-        model, phi, 3, jnp.stack([design.length[0], 0.0 * phi[0], 0.0 * phi[0]])
-    )
+    """q (6,) from the toe-chain coordinates phi (4,) and the toe's (x, z) (m).
+
+    The inverse of :func:`q_to_toe_chain` with the top point from :func:`chain_points`:
+    ``phi = (psi_ft + pi, -theta3, -theta2, -theta1)``, ``phi0 = sum(phi) - pi``.
+    """
+    top = chain_points(design, "toe", phi, toe)[0:2]
     phi0 = jnp.sum(phi) - jnp.pi
-    return jnp.stack([top[0], top[2], phi0, -phi[3], -phi[2], -phi[1]])
+    return jnp.stack([top[0], top[1], phi0, -phi[3], -phi[2], -phi[1]])
 
 
 def q_to_ankle_chain(q):
@@ -400,12 +444,12 @@ def q_to_ankle_chain(q):
 
 
 def ankle_chain_to_q(design: Design, phi, ankle=(0.0, 0.0), psi_ft=0.0):
-    """q (6,) from the ankle-chain coordinates phi (3,), the ankle's (x, z) and the foot angle."""
-    phi = _check_q(phi, 3, "phi")
-    model = ankle_chain(design, ankle)
-    top = jk.point_position(
-        model, phi, 2, jnp.stack([design.length[0], 0.0 * phi[0], 0.0 * phi[0]])
-    )
+    """q (6,) from the ankle-chain coordinates phi (3,), the ankle's (x, z) and the foot angle.
+
+    The inverse of :func:`q_to_ankle_chain` for a foot at the absolute angle ``psi_ft`` (rad;
+    0: flat): ``phi = (psi_ca + pi, -theta2, -theta1)``, ``theta3 = psi_ft - psi_ca``.
+    """
+    top = chain_points(design, "ankle", phi, ankle)[0:2]
     phi0 = jnp.sum(phi) - jnp.pi
     psi_ca = phi[0] - jnp.pi
-    return jnp.stack([top[0], top[2], phi0, -phi[2], -phi[1], psi_ft - psi_ca])
+    return jnp.stack([top[0], top[1], phi0, -phi[2], -phi[1], psi_ft - psi_ca])

@@ -113,7 +113,8 @@ def test_dynamics_agree_with_a_lagrangian_by_autodiff(rng):
 
 
 def test_the_model_exports_to_mujoco_with_the_same_mass_matrix(rng):
-    mujoco = pytest.importorskip("mujoco")
+    import mujoco  # a hard dependency of the project
+
     d = lb.Design.paper()
     model = lb.build(d)
     mm = mujoco.MjModel.from_xml_string(jk.export.to_mjcf(model))
@@ -151,6 +152,28 @@ def test_contact_chains_reproduce_the_floating_body(rng, kind):
     c_float = sum(d.mass[k] * (p[k + 2] + R[k + 2] @ model.com[k + 2]) for k in links)
     c_float = c_float / sum(d.mass[k] for k in links)
     assert_close(c_chain, c_float)
+
+
+@pytest.mark.parametrize("kind", ["toe", "ankle"])
+def test_chain_points_are_the_forward_kinematics_of_the_chain_model(rng, kind):
+    """The closed-form chain kinematics (used inside the landing's time loop) = jk's FK."""
+    d = lb.Design.paper()
+    links = lb.CHAIN_LINKS[kind]
+    K = len(links)
+    root = jnp.asarray(rng.normal(size=2))
+    phi = jnp.asarray(rng.uniform(-2, 2, size=K))
+    model = lb.toe_chain(d, root) if kind == "toe" else lb.ankle_chain(d, root)
+    R, p = jk.forward_kinematics(model, phi)
+    top = p[K - 1] + R[K - 1] @ jnp.array([float(d.length[0]), 0.0, 0.0])
+    com = jnp.stack([p[k] + R[k] @ model.com[k] for k in range(K)])
+    pts = lb.chain_points(d, kind, phi, root)
+    assert_close(pts[:2], top[jnp.array([0, 2])])
+    assert_close(pts[2 : 2 + K], com[:, 0])
+    assert_close(pts[2 + K :], com[:, 2])
+    with pytest.raises(ValueError, match="kind"):
+        lb.chain_points(d, "heel", phi)
+    with pytest.raises(ValueError, match="phi"):
+        lb.chain_points(d, kind, jnp.zeros(K + 1))
 
 
 def test_transforms_jit_vmap_float32(rng):

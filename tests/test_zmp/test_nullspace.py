@@ -44,12 +44,11 @@ def test_resolve_meets_task_and_secondary_condition(rng):
 def _squat_start(d, offset=-0.04):
     """A standing pose at rest with the COM `offset` from the foot's midpoint (the MSP)."""
     # knee 20 deg, hip 25 deg flexion; the ankle angle solved so that x_com - x_msp = offset
-    ch = landing._make_chain(d, "ankle", jnp.zeros(2))
-    m = jnp.concatenate([ch.mass, d.mass[3:]])
+    m = jnp.concatenate([d.mass[jnp.array(lb.CHAIN_LINKS["ankle"])], d.mass[3:]])
 
     def com_err(a):
         phi = jnp.array([a, jnp.deg2rad(20.0), -jnp.deg2rad(45.0)])
-        pos = landing._positions(ch, phi)
+        pos = lb.chain_points(d, "ankle", phi)
         xs = jnp.concatenate([pos[2:5], jnp.array([d.com_fraction[3] * d.length[3]])])
         return jnp.sum(m * xs) / jnp.sum(m) - (0.5 * d.length[3] + offset)
 
