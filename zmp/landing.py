@@ -16,9 +16,17 @@ One jit-compilable, vmappable (over postures or designs) and differentiable func
 The redundant DOF is resolved in the null space (:func:`zmp.nullspace.resolve`) with
 ``zmp_mode`` "com_servo" (default: a critically damped servo of the horizontal COM to the most
 stable point), "exact" (the ZMP pinned to the MSP, the source's method; unstable zero dynamics,
-kept for comparison) or "weighted" (least squares of both). J, H, J_m and J_c come from automatic
-differentiation of the chain's forward kinematics (``jk.forward_kinematics``); joint torques and
-the ground reaction from ``jk.joint_wrenches`` of the fixed chain.
+kept for comparison) or "weighted" (least squares of both). J, H, J_m and J_c come from
+forward-mode automatic differentiation of the chain's closed-form planar kinematics
+(``landing_body.chain_points``, a sum of link vectors; the tests check it against
+``jk.forward_kinematics`` of the chain models), not from ``jk.forward_kinematics`` itself, which
+would make the derivatives inside the time loop much larger; joint torques and the ground
+reaction come from ``jk.joint_wrenches`` (RNEA) of the fixed chain.
+
+**Structure:** each phase is one function (:func:`_flight`, :func:`_strike` for the toe and the
+heel impacts, :func:`_toe_contact`, :func:`_cushioning` and :func:`_recovery` planning phases 3
+and 4, :func:`_ankle_phases` integrating both); a :class:`_State` (time, floating-base q and qd,
+the running measures) is handed from each to the next.
 
 **Deviation from the spec's "fixed dt = 1 ms":** each phase is integrated with a fixed *number*
 of steps (``steps``, defaults giving about 1 ms for the named postures) and
@@ -33,6 +41,7 @@ with the exact J^+ the straight posture's nearly stretched knee makes phase 2 di
 planned top-point path gets a task-space PD correction (``task_kp``, ``task_kd`` = 100 1/s^2,
 20 1/s) so that the damped solution does not drift; set them to 0 for the spec's open-loop form.
 Phase 4 starts from the *planned* end of phase 3 (at rest), so phases 3 and 4 share one scan.
+The top-point profiles are ``jaxkin.trajectory.quintic`` (with the start rate ``v0``).
 
 **The toe pivot:** phase 2 is the fixed-toe chain of the source. A frictionless (or sliding) toe
 impact leaves the toe a tangential velocity; the pivot chain drops it (reported as
@@ -58,7 +67,9 @@ import numpy as np
 
 import impact
 import jaxkin as jk
+from jaxkin import trajectory
 from jaxkin.mechanisms import landing_body as lb
+from jaxkin.numerics import concrete
 from zmp.nullspace import resolve, small_solve, zmp_constraint
 from zmp.zmp import stability_index, zmp_from_planar_wrench
 
@@ -73,7 +84,6 @@ __all__ = [
     "ZMP_MODES",
     "DEFAULT_STEPS",
     "DEFAULT_TORQUE_LIMITS",
-    "quintic",
     "locked_mask",
     "toe_impact",
 ]
@@ -169,23 +179,14 @@ class SquatResult(NamedTuple):
 # --------------------------------------------------------------------------- helpers
 
 
-def quintic(p0, v0, p1, T, t):
-    """Quintic from (p0, v0, a = 0) to (p1, v = 0, a = 0) over T: (p, v, a) at t (per coordinate)."""
-    tau = jnp.clip(t / T, 0.0, 1.0)
-    D = p1 - p0 - v0 * T
-    V = -v0 * T
-    c3, c4, c5 = 10 * D - 4 * V, -15 * D + 7 * V, 6 * D - 3 * V
-    p = p0 + v0 * T * tau + c3 * tau**3 + c4 * tau**4 + c5 * tau**5
-    v = v0 + (3 * c3 * tau**2 + 4 * c4 * tau**3 + 5 * c5 * tau**4) / T
-    a = (6 * c3 * tau + 12 * c4 * tau**2 + 20 * c5 * tau**3) / T**2
-    return p, v, a
-
-
 def _cubic(p0, v0, p1, v1, T, t):
     """Cubic Hermite from (p0, v0) to (p1, v1) over T: (p, v, a) at t."""
     a2 = (3 * (p1 - p0) - (2 * v0 + v1) * T) / T**2
     a3 = (2 * (p0 - p1) + (v0 + v1) * T) / T**3
     return p0 + v0 * t + a2 * t**2 + a3 * t**3, v0 + 2 * a2 * t + 3 * a3 * t**2, 2 * a2 + 6 * a3 * t
+
+
+_LOCKED_FORMS = "None, a bool, a (3,) mask over (hip, knee, ankle) or a (6,) mask over q"
 
 
 def locked_mask(locked):
@@ -194,57 +195,101 @@ def locked_mask(locked):
     Args:
         locked: None/False (all free), True (hip, knee, ankle locked), a (3,) mask over (hip,
             knee, ankle) or a (6,) mask over q.
+    Returns:
+        None (all joints free) or a (6,) boolean array.
+    Raises:
+        ValueError: ``locked`` is none of these (a string, a wrong shape).
     """
     if locked is None or locked is False:
         return None
     if locked is True:
         return jnp.asarray(lb.ACTUATED)
-    m = jnp.asarray(locked)
+    if isinstance(locked, str):
+        raise ValueError(f"locked must be {_LOCKED_FORMS}, got the string {locked!r}")
+    try:
+        m = jnp.asarray(locked)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"locked must be {_LOCKED_FORMS}, got {locked!r}") from e
     if m.shape == (3,):
         return jnp.concatenate([jnp.zeros(3, bool), m.astype(bool)])
     if m.shape == (6,):
         return m.astype(bool) & jnp.asarray(lb.ACTUATED)
-    raise ValueError(
-        f"locked must be None, a bool, a (3,) mask over (hip, knee, ankle) or a (6,) mask over q, "
-        f"got shape {m.shape}"
-    )
+    raise ValueError(f"locked must be {_LOCKED_FORMS}, got shape {m.shape}")
 
 
-def _check_options(zmp_mode, toe_contact, steps, drop_height, depth, rise_time):
-    if zmp_mode not in ZMP_MODES:
-        raise ValueError(f"zmp_mode must be one of {ZMP_MODES}, got {zmp_mode!r}")
-    if toe_contact not in TOE_CONTACTS:
-        raise ValueError(f"toe_contact must be one of {TOE_CONTACTS}, got {toe_contact!r}")
-    steps = tuple(steps)
+class _Options(NamedTuple):
+    """The landing's keyword options with their defaults (see :func:`simulate`)."""
+
+    drop_height: object = 1.0
+    locked: object = None
+    toe_contact: str = "frictionless"
+    restitution: object = 0.0
+    mu: object = 0.8
+    zmp_mode: str = "com_servo"
+    omega: object = 4.0
+    damping: object = 1e-3
+    task_damping: object = 0.05
+    task_kp: object = 100.0
+    task_kd: object = 20.0
+    depth: object = 0.35
+    rise_time: object = 0.8
+    toe_time: object = None
+    support_floor: object = 0.01
+    steps: tuple = DEFAULT_STEPS
+    w_zmp: object = 1.0
+    w_com: object = 1.0
+    phi_threshold: object = 0.2
+    torque_limits: tuple = DEFAULT_TORQUE_LIMITS
+
+
+def _options(drop_height, options) -> _Options:
+    """Validated :class:`_Options` from ``simulate``'s keywords."""
+    allowed = set(_Options._fields)
+    bad = set(options) - allowed
+    if bad:
+        raise ValueError(
+            f"unknown option(s) {sorted(bad)}; allowed: {sorted(allowed - {'drop_height'})}"
+        )
+    opt = _Options(drop_height=drop_height, **options)
+    if opt.zmp_mode not in ZMP_MODES:
+        raise ValueError(f"zmp_mode must be one of {ZMP_MODES}, got {opt.zmp_mode!r}")
+    if opt.toe_contact not in TOE_CONTACTS:
+        raise ValueError(f"toe_contact must be one of {TOE_CONTACTS}, got {opt.toe_contact!r}")
+    steps = tuple(opt.steps)
     if len(steps) != 4 or any((not isinstance(s, int | np.integer)) or s < 1 for s in steps):
         raise ValueError(
             f"steps must be 4 positive integers (flight, toe, cushion, recovery), got {steps}"
         )
-    for name, v in (("drop_height", drop_height), ("depth", depth), ("rise_time", rise_time)):
-        try:
-            fv = float(v)
-        except (
-            TypeError,
-            jax.errors.ConcretizationTypeError,
-            jax.errors.TracerArrayConversionError,
-        ):
-            continue
-        if not fv > 0:
-            raise ValueError(f"{name} must be > 0, got {fv}")
-    return steps
+    for name in ("drop_height", "depth", "rise_time"):
+        v = concrete(getattr(opt, name), float)
+        if v is not None and not v > 0:
+            raise ValueError(f"{name} must be > 0, got {float(v)}")
+    return opt._replace(steps=steps)
+
+
+class _Resolution(NamedTuple):
+    """How a redundant chain's accelerations are resolved (see :func:`simulate`'s options)."""
+
+    zmp_mode: str
+    omega: object
+    damping: object
+    task_damping: object
+    w_zmp: object
+    w_com: object
+    g: object
 
 
 class _Chain(NamedTuple):
     """A fixed-base planar chain: the jk.Model (for inverse dynamics) and its planar data.
 
-    Links in chain order from the ground; ``length``, ``frac`` (COM from the chain's proximal
-    end), ``mass``, ``inertia`` (K,); ``root`` (2,) the root joint's (x, z).
+    ``kind`` "toe" or "ankle" (``landing_body.CHAIN_LINKS``); ``root`` (2,) the root joint's
+    (x, z); ``mass``, ``inertia`` (K,) of the links in chain order from the ground.
     """
 
+    design: lb.Design
+    kind: str
     model: jk.Model
     root: jax.Array
-    length: jax.Array
-    frac: jax.Array
     mass: jax.Array
     inertia: jax.Array
 
@@ -252,88 +297,63 @@ class _Chain(NamedTuple):
 def _make_chain(design, kind, root):
     root = jnp.asarray(root, dtype=design.length.dtype)
     if kind == "toe":
-        model, order = lb.toe_chain(design, root), (3, 2, 1, 0)
+        model = lb.toe_chain(design, root)
     else:
-        model, order = lb.ankle_chain(design, root), (2, 1, 0)
-    idx = jnp.array(order)
-    return _Chain(
-        model,
-        root,
-        design.length[idx],
-        1.0 - design.com_fraction[idx],
-        design.mass[idx],
-        design.inertia[idx],
-    )
+        model = lb.ankle_chain(design, root)
+    idx = jnp.array(lb.CHAIN_LINKS[kind])
+    return _Chain(design, kind, model, root, design.mass[idx], design.inertia[idx])
 
 
 def _positions(chain: _Chain, phi):
-    """(2 + 2K,): top point (x, z), then link COM x (K) and z (K) of the chain's bodies.
-
-    The planar forward kinematics of the chain (the same as ``jk.forward_kinematics`` of
-    ``chain.model``, checked in the tests), written in closed form so that its derivatives
-    (J and Jdot phid by forward-mode autodiff) stay small inside the time loop.
-    """
-    psi = jnp.cumsum(phi)
-    ex, ez = jnp.cos(psi), jnp.sin(psi)
-    lx, lz = chain.length * ex, chain.length * ez
-    jx = chain.root[0] + jnp.cumsum(lx) - lx  # proximal joint of each link
-    jz = chain.root[1] + jnp.cumsum(lz) - lz
-    comx = jx + chain.frac * lx
-    comz = jz + chain.frac * lz
-    top = jnp.stack([jx[-1] + lx[-1], jz[-1] + lz[-1]])
-    return jnp.concatenate([top, comx, comz])
+    """(2 + 2K,): top point, link COM x (K) and z (K) (``landing_body.chain_points``)."""
+    return lb.chain_points(chain.design, chain.kind, phi, chain.root)
 
 
 def _kinematics(chain: _Chain, phi, phid):
-    """pos, J = d pos / d phi, h = Jdot phid (all by forward-mode autodiff)."""
+    """pos, J = d pos / d phi, h = Jdot phid (all by forward-mode autodiff of the closed form)."""
     f = lambda x: _positions(chain, x)
     J, pos = jax.jacfwd(lambda x: (f(x), f(x)), has_aux=True)(phi)
     h = jax.jvp(lambda x: jax.jvp(f, (x,), (phid,))[1], (phi,), (phid,))[1]
     return pos, J, h
 
 
-def _chain_to_q(chain: _Chain, phi, psi_ft=None):
-    """Floating-base q (6,) of a toe chain (psi_ft None) or an ankle chain (foot angle psi_ft)."""
-    top = _positions(chain, phi)[0:2]
-    phi0 = jnp.sum(phi) - jnp.pi
-    if psi_ft is None:  # toe chain: phi = (psi_ft + pi, -theta3, -theta2, -theta1)
-        return jnp.stack([top[0], top[1], phi0, -phi[3], -phi[2], -phi[1]])
-    # ankle chain: phi = (psi_ca + pi, -theta2, -theta1)
-    return jnp.stack([top[0], top[1], phi0, -phi[2], -phi[1], psi_ft - (phi[0] - jnp.pi)])
+def _chain_to_q_fn(chain: _Chain, psi_ft=None):
+    """phi -> floating-base q (6,) of a toe chain (psi_ft None) or an ankle chain."""
+    if chain.kind == "toe":
+        return lambda x: lb.toe_chain_to_q(chain.design, x, chain.root)
+    return lambda x: lb.ankle_chain_to_q(chain.design, x, chain.root, psi_ft)
 
 
 def _floating_state(chain, phi, phid, phidd, psi_ft=None):
     """(q, qd, qdd) of the floating-base model from a chain state (the chain's root fixed)."""
-    f = lambda x: _chain_to_q(chain, x, psi_ft)
+    f = _chain_to_q_fn(chain, psi_ft)
     q, qd = jax.jvp(f, (phi,), (phid,))
     qdd = jax.jvp(lambda x: jax.jvp(f, (x,), (phid,))[1], (phi,), (phid,))[1]
     return q, qd, qdd + jax.jvp(f, (phi,), (phidd,))[1]
 
 
+class _StepOut(NamedTuple):
+    """One resolution step of a fixed chain (:func:`_step_dynamics`)."""
+
+    phidd: jax.Array
+    x_zmp: jax.Array
+    tau_chain: jax.Array
+    F_root: jax.Array
+    M_root: jax.Array
+    x_c: jax.Array
+    Jz: jax.Array
+
+
 def _step_dynamics(
-    chain,
-    phi,
-    phid,
-    task_J,
-    task_h,
-    task_udd,
-    x_msp,
-    g,
-    static,
-    zmp_mode,
-    omega,
-    damping,
-    task_damping,
-    w_zmp,
-    w_com,
-    pos,
-    J,
-    h,
-):
+    res: _Resolution, chain, phi, phid, task_J, task_h, task_udd, x_msp, static, kin
+) -> _StepOut:
     """One resolution step: phidd, ZMP, torques and ground reaction of a fixed chain.
 
-    ``static`` = (m_s, x_s, z_s) a static body (the flat foot) or None.
+    ``static`` = (m_s, x_s, z_s) a static body (the flat foot) or None; ``kin`` = (pos, J, h)
+    from :func:`_kinematics`.
     """
+    pos, J, h = kin
+    g = res.g
     K = chain.mass.shape[0]
     m, I = chain.mass, chain.inertia
     comx, comz = pos[2 : 2 + K], pos[2 + K :]
@@ -351,19 +371,20 @@ def _step_dynamics(
     J_c = (m @ Jx) / m_tot
     h_c = (m @ hx) / m_tot
     xd_c = J_c @ phid
-    xdd_des = -(omega**2) * (x_c - x_msp) - 2.0 * omega * xd_c  # critically damped COM servo
+    # critically damped COM servo (spec section 6): xdd_c,des = -w^2 (x_c - x_msp) - 2 w xd_c
+    xdd_des = -(res.omega**2) * (x_c - x_msp) - 2.0 * res.omega * xd_c
     J_m, b = zmp_constraint(m, I, comx, comz, Jx, Jz, hx, hz, Jpsi, x_msp, g)
     if static is not None:
         b = b + m_s * g * (x_s - x_msp)
-    if zmp_mode == "com_servo":
+    if res.zmp_mode == "com_servo":
         A, y = J_c[None], (xdd_des - h_c)[None]
-    elif zmp_mode == "exact":
+    elif res.zmp_mode == "exact":
         A, y = J_m[None], (-b)[None]
     else:
-        sz, sc = jnp.sqrt(w_zmp), jnp.sqrt(w_com)
+        sz, sc = jnp.sqrt(res.w_zmp), jnp.sqrt(res.w_com)
         A = jnp.stack([sz * J_m, sc * J_c])
         y = jnp.stack([-sz * b, sc * (xdd_des - h_c)])
-    phidd, _, _ = resolve(task_J, task_h, task_udd, A, y, damping, task_damping)
+    phidd, _, _ = resolve(task_J, task_h, task_udd, A, y, res.damping, res.task_damping)
     # ZMP of the resulting motion, source eq. (19)
     xdd = Jx @ phidd + hx
     zdd = Jz @ phidd + hz
@@ -379,16 +400,7 @@ def _step_dynamics(
     tau_chain = -Wj[:, 1]  # axis (0, -1, 0): tau = s . n
     F = jnp.stack([Wj[0, 3], Wj[0, 5]])
     M_root = -Wj[0, 1]  # CCW, about the root joint
-    return dict(
-        phidd=phidd,
-        x_zmp=x_zmp,
-        tau_chain=tau_chain,
-        F_root=F,
-        M_root=M_root,
-        x_c=x_c,
-        com_z=comz,
-        Jz=Jz,
-    )
+    return _StepOut(phidd, x_zmp, tau_chain, F, M_root, x_c, Jz)
 
 
 def _impact_report(design, model6, q, qd_minus, contact, locked, restitution, mu, with_S=True):
@@ -438,295 +450,392 @@ def _impact_report(design, model6, q, qd_minus, contact, locked, restitution, mu
 # --------------------------------------------------------------------------- the landing
 
 
-def _landing(
-    design,
-    angles,
-    drop_height,
-    locked,
-    toe_contact,
-    restitution,
-    mu,
-    zmp_mode,
-    omega,
-    damping,
-    task_damping,
-    task_kp,
-    task_kd,
-    depth,
-    rise_time,
-    toe_time,
-    support_floor,
-    steps,
-    w_zmp,
-    w_com,
-    phi_threshold,
-    torque_limits,
-    record,
-):
-    steps = _check_options(zmp_mode, toe_contact, steps, drop_height, depth, rise_time)
-    n1, n2, n3, n4 = steps
+class _Setup(NamedTuple):
+    """What every phase of one landing shares: the body, the options and derived constants."""
+
+    design: lb.Design
+    model6: jk.Model
+    lock: object  # (6,) bool mask or None
+    opt: _Options
+    res: _Resolution
+    record: bool
+    dtype: object
+    tau_lim: jax.Array
+    kp: jax.Array
+    kd: jax.Array
+    nan: jax.Array
+
+
+class _Measures(NamedTuple):
+    """Running measures of a landing (the optimisation's penalties and peaks)."""
+
+    pen_tau: jax.Array  # int sum relu(|tau| / tau_max - 1)^2 dt over phases 2-4, s
+    peak_tau: jax.Array  # (3,) max |tau| over phases 2-4, N m
+    pen_phi: jax.Array  # int relu(phi_threshold - Phi_x)^2 dt over phases 3-4, s
+    min_phi: jax.Array  # min Phi_x over phases 3-4
+    task_err: jax.Array  # max top-point tracking error over phases 3-4, m
+
+
+class _State(NamedTuple):
+    """The landing's state handed from one phase to the next (a pytree).
+
+    ``t`` the time reached (s), ``q``, ``qd`` (6,) the floating-base state there, ``measures``
+    the running :class:`_Measures`.
+    """
+
+    t: jax.Array
+    q: jax.Array
+    qd: jax.Array
+    measures: _Measures
+
+
+class _Segment(NamedTuple):
+    """A top-point quintic of phases 3-4: from (p0, v0) to rest at p1 in T (s), n steps."""
+
+    p0: jax.Array
+    v0: jax.Array
+    p1: jax.Array
+    T: jax.Array
+    n: int
+
+
+class _FlatFoot(NamedTuple):
+    """The foot flat on the ground after heel strike and the ankle chain above it."""
+
+    chain: _Chain
+    psi_ft: jax.Array  # the foot's absolute angle, rad
+    static: tuple  # (mass, COM x, COM z) of the static foot
+    x_msp: jax.Array
+    x_bsr: jax.Array
+
+
+def _setup(design, angles, opt: _Options, record: bool):
+    """(:class:`_Setup`, the touchdown configuration q (6,))."""
     q_touch = lb.posture(design, angles)
     dtype = q_touch.dtype
     design = design.astype(dtype)
-    g = design.gravity
-    L = design.length
-    lock = locked_mask(locked)
-    model6 = lb.build(design)
-    tau_lim = jnp.asarray(torque_limits, dtype)
-    nan = jnp.asarray(jnp.nan, dtype)
-    kp = jnp.asarray(task_kp, dtype)
-    kd = jnp.asarray(task_kd, dtype)
+    res = _Resolution(
+        opt.zmp_mode,
+        opt.omega,
+        opt.damping,
+        opt.task_damping,
+        opt.w_zmp,
+        opt.w_com,
+        design.gravity,
+    )
+    s = _Setup(
+        design=design,
+        model6=lb.build(design),
+        lock=locked_mask(opt.locked),
+        opt=opt,
+        res=res,
+        record=record,
+        dtype=dtype,
+        tau_lim=jnp.asarray(opt.torque_limits, dtype),
+        kp=jnp.asarray(opt.task_kp, dtype),
+        kd=jnp.asarray(opt.task_kd, dtype),
+        nan=jnp.asarray(jnp.nan, dtype),
+    )
+    return s, q_touch
 
-    # ---------------- phase 1: flight, posture held (actuated qdd = 0), from rest
-    h0 = jnp.asarray(drop_height, dtype)
+
+def _flight(s: _Setup, q_touch):
+    """Phase 1: free fall from rest with the posture held (actuated qdd = 0).
+
+    Returns:
+        (:class:`_State` at touchdown, the phase's records or None).
+    """
+    dtype, n1 = s.dtype, s.opt.steps[0]
+    h0 = jnp.asarray(s.opt.drop_height, dtype)
     q0 = q_touch + jnp.zeros(6, dtype).at[1].set(h0)
-    T1 = jnp.sqrt(2.0 * h0 / g)
+    T1 = jnp.sqrt(2.0 * h0 / s.design.gravity)  # the toe falls h0 from rest
     dt1 = T1 / n1
-
     # generalized accelerations of the passive coordinates from one batched RNEA:
     # columns of M_vv = rnea(q, 0, e_j) - g(q), the bias rnea(q, qd, 0)
     E = jnp.concatenate([jnp.zeros((2, 6), dtype), jnp.eye(6, dtype=dtype)[:3]], axis=0)
 
-    def flight(carry, i):
+    def step(carry, i):
         q, qd = carry
         qds = jnp.concatenate([qd[None], jnp.zeros((4, 6), dtype)], axis=0)
-        r = jax.vmap(lambda a, b: jk.rnea(model6, q, a, b))(qds, E)
+        r = jax.vmap(lambda a, b: jk.rnea(s.model6, q, a, b))(qds, E)
         bias, Mcols = r[0], r[2:] - r[1]  # Mcols[j] = M[:, j], j passive
         qdd_v = small_solve(Mcols[:, :3].T, -bias[:3])
         qdd = jnp.concatenate([qdd_v, jnp.zeros(3, dtype)])
         out = None
-        if record:
+        if s.record:
             tau = bias[3:] + qdd_v @ Mcols[:, 3:]  # = rnea(q, qd, qdd) on the actuated joints
             out = dict(t=i * dt1, q=q, qd=qd, qdd=qdd, tau=tau)
+        # second-order Taylor step (exact for the constant accelerations of the fall)
         return (q + qd * dt1 + 0.5 * qdd * dt1**2, qd + qdd * dt1), out
 
-    (q1, qd1m), ys1 = jax.lax.scan(flight, (q0, jnp.zeros(6, dtype)), jnp.arange(n1, dtype=dtype))
-
-    # ---------------- toe impact
-    toe_rep, toe_res = _impact_report(
-        design, model6, q1, qd1m, toe_contact, lock, restitution, mu, with_S=record
+    (q1, qd1), ys = jax.lax.scan(step, (q0, jnp.zeros(6, dtype)), jnp.arange(n1, dtype=dtype))
+    z = jnp.zeros((), dtype)
+    measures = _Measures(
+        pen_tau=z,
+        peak_tau=jnp.zeros(3, dtype),
+        pen_phi=z,
+        min_phi=jnp.asarray(jnp.inf, dtype),
+        task_err=z,
     )
-    toe_xz = lb.toe_position(design, q1)
-    toe_slip = toe_res.v_plus[0]
+    return _State(T1, q1, qd1, measures), ys
 
-    # ---------------- phase 2: toe pivot chain, task (top point, foot angle)
-    chain2 = _make_chain(design, "toe", toe_xz)
-    phi2 = lb.q_to_toe_chain(q1)
-    phid2 = jax.jvp(lb.q_to_toe_chain, (q1,), (toe_rep.qd_plus,))[1]
+
+def _strike(s: _Setup, st: _State, contact):
+    """An impact at ``st`` ("frictionless"/"sticking" toe or "flat" foot): (state after, report, result)."""
+    o = s.opt
+    rep, res = _impact_report(
+        s.design, s.model6, st.q, st.qd, contact, s.lock, o.restitution, o.mu, with_S=s.record
+    )
+    return st._replace(qd=rep.qd_plus), rep, res
+
+
+def _toe_contact(s: _Setup, st: _State):
+    """Phase 2: the foot rolls down about the toe (toe pivot chain; task = top point, foot angle).
+
+    The foot angle beta follows the cubic from (beta0, beta0'+) to (0, beta1') in T2 (with
+    ``toe_time`` None: T2 = beta0 / |beta0'+| at the constant rate); the top point keeps its
+    post-impact velocity (task-space PD on that line).
+
+    Returns:
+        (:class:`_State` just before heel strike, the phase's records or None).
+    """
+    o, dtype, n2 = s.opt, s.dtype, s.opt.steps[1]
+    L = s.design.length
+    toe_xz = lb.toe_position(s.design, st.q)
+    chain = _make_chain(s.design, "toe", toe_xz)
+    phi2 = lb.q_to_toe_chain(st.q)
+    phid2 = jax.jvp(lb.q_to_toe_chain, (st.q,), (st.qd,))[1]
     beta0 = jnp.pi - phi2[0]
     betad0 = -phid2[0]
-    if toe_time is None:
+    if o.toe_time is None:
         rate = jnp.maximum(-betad0, _RATE_FLOOR)
         T2 = beta0 / rate
         betad1 = -rate
     else:
-        T2 = jnp.asarray(toe_time, dtype)
+        T2 = jnp.asarray(o.toe_time, dtype)
         betad1 = betad0
     dt2 = T2 / n2
     e_foot = jnp.zeros(4, dtype).at[0].set(1.0)
-    u2_0 = _positions(chain2, phi2)[0:2]
-    ud2_0 = jax.jvp(lambda x: _positions(chain2, x)[0:2], (phi2,), (phid2,))[1]
+    u2_0 = _positions(chain, phi2)[0:2]
+    ud2_0 = jax.jvp(lambda x: _positions(chain, x)[0:2], (phi2,), (phid2,))[1]
 
-    def toe_step(carry, i):
-        phi, phid, acc = carry
+    def step(carry, i):
+        phi, phid, pen_tau, peak_tau = carry
         t = i * dt2
-        pos, J, h = _kinematics(chain2, phi, phid)
+        pos, J, h = _kinematics(chain, phi, phid)
         _, _, bdd = _cubic(beta0, betad0, 0.0, betad1, T2, t)
         task_J = jnp.concatenate([J[0:2], e_foot[None]], axis=0)
         task_h = jnp.concatenate([h[0:2], jnp.zeros(1, dtype)])
         # top point at its post-impact velocity (task feedback on that line); phi1 = pi - beta
         u_d = u2_0 + ud2_0 * t
-        u_fb = kp * (u_d - pos[0:2]) + kd * (ud2_0 - J[0:2] @ phid)
+        u_fb = s.kp * (u_d - pos[0:2]) + s.kd * (ud2_0 - J[0:2] @ phid)
         udd = jnp.concatenate([u_fb, -bdd[None]])
+        # support region: the contacting length s(t) = l_ft (1 - beta / beta0) from the toe
         beta = jnp.pi - phi[0]
-        s = jnp.maximum(L[3] * (1.0 - beta / beta0), support_floor)
-        x_msp = toe_xz[0] - 0.5 * s
-        x_bsr = 0.5 * s
-        st = _step_dynamics(
-            chain2,
-            phi,
-            phid,
-            task_J,
-            task_h,
-            udd,
-            x_msp,
-            g,
-            None,
-            zmp_mode,
-            omega,
-            damping,
-            task_damping,
-            w_zmp,
-            w_com,
-            pos,
-            J,
-            h,
-        )
-        phidd = st["phidd"]
-        tc = st["tau_chain"]
+        sup = jnp.maximum(L[3] * (1.0 - beta / beta0), o.support_floor)
+        x_msp = toe_xz[0] - 0.5 * sup
+        x_bsr = 0.5 * sup
+        r = _step_dynamics(s.res, chain, phi, phid, task_J, task_h, udd, x_msp, None, (pos, J, h))
+        phidd = r.phidd
+        tc = r.tau_chain
         tau = jnp.stack([-tc[3], -tc[2], -tc[1]])
-        pen_tau = jnp.sum(jax.nn.relu(jnp.abs(tau) / tau_lim - 1.0) ** 2) * dt2
-        acc = dict(
-            pen_tau=acc["pen_tau"] + pen_tau,
-            peak_tau=jnp.maximum(acc["peak_tau"], jnp.abs(tau)),
-        )
+        pen_tau = pen_tau + jnp.sum(jax.nn.relu(jnp.abs(tau) / s.tau_lim - 1.0) ** 2) * dt2
+        peak_tau = jnp.maximum(peak_tau, jnp.abs(tau))
         out = None
-        if record:
-            q, qd, qdd = _floating_state(chain2, phi, phid, phidd)
+        if s.record:
+            q, qd, qdd = _floating_state(chain, phi, phid, phidd)
             # the heel-strike impulse a flat-foot contact at this instant would produce
-            M6 = jk.mass_matrix(model6, q)
+            M6 = jk.mass_matrix(s.model6, q)
             heel = impact.contact_impulse(
-                M6, lb.foot_jacobian(design, q), qd, (0.0, 1.0), restitution, "flat", lock, mu
+                M6,
+                lb.foot_jacobian(s.design, q),
+                qd,
+                (0.0, 1.0),
+                o.restitution,
+                "flat",
+                s.lock,
+                o.mu,
             )
-            cop = zmp_from_planar_wrench(st["F_root"], st["M_root"], toe_xz)
-            x_zmp = st["x_zmp"]
             out = dict(
-                t=T1 + t,
+                t=st.t + t,
                 q=q,
                 qd=qd,
                 qdd=qdd,
                 tau=tau,
-                grf=st["F_root"],
-                cop=cop,
-                x_zmp=x_zmp,
-                phi_x=stability_index(x_zmp, x_msp, x_bsr),
+                grf=r.F_root,
+                cop=zmp_from_planar_wrench(r.F_root, r.M_root, toe_xz),
+                x_zmp=r.x_zmp,
+                phi_x=stability_index(r.x_zmp, x_msp, x_bsr),
                 x_msp=x_msp,
                 x_bsr=x_bsr,
                 pivot_moment=tc[0],
                 impulse_history=heel.impulse[1],
             )
-        new = (phi + phid * dt2 + 0.5 * phidd * dt2**2, phid + phidd * dt2, acc)
+        new = (phi + phid * dt2 + 0.5 * phidd * dt2**2, phid + phidd * dt2, pen_tau, peak_tau)
         return new, out
 
-    acc0 = dict(pen_tau=jnp.zeros((), dtype), peak_tau=jnp.zeros(3, dtype))
-    (phi2e, phid2e, acc2), ys2 = jax.lax.scan(
-        toe_step, (phi2, phid2, acc0), jnp.arange(n2, dtype=dtype)
+    m = st.measures
+    (phi2e, phid2e, pen_tau, peak_tau), ys = jax.lax.scan(
+        step, (phi2, phid2, m.pen_tau, m.peak_tau), jnp.arange(n2, dtype=dtype)
+    )
+    q2, qd2 = jax.jvp(_chain_to_q_fn(chain), (phi2e,), (phid2e,))
+    m = m._replace(pen_tau=pen_tau, peak_tau=peak_tau)
+    return _State(st.t + T2, q2, qd2, m), ys, T2
+
+
+def _flat_foot(s: _Setup, st: _State) -> _FlatFoot:
+    """The foot flat after heel strike: the ankle chain, the static foot, the support region."""
+    L = s.design.length
+    ankle_xz = lb.heel_position(s.design, st.q)
+    psi_ft = jnp.sum(st.q[2:])
+    chain = _make_chain(s.design, "ankle", ankle_xz)
+    x_ft = ankle_xz[0] + s.design.com_fraction[3] * L[3] * jnp.cos(psi_ft)
+    z_ft = ankle_xz[1] + s.design.com_fraction[3] * L[3] * jnp.sin(psi_ft)
+    # phases 3-4 support: the whole foot, centre its midpoint, half-length l_ft / 2
+    return _FlatFoot(
+        chain, psi_ft, (s.design.mass[3], x_ft, z_ft), ankle_xz[0] + 0.5 * L[3], 0.5 * L[3]
     )
 
-    # ---------------- heel impact (flat foot)
-    q2, qd2m = jax.jvp(lambda x: _chain_to_q(chain2, x), (phi2e,), (phid2e,))
-    heel_rep, _ = _impact_report(
-        design, model6, q2, qd2m, "flat", lock, restitution, mu, with_S=record
-    )
-    qd2p = heel_rep.qd_plus
 
-    # ---------------- phases 3-4 (one scan): ankle chain, task = top point
-    ankle_xz = lb.heel_position(design, q2)
-    psi_ft = jnp.sum(q2[2:])
-    chain3 = _make_chain(design, "ankle", ankle_xz)
-    phi3 = lb.q_to_ankle_chain(q2)
-    phid3 = jnp.stack([jnp.sum(qd2p[2:5]), -qd2p[4], -qd2p[3]])
-    x_ft = ankle_xz[0] + design.com_fraction[3] * L[3] * jnp.cos(psi_ft)
-    z_ft = ankle_xz[1] + design.com_fraction[3] * L[3] * jnp.sin(psi_ft)
-    static = (design.mass[3], x_ft, z_ft)
-    x_msp34 = ankle_xz[0] + 0.5 * L[3]
-    x_bsr34 = 0.5 * L[3]
-    u0 = _positions(chain3, phi3)[0:2]
-    ud0 = jax.jvp(lambda x: _positions(chain3, x)[0:2], (phi3,), (phid3,))[1]
-    T3 = 2.0 * depth / jnp.maximum(jnp.abs(ud0[1]), _V_FLOOR)
-    u3_end = u0 + jnp.stack([0.5 * ud0[0] * T3, -jnp.asarray(depth, dtype)])
-    u4_end = u3_end + jnp.stack([0.0 * T3, jnp.asarray(depth, dtype)])
-    T4 = jnp.asarray(rise_time, dtype)
-    dt3, dt4 = T3 / n3, T4 / n4
+def _ankle_state(st: _State):
+    """(phi, phid) of the ankle chain from the floating-base state (the foot at rest)."""
+    qd = st.qd
+    return lb.q_to_ankle_chain(st.q), jnp.stack([jnp.sum(qd[2:5]), -qd[4], -qd[3]])
+
+
+def _cushioning(s: _Setup, foot: _FlatFoot, st: _State) -> _Segment:
+    """Phase 3: the top point's quintic from its post-impact state down by ``depth``.
+
+    T3 = 2 depth / |v0z| (the quintic with displacement v0 T / 2 is monotone); x travels
+    v0x T3 / 2.
+    """
+    dtype = s.dtype
+    phi3, phid3 = _ankle_state(st)
+    u0 = _positions(foot.chain, phi3)[0:2]
+    ud0 = jax.jvp(lambda x: _positions(foot.chain, x)[0:2], (phi3,), (phid3,))[1]
+    T3 = 2.0 * s.opt.depth / jnp.maximum(jnp.abs(ud0[1]), _V_FLOOR)
+    u3_end = u0 + jnp.stack([0.5 * ud0[0] * T3, -jnp.asarray(s.opt.depth, dtype)])
+    return _Segment(u0, ud0, u3_end, T3, s.opt.steps[2])
+
+
+def _recovery(s: _Setup, seg3: _Segment) -> _Segment:
+    """Phase 4: a rest-to-rest quintic back up by ``depth`` in ``rise_time``, from the planned
+    end of phase 3."""
+    dtype = s.dtype
+    u4_end = seg3.p1 + jnp.stack([0.0 * seg3.T, jnp.asarray(s.opt.depth, dtype)])
     zero2 = jnp.zeros(2, dtype)
+    return _Segment(seg3.p1, zero2, u4_end, jnp.asarray(s.opt.rise_time, dtype), s.opt.steps[3])
 
-    def ankle_step(carry, i):
-        phi, phid, acc = carry
+
+def _ankle_phases(s: _Setup, foot: _FlatFoot, st: _State, seg3: _Segment, seg4: _Segment):
+    """Phases 3 and 4 in one scan on the ankle chain, the top point tracking seg3 then seg4.
+
+    Returns:
+        (:class:`_State` at the end, the records or None).
+    """
+    o, n3, n4 = s.opt, seg3.n, seg4.n
+    chain, static = foot.chain, foot.static
+    ankle_xz = chain.root
+    x_ft = static[1]
+    dt3, dt4 = seg3.T / n3, seg4.T / n4
+    phi3, phid3 = _ankle_state(st)
+
+    def step(carry, i):
+        phi, phid, m = carry
         in3 = i < n3
         dt = jnp.where(in3, dt3, dt4)
         t = jnp.where(in3, i * dt3, (i - n3) * dt4)
-        pos, J, h = _kinematics(chain3, phi, phid)
-        # phase 3: quintic from the post-impact state down by depth; phase 4: rest-to-rest up
-        p0 = jnp.where(in3, u0, u3_end)
-        v0 = jnp.where(in3, ud0, zero2)
-        p1 = jnp.where(in3, u3_end, u4_end)
-        ud, vd, ad = quintic(p0, v0, p1, jnp.where(in3, T3, T4), t)
-        udd = ad + kp * (ud - pos[0:2]) + kd * (vd - J[0:2] @ phid)
-        st = _step_dynamics(
-            chain3,
-            phi,
-            phid,
-            J[0:2],
-            h[0:2],
-            udd,
-            x_msp34,
-            g,
-            static,
-            zmp_mode,
-            omega,
-            damping,
-            task_damping,
-            w_zmp,
-            w_com,
-            pos,
-            J,
-            h,
+        pos, J, h = _kinematics(chain, phi, phid)
+        p0 = jnp.where(in3, seg3.p0, seg4.p0)
+        v0 = jnp.where(in3, seg3.v0, seg4.v0)
+        p1 = jnp.where(in3, seg3.p1, seg4.p1)
+        ud, vd, ad = trajectory.quintic(t, p0, p1, jnp.where(in3, seg3.T, seg4.T), v0)
+        udd = ad + s.kp * (ud - pos[0:2]) + s.kd * (vd - J[0:2] @ phid)
+        r = _step_dynamics(
+            s.res, chain, phi, phid, J[0:2], h[0:2], udd, foot.x_msp, static, (pos, J, h)
         )
-        phidd = st["phidd"]
-        tc = st["tau_chain"]
+        phidd = r.phidd
+        tc = r.tau_chain
         tau = jnp.stack([-tc[2], -tc[1], -tc[0]])
-        x_zmp = st["x_zmp"]
-        phix = stability_index(x_zmp, x_msp34, x_bsr34)
-        acc = dict(
-            pen_tau=acc["pen_tau"] + jnp.sum(jax.nn.relu(jnp.abs(tau) / tau_lim - 1.0) ** 2) * dt,
-            peak_tau=jnp.maximum(acc["peak_tau"], jnp.abs(tau)),
-            pen_phi=acc["pen_phi"] + jax.nn.relu(phi_threshold - phix) ** 2 * dt,
-            min_phi=jnp.minimum(acc["min_phi"], phix),
-            task_err=jnp.maximum(acc["task_err"], jnp.max(jnp.abs(pos[0:2] - ud))),
+        phix = stability_index(r.x_zmp, foot.x_msp, foot.x_bsr)
+        m = _Measures(
+            pen_tau=m.pen_tau + jnp.sum(jax.nn.relu(jnp.abs(tau) / s.tau_lim - 1.0) ** 2) * dt,
+            peak_tau=jnp.maximum(m.peak_tau, jnp.abs(tau)),
+            pen_phi=m.pen_phi + jax.nn.relu(o.phi_threshold - phix) ** 2 * dt,
+            min_phi=jnp.minimum(m.min_phi, phix),
+            task_err=jnp.maximum(m.task_err, jnp.max(jnp.abs(pos[0:2] - ud))),
         )
         out = None
-        if record:
-            q, qd, qdd = _floating_state(chain3, phi, phid, phidd, psi_ft)
-            Fz = st["F_root"][1] + design.mass[3] * g
-            M_a = st["M_root"] + (x_ft - ankle_xz[0]) * design.mass[3] * g
-            cop = zmp_from_planar_wrench(jnp.stack([st["F_root"][0], Fz]), M_a, ankle_xz)
+        if s.record:
+            q, qd, qdd = _floating_state(chain, phi, phid, phidd, foot.psi_ft)
+            g, m_ft = s.design.gravity, s.design.mass[3]
+            Fz = r.F_root[1] + m_ft * g
+            M_a = r.M_root + (x_ft - ankle_xz[0]) * m_ft * g
             # phase 3: minus the vertical momentum of the moving links (the stop impulse)
-            ih = jnp.where(in3, -jnp.sum(chain3.mass * (st["Jz"] @ phid)), nan)
+            ih = jnp.where(in3, -jnp.sum(chain.mass * (r.Jz @ phid)), s.nan)
             out = dict(
-                t=jnp.where(in3, T1 + T2, T1 + T2 + T3) + t,
+                t=jnp.where(in3, st.t, st.t + seg3.T) + t,
                 q=q,
                 qd=qd,
                 qdd=qdd,
                 tau=tau,
-                grf=jnp.stack([st["F_root"][0], Fz]),
-                cop=cop,
-                x_zmp=x_zmp,
+                grf=jnp.stack([r.F_root[0], Fz]),
+                cop=zmp_from_planar_wrench(jnp.stack([r.F_root[0], Fz]), M_a, ankle_xz),
+                x_zmp=r.x_zmp,
                 phi_x=phix,
-                x_msp=x_msp34,
-                x_bsr=x_bsr34,
+                x_msp=foot.x_msp,
+                x_bsr=foot.x_bsr,
                 pivot_moment=0.0 * t,
                 impulse_history=ih,
             )
-        new = (phi + phid * dt + 0.5 * phidd * dt**2, phid + phidd * dt, acc)
+        new = (phi + phid * dt + 0.5 * phidd * dt**2, phid + phidd * dt, m)
         return new, out
 
-    acc3 = dict(
-        pen_tau=acc2["pen_tau"],
-        peak_tau=acc2["peak_tau"],
-        pen_phi=jnp.zeros((), dtype),
-        min_phi=jnp.asarray(jnp.inf, dtype),
-        task_err=jnp.zeros((), dtype),
+    m0 = st.measures
+    (phi_e, phid_e, m), ys = jax.lax.scan(
+        step, (phi3, phid3, m0), jnp.arange(n3 + n4, dtype=jnp.int32)
     )
-    (_, _, acc4), ys3 = jax.lax.scan(
-        ankle_step, (phi3, phid3, acc3), jnp.arange(n3 + n4, dtype=jnp.int32)
-    )
+    q, qd = jax.jvp(_chain_to_q_fn(chain, foot.psi_ft), (phi_e,), (phid_e,))
+    return _State(st.t + seg3.T + seg4.T, q, qd, m), ys
 
-    durations = jnp.stack([T1, T2, T3, T4])
-    summary = dict(
-        toe=toe_rep,
-        heel=heel_rep,
-        durations=durations,
-        toe_slip_speed=jnp.abs(toe_slip),
-        acc=acc4,
-    )
+
+def _landing(design, angles, opt: _Options, record: bool):
+    """The four phases in order, each handing its :class:`_State` to the next."""
+    s, q_touch = _setup(design, angles, opt, record)
+    st, ys1 = _flight(s, q_touch)  # phase 1
+    T1 = st.t
+    st, toe_rep, toe_res = _strike(s, st, opt.toe_contact)  # toe impact
+    toe_slip = toe_res.v_plus[0]
+    st, ys2, T2 = _toe_contact(s, st)  # phase 2
+    st, heel_rep, _ = _strike(s, st, "flat")  # heel impact
+    foot = _flat_foot(s, st)
+    seg3 = _cushioning(s, foot, st)  # phase 3
+    seg4 = _recovery(s, seg3)  # phase 4
+    st, ys3 = _ankle_phases(s, foot, st, seg3, seg4)
+    durations = jnp.stack([T1, T2, seg3.T, seg4.T])
+    m = st.measures
     if not record:
-        return summary
+        return dict(
+            toe=toe_rep,
+            heel=heel_rep,
+            durations=durations,
+            toe_slip_speed=jnp.abs(toe_slip),
+            measures=m,
+        )
+    return _assemble(s, (ys1, ys2, ys3), toe_rep, heel_rep, durations, toe_slip, m)
+
+
+def _assemble(s: _Setup, ys, toe_rep, heel_rep, durations, toe_slip, m) -> LandingResult:
+    """The phases' records as one :class:`LandingResult` (phase 1 filled where it has none)."""
+    ys1, ys2, ys3 = ys
+    n1, n2, n3, n4 = s.opt.steps
+    nan = s.nan
 
     def cat(key, fill1=None):
         if fill1 is None:
             first = ys1[key]
         else:
-            first = jnp.broadcast_to(fill1, (n1,) + jnp.shape(ys2[key])[1:]).astype(dtype)
+            first = jnp.broadcast_to(fill1, (n1,) + jnp.shape(ys2[key])[1:]).astype(s.dtype)
         return jnp.concatenate([first, ys2[key], ys3[key]], axis=0)
 
     phase = jnp.concatenate([jnp.full(n1, 1), jnp.full(n2, 2), jnp.full(n3, 3), jnp.full(n4, 4)])
@@ -749,7 +858,7 @@ def _landing(
         heel=heel_rep,
         durations=durations,
         toe_slip_speed=jnp.abs(toe_slip),
-        task_error=acc4["task_err"],
+        task_error=m.task_err,
     )
 
 
@@ -781,31 +890,6 @@ def toe_impact(
     )
 
 
-def _kw(
-    drop_height=1.0,
-    locked=None,
-    toe_contact="frictionless",
-    restitution=0.0,
-    mu=0.8,
-    zmp_mode="com_servo",
-    omega=4.0,
-    damping=1e-3,
-    task_damping=0.05,
-    task_kp=100.0,
-    task_kd=20.0,
-    depth=0.35,
-    rise_time=0.8,
-    toe_time=None,
-    support_floor=0.01,
-    steps=DEFAULT_STEPS,
-    w_zmp=1.0,
-    w_com=1.0,
-    phi_threshold=0.2,
-    torque_limits=DEFAULT_TORQUE_LIMITS,
-):
-    return dict(locals())
-
-
 def simulate(design, posture, drop_height=1.0, **options) -> LandingResult:
     """Four-phase landing of the planar body (jit-, vmap- and grad-compatible).
 
@@ -831,18 +915,7 @@ def simulate(design, posture, drop_height=1.0, **options) -> LandingResult:
     Raises:
         ValueError: unknown option or mode, a bad posture name or shape, non-positive heights.
     """
-    kw = _options(drop_height, options)
-    return _landing(design, posture, record=True, **kw)
-
-
-def _options(drop_height, options):
-    allowed = set(_kw())
-    bad = set(options) - allowed
-    if bad:
-        raise ValueError(
-            f"unknown option(s) {sorted(bad)}; allowed: {sorted(allowed - {'drop_height'})}"
-        )
-    return _kw(drop_height=drop_height, **options)
+    return _landing(design, posture, _options(drop_height, options), True)
 
 
 def metrics(design, posture, drop_height=1.0, **options):
@@ -855,21 +928,20 @@ def metrics(design, posture, drop_height=1.0, **options):
         (int sum relu(|tau| / tau_max - 1)^2 dt over phases 2-4, s), peak_tau (3,) N m,
         durations (4,) s, task_error (m).
     """
-    kw = _options(drop_height, options)
-    s = _landing(design, posture, record=False, **kw)
-    acc = s["acc"]
+    s = _landing(design, posture, _options(drop_height, options), False)
+    acc = s["measures"]
     return dict(
         toe_impulse=jnp.abs(s["toe"].normal_impulse),
         heel_impulse=jnp.abs(s["heel"].normal_impulse),
         max_joint_impulse=jnp.maximum(
             jnp.max(s["toe"].joint_magnitude), jnp.max(s["heel"].joint_magnitude)
         ),
-        min_phi_34=acc["min_phi"],
-        penalty_phi=acc["pen_phi"],
-        penalty_tau=acc["pen_tau"],
-        peak_tau=acc["peak_tau"],
+        min_phi_34=acc.min_phi,
+        penalty_phi=acc.pen_phi,
+        penalty_tau=acc.pen_tau,
+        peak_tau=acc.peak_tau,
         durations=s["durations"],
-        task_error=acc["task_err"],
+        task_error=acc.task_err,
     )
 
 
@@ -952,6 +1024,8 @@ def squat(
     static = (design.mass[3], x_ft, ankle[1])
     x_msp, x_bsr = ankle[0] + 0.5 * L[3], 0.5 * L[3]
 
+    res = _Resolution(zmp_mode, omega, damping, task_damping, w_zmp, w_com, g)
+
     def run(phi, phid, p1, T, n, t_off):
         dt = T / n
         p0 = _positions(chain, phi)[0:2]
@@ -961,37 +1035,20 @@ def squat(
             phi, phid = carry
             t = i * dt
             pos, J, h = _kinematics(chain, phi, phid)
-            _, _, ad = quintic(p0, v0, p0 + p1, T, t)
+            _, _, ad = trajectory.quintic(t, p0, p0 + p1, T, v0)
             st = _step_dynamics(
-                chain,
-                phi,
-                phid,
-                J[0:2],
-                h[0:2],
-                ad,
-                x_msp,
-                g,
-                static,
-                zmp_mode,
-                omega,
-                damping,
-                task_damping,
-                w_zmp,
-                w_com,
-                pos,
-                J,
-                h,
+                res, chain, phi, phid, J[0:2], h[0:2], ad, x_msp, static, (pos, J, h)
             )
-            phidd = st["phidd"]
+            phidd = st.phidd
             out = dict(
                 t=t_off + t,
                 phi=phi,
                 phid=phid,
                 phidd=phidd,
                 top=pos[0:2],
-                x_com=st["x_c"],
-                x_zmp=st["x_zmp"],
-                phi_x=stability_index(st["x_zmp"], x_msp, x_bsr),
+                x_com=st.x_c,
+                x_zmp=st.x_zmp,
+                phi_x=stability_index(st.x_zmp, x_msp, x_bsr),
             )
             return (phi + phid * dt + 0.5 * phidd * dt**2, phid + phidd * dt), out
 

@@ -59,7 +59,17 @@ def test_impacts_and_identities(sims, name, cond):
         locked=None if cond == "free" else lb.ACTUATED,
     )
     assert_close(r.toe.impulse, ref.impulse, atol=TOL_FLIGHT * 1e3)
-    assert_close(r.durations[0], np.sqrt(2 / 9.81), atol=1e-12)
+    # the simulated fall, checked by energy: at touchdown the toe is on the ground, the motion is
+    # a pure translation and the kinetic energy (by the CRBA mass matrix) is the m g h lost
+    i2 = int(np.flatnonzero(r.phase == 2)[0])
+    assert abs(float(lb.toe_position(D, r.q[i2])[1])) < TOL_FLIGHT
+    qd_m = np.asarray(r.toe.qd_minus)
+    assert_close(qd_m[[0, 2, 3, 4, 5]], np.zeros(5), atol=TOL_FLIGHT)
+    m_tot, g = float(np.sum(D.mass)), float(D.gravity)
+    T_kin = 0.5 * qd_m @ np.asarray(lb.mass_matrix(D, q_touch)) @ qd_m
+    assert_close(T_kin, m_tot * g * 1.0, atol=TOL_FLIGHT * m_tot * g)
+    # the fall time is the recorded time of touchdown
+    assert_close(r.t[i2], r.durations[0], atol=1e-12)
     # heel impact: the foot is stopped (flat contact), phase 3 starts from that state
     i3 = int(np.flatnonzero(r.phase == 3)[0])
     q2 = r.q[i3]
@@ -71,14 +81,17 @@ def test_impacts_and_identities(sims, name, cond):
     # Newton-Euler identity: the COP of the RNEA ground reaction is the ZMP of eq. (19)
     m = r.phase >= 2
     assert_close(r.cop[m], r.x_zmp[m], atol=TOL_COP * max(1.0, float(np.max(np.abs(r.x_zmp[m])))))
-    assert_close(r.phi_x[m], 1 - ((r.x_zmp[m] - r.x_msp[m]) / r.x_bsr[m]) ** 2, atol=1e-9)
+    # Phi_x by its defining properties: in [0, 1] while the ZMP is on the support, < 0 off it
+    off = np.abs(r.x_zmp[m] - r.x_msp[m]) / r.x_bsr[m]
+    phi = r.phi_x[m]
+    assert np.all((phi[off <= 1] >= -1e-12) & (phi[off <= 1] <= 1 + 1e-12))
+    assert np.all(phi[off > 1] < 1e-12)
     # ZMP of the floating-base history computed by the generic spatial routine, phases 3-4
     k = int(np.flatnonzero(r.phase == 4)[10])
     x_generic = zmp.zmp(lb.build(D), r.q[k], r.qd[k], r.qdd[k], planar=True)
     assert_close(x_generic, r.x_zmp[k], atol=1e-6)
     # the impulse history is the heel-strike impulse at the end of phase 2
-    i2 = np.flatnonzero(r.phase == 2)
-    assert np.isfinite(r.impulse_history[i2]).all()
+    assert np.isfinite(r.impulse_history[r.phase == 2]).all()
 
 
 @pytest.mark.slow
@@ -93,13 +106,13 @@ def test_gradient_matches_finite_differences_and_vmap_equals_loop():
     f_plus, f_minus = np.asarray(vo(a + E)), np.asarray(vo(a - E))
     assert counter.count == 1
     fd = (f_plus - f_minus) / (2 * h)
-    g = np.asarray(jax.jit(jax.grad(obj))(a))
+    vg = jax.jit(jax.value_and_grad(obj))  # one compiled function for the gradient and the loop
+    g = np.asarray(vg(a)[1])
     assert np.all(np.isfinite(g))
     np.testing.assert_allclose(g, fd, rtol=TOL_GRAD_REL, atol=TOL_GRAD_REL * np.abs(fd).max())
     # vmap = loop
-    so = jax.jit(obj)
     for k in (0, 3):
-        assert_close(f_plus[k], so(a + E[k]), atol=1e-9 * max(1.0, abs(f_plus[k])))
+        assert_close(f_plus[k], vg(a + E[k])[0], atol=1e-9 * max(1.0, abs(f_plus[k])))
 
 
 @pytest.mark.slow
@@ -129,16 +142,25 @@ def test_bad_options_raise_naming_them():
         landing.simulate(D, "crouched")
     with pytest.raises(ValueError, match="locked"):
         landing.locked_mask(jnp.zeros(4, bool))
+    for bad in ("joints", ["hip", "knee"]):
+        with pytest.raises(ValueError, match="locked must be None, a bool") as e:
+            landing.locked_mask(bad)
+        assert "(3,) mask over (hip, knee, ankle)" in str(e.value)
     with pytest.raises(ValueError, match="toe_contact"):
         landing.simulate(D, "bent", toe_contact="flat")
 
 
-def test_quintic_boundary_conditions():
-    p, v, a = landing.quintic(1.0, -2.0, 0.5, 0.4, jnp.array([0.0, 0.4]))
-    assert_close(p, [1.0, 0.5])
-    assert_close(v, [-2.0, 0.0])
-    assert_close(a, [0.0, 0.0], atol=1e-9)
-    # displacement v0 T / 2 (the spec's phase-3 choice) is monotone
-    t = jnp.linspace(0, 0.4, 101)
-    p, v, _ = landing.quintic(0.0, -2.0, -0.4, 0.4, t)
-    assert np.all(np.asarray(v) <= 1e-12)
+def test_stability_index_hand_worked_cases():
+    """Phi_x = 1 - ((x - x_msp) / x_bsr)^2 worked by hand on a 0.2 m foot centred at 0.1 m."""
+    x = jnp.array([0.1, 0.0, 0.2, 0.15, 0.05, 0.3, -0.1])
+    want = [1.0, 0.0, 0.0, 0.75, 0.75, -3.0, -3.0]  # centre, edges, half-way, outside
+    assert_close(zmp.stability_index(x, 0.1, 0.1), want, atol=1e-12)
+
+
+def test_locked_mask_forms():
+    assert landing.locked_mask(None) is None and landing.locked_mask(False) is None
+    eq = np.testing.assert_array_equal
+    eq(landing.locked_mask(True), [False] * 3 + [True] * 3)
+    eq(landing.locked_mask([True, False, True]), [False] * 3 + [True, False, True])
+    # a (6,) mask never locks the passive floating-base coordinates
+    eq(landing.locked_mask(jnp.ones(6, bool)), [False] * 3 + [True] * 3)
