@@ -140,17 +140,36 @@ def run_impulses(cfg: ImpulsesConfig, out: Path) -> dict:
                 f"{summary[p + 'hip_impulse_Ns']:.3g} | {summary[p + 'knee_impulse_Ns']:.3g} | "
                 f"{summary[p + 'ankle_impulse_Ns']:.3g} | {summary[p + 'effective_mass_kg']:.3g} |"
             )
+    ratio = [
+        summary[f"{n}.locked.external_impulse_Ns"] / summary[f"{n}.free.external_impulse_Ns"]
+        for n in (s, b)
+    ]
+    in_cone = {
+        (n, c): summary[f"{n}.{c}.sticking.in_friction_cone"]
+        for n in (s, b)
+        for c in ("free", "locked")
+    }
+    slides = [f"{n} / {c}" for (n, c), ok in in_cone.items() if not ok]
     notes += [
         "",
-        "The joint condition changes the impulse by two orders of magnitude: with free joints "
-        "only the light foot (and what the free joints couple to it) is stopped; with locked "
-        "joints the whole 55 kg body is one rigid body pivoting on the toe. The source's "
+        f"Locking the joints multiplies the external impulse by {min(ratio):.3g} to "
+        f"{max(ratio):.3g} ({np.log10(min(ratio)):.2g} to {np.log10(max(ratio)):.2g} orders of "
+        "magnitude): with free joints only the light foot (and what the free joints couple to "
+        f"it) is stopped; with locked joints the whole {float(np.sum(d.mass)):.3g} kg body is one "
+        "rigid body pivoting on the toe. The source's "
         "published bar values are not quoted in the spec, so no side-by-side table is given; "
         "the source's reduced effective-mass expression (see `impact.contact_impulse`, "
         "variant='source_reduced') is a documented [correction]. With free joints and a "
         "frictionless toe the toe slides forward after the impact (`toe_slip_after_mps` in the "
-        "CSV); sticking contact needs more than mu = 0.8 with free joints "
-        "(`*.sticking.in_friction_cone`).",
+        f"CSV). Sticking contact with mu = {cfg.mu:g} "
+        + (
+            "holds in every case (`*.sticking.in_friction_cone`)."
+            if not slides
+            else "fails (the impulse needs more friction; the closed form falls back to the "
+            "Coulomb sliding impulse) for "
+            + ", ".join(slides)
+            + " (posture / joints; `*.sticking.in_friction_cone`)."
+        ),
     ]
     (out / "notes.md").write_text("\n".join(notes) + "\n")
     return summary
@@ -298,16 +317,36 @@ def run_simulation(cfg: SimulationConfig, out: Path) -> dict:
                 + " / ".join(f"{summary[pre + f'peak_{j}_torque_Nm']:.0f}" for j in JOINTS)
                 + " |"
             )
+    # numbers of the discussion, from the run: top-point speed after heel strike, the ZMP's
+    # excursion early in phase 3, the phase-2 support length and stability index
+    v_heel, min3, sup2, min2 = {}, {}, [], []
+    for (name, cond), r in res.items():
+        i3 = int(np.flatnonzero(r.phase == 3)[0])
+        v_heel[name, cond] = float(np.linalg.norm(r.qd[i3, :2]))
+        min3[name, cond] = float(np.nanmin(r.phi_x[r.phase == 3]))
+        sup2.append(float(np.min(2 * r.x_bsr[r.phase == 2])))
+        min2.append(float(np.nanmin(r.phi_x[r.phase == 2])))
+    free = [(n, "free") for n in POSTURE_NAMES]
+    tipping3 = [n for n, c in free if min3[n, c] < 0]
     notes += [
         "",
         "Where Phi_x < 0 the prescribed motion would tip the body (the ZMP leaves the foot); it "
         "is reported, never clipped in the data (the plot clips for readability). The phase-3 "
         "task (a quintic that absorbs the post-heel-strike velocity over 2 d3 / |v0z|) is "
-        "violent for the free-joint landings (the top point still moves at ~4 m/s at heel "
-        "strike), which pushes the ZMP far off the foot early in phase 3, as the spec "
-        "anticipates; the COM servo brings it back during phase 4. Phase 2's support is the "
-        "small toe region growing as the foot rolls (floor 1 cm), so Phi_x there is very "
-        "negative. The source's figures are not quoted numerically in the spec.",
+        "violent for the free-joint landings: the top point still moves at "
+        + " and ".join(f"{v_heel[k]:.2g} m/s ({k[0]})" for k in free)
+        + " after heel strike (locked: "
+        + " and ".join(f"{v_heel[n, 'locked']:.2g} m/s ({n})" for n in POSTURE_NAMES)
+        + "); the smallest Phi_x in phase 3 is "
+        + " and ".join(f"{min3[k]:.3g} ({k[0]})" for k in free)
+        + (
+            f" with free joints, so the ZMP leaves the foot early in phase 3 ({', '.join(tipping3)})"
+            if tipping3
+            else " with free joints (the ZMP stays on the foot)"
+        )
+        + ", as the spec anticipates. Phase 2's support is the small toe region growing as the "
+        f"foot rolls (at least {100 * min(sup2):.2g} cm long), so Phi_x there falls to "
+        f"{min(min2):.3g}. The source's figures are not quoted numerically in the spec.",
     ]
     (out / "notes.md").write_text("\n".join(notes) + "\n")
     return summary
@@ -325,6 +364,7 @@ class OptimizationConfig:
     drop_height: float = 1.0
     steps: tuple[int, int, int, int] = (450, 50, 200, 800)
     weights: tuple[float, float, float, float, float] = (1.0, 1.0, 1.0, 100.0, 100.0)
+    phi_threshold: float = 0.2
     lean_range_deg: tuple[float, float] = (0.0, 40.0)
     hip_range_deg: tuple[float, float] = (0.0, 90.0)
     knee_range_deg: tuple[float, float] = (0.0, 110.0)
@@ -341,6 +381,24 @@ class OptimizationConfig:
             raise ValueError("foot_range_deg must be > 0 (the toe lands first)")
 
 
+def _box_projection(lo, hi):
+    """An optax transformation that clips the updated parameters into the box [lo, hi].
+
+    Chained after an optimiser it turns it into its projected form: the update becomes
+    ``clip(params + u, lo, hi) - params``.
+    """
+    import jax.numpy as jnp
+    import optax
+
+    def init(params):
+        return optax.EmptyState()
+
+    def update(updates, state, params):
+        return jnp.clip(params + updates, lo, hi) - params, state
+
+    return optax.GradientTransformation(init, update)
+
+
 @study("landing_optimization", OptimizationConfig)
 def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
     _setup()
@@ -349,6 +407,7 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
     import matplotlib.pyplot as plt
     import optax
 
+    from jaxkin import optimize
     from jaxkin.mechanisms import landing_body as lb
     from zmp import landing
 
@@ -373,7 +432,7 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
             ]
         )
     )
-    opts = dict(steps=tuple(cfg.steps))
+    opts = dict(steps=tuple(cfg.steps), phi_threshold=cfg.phi_threshold)
     w = jnp.asarray(cfg.weights)
 
     def obj(a, lk):
@@ -388,22 +447,26 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
         J = jnp.where(jnp.isfinite(J), J, 1e6)
         return J, m
 
-    vg = jax.jit(jax.vmap(jax.value_and_grad(obj, has_aux=True), in_axes=(0, None)))
-    opt = optax.adam(cfg.learning_rate)
+    # projected Adam (the joint ranges as a box): optax.adam, then the step clipped into [lo, hi]
+    opt = optax.chain(optax.adam(cfg.learning_rate), _box_projection(lo, hi))
+    descend = jax.jit(
+        lambda A, lk: optimize.multistart(lambda a: obj(a, lk)[0], A, opt, cfg.iterations).params
+    )
+    evaluate = jax.jit(jax.vmap(obj, in_axes=(0, None)))
     rng = np.random.default_rng(cfg.seed)
     A0 = jnp.asarray(lo + (hi - lo) * rng.uniform(size=(cfg.n_starts, 4)))
     named = jnp.stack([lb.posture_angles(n) for n in POSTURE_NAMES])
-    summary, fronts = {}, {}
-    for cond, lk in (("free", jnp.zeros(3, bool)), ("locked", jnp.ones(3, bool))):
-        A = A0
-        state = opt.init(A)
-        for _ in progress(range(cfg.iterations), desc=f"optimise ({cond})"):
-            (J, _), g = vg(A, lk)
-            g = jnp.where(jnp.isfinite(g), g, 0.0)
-            upd, state = opt.update(g, state, A)
-            A = jnp.clip(optax.apply_updates(A, upd), lo, hi)  # projected Adam: joint ranges
-        (J, m), _ = vg(A, lk)
-        (Jn, mn), _ = vg(named, lk)
+    summary, fronts, split = {}, {}, {}
+    for cond, lk in progress(
+        (("free", jnp.zeros(3, bool)), ("locked", jnp.ones(3, bool))), desc="optimise"
+    ):
+        A = descend(A0, lk) if cfg.iterations > 0 else A0
+        # the final starts and the named postures in one evaluation
+        J_all, m_all = evaluate(jnp.concatenate([A, named]), lk)
+        n = cfg.n_starts
+        J, Jn = J_all[:n], J_all[n:]
+        m = {k: v[:n] for k, v in m_all.items()}
+        mn = {k: v[n:] for k, v in m_all.items()}
         J, Jn = np.asarray(J), np.asarray(Jn)
         k = int(np.nanargmin(J))
         pre = "" if cond == "free" else "locked."
@@ -419,6 +482,10 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
         imp = np.asarray(m["toe_impulse"] + m["heel_impulse"] + m["max_joint_impulse"])
         stab = np.asarray(m["min_phi_34"])
         fronts[cond] = (imp, stab)
+        pen = cfg.weights[3] * float(m["penalty_phi"][k]) + cfg.weights[4] * float(
+            m["penalty_tau"][k]
+        )
+        split[cond] = (float(imp[k]), pen, float(J[k]))
         write_csv(
             out / f"starts_{cond}.csv",
             {
@@ -453,8 +520,9 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
     figure(out / "pareto.png", fig)
     notes = [
         f"Projected Adam (optax, lr {cfg.learning_rate:g}, {cfg.iterations} iterations) from "
-        f"{cfg.n_starts} random starts at once (`jax.vmap` of `jax.value_and_grad` through the "
-        f"whole landing, steps per phase {tuple(cfg.steps)}), for free and locked joints.",
+        f"{cfg.n_starts} random starts at once (`jaxkin.optimize.multistart`: `jax.vmap` of "
+        "`jax.value_and_grad` through the whole landing, steps per phase "
+        f"{tuple(cfg.steps)}), for free and locked joints.",
         "",
         "| joints | best objective | lean / hip / knee / foot (deg) | straight | bent |",
         "|---|---|---|---|---|",
@@ -471,11 +539,16 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
     notes += [
         "",
         "The objective is w_toe |P_toe| + w_heel |P_heel| + w_int max |P_joint| + w_phi int "
-        "relu(0.2 - Phi_x)^2 dt + w_tau int sum relu(|tau|/tau_max - 1)^2 dt (weights "
-        f"{tuple(cfg.weights)}). Starts whose landing diverges (non-finite objective) are "
-        "given the objective 1e6 and a zero gradient. The answer "
-        "depends on the joint condition: with free joints the impulses are a few N s and the "
-        "penalties dominate; with locked joints the impulses are two orders of magnitude larger.",
+        f"relu({cfg.phi_threshold:g} - Phi_x)^2 dt + w_tau int sum relu(|tau|/tau_max - 1)^2 dt "
+        f"(weights {tuple(cfg.weights)}). Starts whose landing diverges (non-finite objective) "
+        "are given the objective 1e6 (and a zero gradient for that step). The answer depends on the "
+        "joint condition: at the best start the impulses (toe + heel + largest joint) are "
+        + "; ".join(
+            f"{cond} {split[cond][0]:.3g} N s against a penalty term of {split[cond][1]:.3g} "
+            f"(objective {split[cond][2]:.4g})"
+            for cond in ("free", "locked")
+        )
+        + f", a ratio of {split['locked'][0] / split['free'][0]:.3g} in the impulses.",
     ]
     (out / "notes.md").write_text("\n".join(notes) + "\n")
     return summary
@@ -483,16 +556,39 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
 
 # ----------------------------------------------------------------------------- 4. MuJoCo
 
+JOINT_CONDITIONS = ("free", "locked")
+TOE_CONTACTS = ("frictionless", "sticking")
+
 
 @dataclasses.dataclass(frozen=True)
 class MujocoConfig:
+    """The MuJoCo drop of the body (spec section 7.4).
+
+    Attributes:
+        drop_height: toe height at release, m (the flight is exact: the drop starts ``gap`` above
+            the floor at the free-fall speed).
+        posture: touchdown posture name (``landing_body.POSTURES``).
+        mu: Coulomb friction of every contact geom (floor, toe, heel) and of the closed form.
+        timestep: MuJoCo step, s.
+        contact_timeconst: solref time constant of the (critically damped) soft contact, s.
+        sphere_radius: radius of the toe and heel contact spheres, m. The friction force acts at
+            the sphere's bottom, a lever arm of about this radius below the toe point: keep it
+            small against the foot (a 2 mm sphere moves the free sticking impulse by ~2 %).
+        gap: start height of the sphere above the floor, m.
+        servo_kp: position-servo stiffnesses of the compliant-joint illustration, N m/rad.
+        window: fixed integration window of the illustration (and of the rigid-limit drops, for
+            comparison), s.
+    """
+
     drop_height: float = 1.0
     posture: str = "bent"
-    servo_kp: tuple[float, ...] = (0.0, 10.0, 100.0, 1000.0, 1e4, 1e5, 1e6)
+    mu: float = 0.8
     timestep: float = 1e-5
     contact_timeconst: float = 5e-4
-    window: float = 0.003
+    sphere_radius: float = 2e-4
     gap: float = 1e-4
+    servo_kp: tuple[float, ...] = (0.0, 10.0, 100.0, 1000.0, 1e4, 1e5, 1e6)
+    window: float = 0.003
 
     def validate(self):
         from jaxkin.mechanisms.landing_body import POSTURES
@@ -503,150 +599,265 @@ class MujocoConfig:
             raise ValueError("contact_timeconst must be >= 2 timestep (MuJoCo's stability rule)")
         if any(k < 0 for k in self.servo_kp):
             raise ValueError("servo_kp must be >= 0")
-        if not (self.window > 0 and self.timestep > 0 and self.drop_height > 0):
-            raise ValueError("window, timestep and drop_height must be > 0")
+        for k in ("window", "timestep", "drop_height", "sphere_radius", "gap"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+        if self.mu < 0:
+            raise ValueError(f"mu must be >= 0, got {self.mu}")
 
 
-def _mjcf_with_contact(model, q0, kp, cfg):
-    """The exported MJCF plus a floor, toe/heel contact spheres and position servos."""
+def _mjcf_drop(d, q_touch, cfg, joints, contact, kp=None):
+    """The exported MJCF with a floor, toe and heel contact spheres and the joint condition.
+
+    Args:
+        d: the landing_body Design; q_touch: (6,) the touchdown configuration.
+        joints: "free" (hip, knee, ankle passive, no actuator), "locked" (the three joints
+            removed: one rigid body in the touchdown posture) or "servo" (position servos of
+            stiffness ``kp`` holding the posture).
+        contact: "frictionless" (condim 1) or "sticking" (condim 3, elliptic cone, mu).
+    """
+    import xml.etree.ElementTree as ET
+
     import jaxkin as jk
+    from jaxkin.mechanisms import landing_body as lb
 
-    xml = jk.export.to_mjcf(model, name="landing", timestep=cfg.timestep)
-    tc = cfg.contact_timeconst
-    xml = xml.replace('    <flag contact="disable"/>\n', "")
-    xml = xml.replace('integrator="RK4"', 'integrator="implicitfast"')
-    floor = (
-        f'    <geom name="floor" type="plane" size="5 5 0.1" solref="{tc} 1" '
-        'friction="0.8 0.005 0.0001"/>\n'
+    root = ET.fromstring(jk.export.to_mjcf(lb.build(d), name="landing", timestep=cfg.timestep))
+    opt = root.find("option")
+    for flag in opt.findall("flag"):
+        opt.remove(flag)  # contacts on
+    opt.set("integrator", "implicitfast")
+    if contact == "sticking":
+        opt.set("cone", "elliptic")
+    geom = dict(
+        condim="1" if contact == "frictionless" else "3",
+        friction=f"{cfg.mu:.17g} 0.005 0.0001",
+        solref=f"{cfg.contact_timeconst:.17g} 1",
     )
-    xml = xml.replace("  <worldbody>\n", "  <worldbody>\n" + floor)
-    L_ft = float(model.origin[5][0]) * 0 + float(np.asarray(model.com[5])[0]) * 2  # c = 0.5
-    spheres = (
-        f'      <geom name="toe" type="sphere" size="0.002" pos="{L_ft} 0 0" mass="0" '
-        f'solref="{tc} 1"/>\n'
-        f'      <geom name="heel" type="sphere" size="0.002" pos="0 0 0" mass="0" solref="{tc} 1"/>\n'
+    world = root.find("worldbody")
+    world.insert(0, ET.Element("geom", name="floor", type="plane", size="5 5 0.1", **geom))
+    bodies = {j.get("name"): b for b in root.iter("body") for j in b.findall("joint")}
+    foot = bodies["j5"]
+    r = f"{cfg.sphere_radius:.17g}"
+    toe = f"{float(d.length[3]):.17g} 0 0"  # the toe at (l_ft, 0, 0) of the foot body
+    for i, (name, pos) in enumerate((("toe", toe), ("heel", "0 0 0"))):
+        foot.insert(
+            i, ET.Element("geom", name=name, type="sphere", size=r, pos=pos, mass="0", **geom)
+        )
+    if joints == "locked":
+        for k in (3, 4, 5):  # weld each link at its touchdown angle about -y
+            body = bodies[f"j{k}"]
+            body.remove(body.find("joint"))
+            th = float(q_touch[k])
+            body.set("quat", f"{np.cos(th / 2):.17g} 0 {-np.sin(th / 2):.17g} 0")
+    elif joints == "servo":
+        act = ET.SubElement(root, "actuator")
+        for k in (3, 4, 5):
+            ET.SubElement(act, "position", joint=f"j{k}", kp=f"{kp:.17g}", ctrllimited="false")
+    return ET.tostring(root, encoding="unicode")
+
+
+def _mujoco_drop(d, q_touch, cfg, joints, contact, kp=None):
+    """Drop the body onto the floor; the toe's normal impulse to the end of compression.
+
+    The impulse is summed from first contact until the toe's normal velocity is back to zero (the
+    end of compression: the rigid impact's instant), so that the soft contact's rebound is not
+    counted. The contact continues to the end of the restitution phase (toe force back to zero,
+    at most 10 contact time constants) and to the fixed window.
+
+    Returns:
+        dict: toe_normal_impulse_Ns (to the end of compression), compression_time_s,
+        impact_speed_mps, rebound_speed_mps (largest upward toe speed after compression, in
+        contact), restitution (their ratio), window_impulse_Ns (over ``cfg.window`` from first
+        contact), contact_impulse_z_Ns (every contact's vertical force over the compression),
+        momentum_change_Ns (m dv_com,z + m g t over the compression) and momentum_residual_Ns.
+    """
+    import mujoco
+
+    mm = mujoco.MjModel.from_xml_string(_mjcf_drop(d, q_touch, cfg, joints, contact, kp))
+    md = mujoco.MjData(mm)
+    dt, g = cfg.timestep, float(d.gravity)
+    m_tot = float(np.sum(d.mass))
+    q0 = np.asarray(q_touch, float)[: mm.nq].copy()
+    q0[1] += cfg.sphere_radius + cfg.gap
+    v = np.sqrt(2 * g * cfg.drop_height)
+    md.qpos[:] = q0
+    md.qvel[:] = 0.0
+    md.qvel[1] = -np.sqrt(max(v * v - 2 * g * cfg.gap, 0.0))  # the free-fall speed at the gap
+    if joints == "servo":
+        md.ctrl[:] = np.asarray(q_touch)[3:]
+    toe_id = mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_GEOM, "toe")
+    f6, vel, jac = np.zeros(6), np.zeros(6), np.zeros((3, mm.nv))
+
+    def vz_com(qvel):  # the COM's vertical velocity at the state mj_step just evaluated
+        mujoco.mj_jacSubtreeCom(mm, md, jac, 1)
+        return float((jac @ qvel)[2])
+
+    k0 = k_end = None
+    P = P_win = Pz = 0.0
+    rebound, vz0, vcom0, vcom1 = 0.0, None, None, None
+    n_rest = int(round(10 * cfg.contact_timeconst / dt))
+    n_max = int(round((0.05 + cfg.window) / dt))
+    for k in range(n_max):
+        qvel = md.qvel.copy()  # state k (mj_step evaluates forces and velocities at state k)
+        mujoco.mj_step(mm, md)
+        Fn = Fz = 0.0
+        for c in range(md.ncon):
+            con = md.contact[c]
+            mujoco.mj_contactForce(mm, md, c, f6)
+            Fz += float((con.frame.reshape(3, 3).T @ f6[:3])[2])  # contact frame -> world
+            if toe_id in (con.geom1, con.geom2):
+                Fn += f6[0]
+        mujoco.mj_objectVelocity(mm, md, mujoco.mjtObj.mjOBJ_GEOM, toe_id, vel, 0)
+        vz = float(vel[5])  # the toe's normal (world z) velocity at state k
+        if k0 is None:
+            if Fn <= 0:
+                continue
+            k0, vz0, vcom0 = k, vz, vz_com(qvel)
+        if k_end is None and vz >= 0:
+            k_end, vcom1 = k, vz_com(qvel)
+        if k_end is None:
+            P += Fn * dt
+            Pz += Fz * dt
+        elif k - k_end <= n_rest and Fn > 0:
+            rebound = max(rebound, vz)
+        if (k - k0) * dt < cfg.window:
+            P_win += Fn * dt
+        elif k_end is not None and (Fn <= 0 or k - k_end > n_rest):
+            break
+    if k0 is None or k_end is None:
+        raise RuntimeError(
+            f"MuJoCo drop ({joints}, {contact}): no complete toe compression in {n_max * dt:g} s"
+        )
+    t_c = (k_end - k0) * dt
+    dp = m_tot * (vcom1 - vcom0) + m_tot * g * t_c
+    return dict(
+        toe_normal_impulse_Ns=P,
+        compression_time_s=t_c,
+        impact_speed_mps=-vz0,
+        rebound_speed_mps=rebound,
+        restitution=rebound / -vz0,
+        window_impulse_Ns=P_win,
+        contact_impulse_z_Ns=Pz,
+        momentum_change_Ns=dp,
+        momentum_residual_Ns=abs(dp - Pz),
     )
-    key = '<body name="b5"'
-    i = xml.index(key)
-    j = xml.index("\n", i) + 1
-    xml = xml[:j] + spheres + xml[j:]
-    act = "".join(
-        f'    <position joint="j{k}" kp="{kp:.17g}" ctrlrange="-10 10" ctrllimited="false"/>\n'
-        for k in (3, 4, 5)
-    )
-    xml = xml.replace("</worldbody>\n", "</worldbody>\n  <actuator>\n" + act + "  </actuator>\n")
-    return xml
 
 
 @study("landing_mujoco", MujocoConfig)
 def run_mujoco(cfg: MujocoConfig, out: Path) -> dict:
     _setup()
     import matplotlib.pyplot as plt
-    import mujoco
 
     from jaxkin.mechanisms import landing_body as lb
+    from zmp import landing
 
     d = lb.Design.paper()
-    model = lb.build(d)
-    q_touch = np.asarray(lb.posture(d, cfg.posture))
-    kpost = POSTURE_NAMES.index(cfg.posture) if cfg.posture in POSTURE_NAMES else 1
-    reps, _ = _toe_impacts(d, "frictionless", cfg.drop_height, 0.0, 0.8)
-    P_free = float(reps.normal_impulse[kpost])
-    P_lock = float(reps.normal_impulse[2 + kpost])
-    reps_s, _ = _toe_impacts(d, "sticking", cfg.drop_height, 0.0, 0.8)
-    P_free_s = float(reps_s.normal_impulse[kpost])
-    P_lock_s = float(reps_s.normal_impulse[2 + kpost])
-    g = float(d.gravity)
-    r_sph = 0.002
-    summary = {
-        "closed_form.free_impulse_Ns": P_free,
-        "closed_form.locked_impulse_Ns": P_lock,
-        "closed_form.sticking.free_normal_impulse_Ns": P_free_s,
-        "closed_form.sticking.locked_normal_impulse_Ns": P_lock_s,
-    }
+    q_touch = np.asarray(lb.posture(d, cfg.posture))  # raises naming an unknown posture
+    summary, cases = {}, []
+    for joints in JOINT_CONDITIONS:
+        for contact in TOE_CONTACTS:
+            rep, res = landing.toe_impact(
+                d, cfg.posture, cfg.drop_height, joints == "locked", contact, 0.0, cfg.mu
+            )
+            cf = float(rep.normal_impulse)
+            mj = _mujoco_drop(d, q_touch, cfg, joints, contact)
+            pre = f"{joints}.{contact}."
+            summary[f"closed_form.{pre}toe_normal_impulse_Ns"] = cf
+            if contact == "sticking":
+                summary[f"closed_form.{pre}in_friction_cone"] = bool(res.in_cone)
+            for k, val in mj.items():
+                summary[f"mujoco.{pre}{k}"] = float(val)
+            err = mj["toe_normal_impulse_Ns"] / cf - 1.0
+            summary[f"mujoco.{pre}relative_error"] = err
+            cases.append((joints, contact, cf, mj, err, bool(res.in_cone)))
+    summary["mujoco.max_abs_relative_error"] = max(abs(c[4]) for c in cases)
+
+    # compliant joints (illustration): position servos of growing stiffness, frictionless toe
     rows = []
     for kp in progress(cfg.servo_kp, desc="servo stiffness"):
-        xml = _mjcf_with_contact(model, q_touch, kp, cfg)
-        mm = mujoco.MjModel.from_xml_string(xml)
-        md = mujoco.MjData(mm)
-        # start just above the ground with the free-fall touchdown velocity (flight is exact)
-        q0 = q_touch.copy()
-        q0[1] += r_sph + cfg.gap
-        v = np.sqrt(2 * g * cfg.drop_height)
-        v_gap = np.sqrt(max(v * v - 2 * g * cfg.gap, 0.0))
-        md.qpos[:] = q0
-        md.qvel[:] = [0.0, -v_gap, 0, 0, 0, 0]
-        md.ctrl[:] = q_touch[3:]
-        toe_id = mujoco.mj_name2id(mm, mujoco.mjtObj.mjOBJ_GEOM, "toe")
-        f6 = np.zeros(6)
-        impulse, t_first, heel_touch = 0.0, None, None
-        n_max = int(round((0.05 + cfg.window) / cfg.timestep))
-        for _ in range(n_max):
-            mujoco.mj_step(mm, md)
-            Fn_toe = 0.0
-            for c in range(md.ncon):
-                con = md.contact[c]
-                mujoco.mj_contactForce(mm, md, c, f6)
-                if toe_id in (con.geom1, con.geom2):
-                    Fn_toe += f6[0]
-                elif heel_touch is None:
-                    heel_touch = md.time
-            if Fn_toe > 0 and t_first is None:
-                t_first = md.time
-            if t_first is not None:
-                if md.time - t_first > cfg.window:
-                    break
-                impulse += Fn_toe * cfg.timestep
-        rows.append((kp, impulse, np.nan if heel_touch is None else heel_touch - (t_first or 0)))
-        summary[f"kp_{kp:g}.toe_impulse_Ns"] = impulse
+        mj = _mujoco_drop(d, q_touch, cfg, "servo", "frictionless", kp)
+        rows.append((kp, mj["toe_normal_impulse_Ns"], mj["window_impulse_Ns"]))
+        summary[f"servo.kp_{kp:g}.toe_impulse_compression_Ns"] = mj["toe_normal_impulse_Ns"]
+        summary[f"servo.kp_{kp:g}.toe_impulse_window_Ns"] = mj["window_impulse_Ns"]
     kps = np.array([r[0] for r in rows])
-    imps = np.array([r[1] for r in rows])
     write_csv(
         out / "mujoco_impulse.csv",
         {
             "servo_kp_Nm_per_rad": kps,
-            "toe_impulse_Ns": imps,
-            "heel_touch_after_s": [r[2] for r in rows],
+            "toe_impulse_compression_Ns": [r[1] for r in rows],
+            "toe_impulse_window_Ns": [r[2] for r in rows],
         },
     )
-    grav_window = float(np.sum(d.mass)) * g * cfg.window
-    summary["gravity_impulse_over_window_Ns"] = grav_window
-    summary["weakest.toe_impulse_Ns"] = float(imps[np.argmin(kps)])
-    summary["stiffest.toe_impulse_Ns"] = float(imps[np.argmax(kps)])
+    P_free = summary["closed_form.free.frictionless.toe_normal_impulse_Ns"]
+    P_lock = summary["closed_form.locked.frictionless.toe_normal_impulse_Ns"]
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.semilogx(np.maximum(kps, 1e-1), imps, "o-", label="MuJoCo, toe impulse over the window")
+    x = np.maximum(kps, 1e-1)
+    ax.semilogx(x, [r[1] for r in rows], "o-", label="servos: to the end of compression")
+    ax.semilogx(x, [r[2] for r in rows], "s--", label=f"servos: {cfg.window * 1e3:g} ms window")
     ax.axhline(P_free, color="g", ls="--", label="closed form, free")
     ax.axhline(P_lock, color="r", ls="--", label="closed form, locked")
+    for joints, color in (("free", "g"), ("locked", "r")):
+        v = summary[f"mujoco.{joints}.frictionless.toe_normal_impulse_Ns"]
+        ax.axhline(v, color=color, ls=":", label=f"MuJoCo rigid limit, {joints}")
     ax.set_xlabel("servo stiffness kp (N m/rad; 0 plotted at 0.1)")
     ax.set_ylabel("toe normal impulse (N s)")
-    ax.legend()
+    ax.legend(fontsize=7)
     figure(out / "mujoco_impulse.png", fig)
-    notes = [
-        f"The body exported with `jk.export.to_mjcf`, a floor and two small contact spheres (toe, "
-        f"heel), stiff contact (solref time constant {cfg.contact_timeconst:g} s), position "
-        f"servos on hip, knee and ankle holding the {cfg.posture} posture, dropped from "
-        f"{cfg.drop_height:g} m (started {cfg.gap:g} m above the floor at the free-fall speed). "
-        f"The toe's normal contact force is integrated over {cfg.window * 1e3:g} ms from first "
-        "contact.",
-        "",
-        "| servo kp (N m/rad) | MuJoCo toe impulse (N s) |",
-        "|---|---|",
-    ]
-    notes += [f"| {k:g} | {i:.3g} |" for k, i in zip(kps, imps)]
-    notes += [
-        "",
-        f"Closed form (frictionless): free {P_free:.3g} N s, locked {P_lock:.3g} N s; sticking "
-        f"(normal component; MuJoCo's contact has friction 0.8): free {P_free_s:.3g}, locked "
-        f"{P_lock_s:.3g} N s. Over the window, gravity "
-        f"alone contributes up to m g T = {grav_window:.3g} N s once the body rests on the toe, "
-        "so the weak-servo value cannot reach the free limit exactly: in a compliant contact the "
-        "free-joint impact is not instantaneous compared with the time the body takes to load "
-        "the toe. Stiff servos approach the locked (rigid-body) limit as long as the servo is "
-        "much stiffer than the contact over the window. Where the stiffest servo exceeds the "
-        "locked value, the likely cause is the compliant (soft-constraint) contact and the "
-        "finite servo: the toe penetrates, the body does not stop as one rigid body within the "
-        "window, and part of the later loading (heel side rotation, servo-driven joint rebound) "
-        "is integrated too; this was not investigated further.",
-    ]
-    (out / "notes.md").write_text("\n".join(notes) + "\n")
+    (out / "notes.md").write_text(_mujoco_notes(cfg, d, cases, rows, summary) + "\n")
     return summary
+
+
+def _mujoco_notes(cfg, d, cases, rows, summary):
+    """notes.md of landing_mujoco: every number from the run."""
+    worst = summary["mujoco.max_abs_relative_error"]
+    lines = [
+        f"The body exported with `jk.export.to_mjcf`, a floor and two contact spheres of radius "
+        f"{cfg.sphere_radius * 1e3:g} mm (toe, heel), mu = {cfg.mu:g} on every geom, soft contact "
+        f"(solref time constant {cfg.contact_timeconst:g} s, damping ratio 1), time step "
+        f"{cfg.timestep:g} s, dropped in the {cfg.posture} posture from {cfg.drop_height:g} m "
+        f"(started {cfg.gap:g} m above the floor at the free-fall speed). Rigid limits: `locked` "
+        "removes hip, knee and ankle (one rigid body), `free` leaves them passive with no "
+        "actuator; `frictionless` is condim 1, `sticking` condim 3 with the elliptic cone. The "
+        "toe's normal force is summed from first contact to the end of compression (the toe's "
+        "normal velocity back to zero), the rigid impact's instant.",
+        "",
+        "| joints | contact | closed form (N s) | MuJoCo (N s) | error | compression (ms) | "
+        "rebound / impact speed | fixed-window impulse (N s) | momentum residual (N s) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for joints, contact, cf, mj, err, _ in cases:
+        lines.append(
+            f"| {joints} | {contact} | {cf:.4g} | {mj['toe_normal_impulse_Ns']:.4g} | "
+            f"{100 * err:+.2f} % | {mj['compression_time_s'] * 1e3:.3g} | "
+            f"{mj['rebound_speed_mps']:.3g} / {mj['impact_speed_mps']:.3g} m/s "
+            f"(e = {mj['restitution']:.3g}) | {mj['window_impulse_Ns']:.4g} | "
+            f"{mj['momentum_residual_Ns']:.2g} |"
+        )
+    slides = [f"{j}" for j, c, _, _, _, ok in cases if c == "sticking" and not ok]
+    lines += [
+        "",
+        f"The rigid-limit MuJoCo impulses agree with the closed forms to {100 * worst:.2g} % "
+        "at most. The momentum check compares m dv_com,z + m g t over the compression with the "
+        "summed vertical force of every contact (residual in the table). The soft contact "
+        "rebounds (restitution e above, while the closed form uses e = 0), so a fixed window "
+        f"of {cfg.window * 1e3:g} ms counts up to (1 + e) times the impulse plus the later "
+        "loading (last columns)."
+        + (
+            f" With mu = {cfg.mu:g} the sticking impulse of the "
+            + " and ".join(slides)
+            + " joints leaves the friction cone: the toe slides, in the closed form (the "
+            "Coulomb sliding impulse) and in MuJoCo alike."
+            if slides
+            else f" With mu = {cfg.mu:g} every sticking impulse lies inside the friction cone."
+        ),
+        "",
+        "Compliant joints (illustration only, frictionless toe): position servos of stiffness "
+        "kp holding the posture. A servo stores part of the impact energy and returns it within "
+        "the window (the joints' periods are of the order of the window), so neither the "
+        "compression nor the window impulse tends to the rigid limit as kp grows:",
+        "",
+        "| servo kp (N m/rad) | to the end of compression (N s) | over the window (N s) |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {k:g} | {a:.4g} | {b:.4g} |" for k, a, b in rows]
+    return "\n".join(lines)
