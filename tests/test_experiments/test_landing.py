@@ -43,11 +43,25 @@ def test_landing_optimization_smoke(tmp_path):
     assert (tmp_path / "landing_optimization" / "pareto.png").exists()
 
 
-@pytest.mark.slow
-def test_landing_mujoco_smoke(tmp_path):
-    pytest.importorskip("mujoco")
+def test_landing_mujoco_rigid_limits_match_the_closed_forms(tmp_path):
+    """MuJoCo with the joints removed (locked) or passive (free), frictionless and sticking:
+    the toe's normal impulse to the end of compression within 1 % of the closed forms."""
     s = run_study("landing_mujoco", tmp_path, smoke=True)
-    assert s["closed_form.locked_impulse_Ns"] > 20 * s["closed_form.free_impulse_Ns"]
-    # weak servos give a small impulse, stiff ones one of the order of the locked value
-    assert s["weakest.toe_impulse_Ns"] < 0.1 * s["closed_form.locked_impulse_Ns"]
-    assert s["stiffest.toe_impulse_Ns"] > 0.5 * s["closed_form.locked_impulse_Ns"]
+    for joints in ("free", "locked"):
+        for contact in ("frictionless", "sticking"):
+            pre = f"{joints}.{contact}."
+            cf = s[f"closed_form.{pre}toe_normal_impulse_Ns"]
+            mj = s[f"mujoco.{pre}toe_normal_impulse_Ns"]
+            assert abs(mj - cf) <= 0.01 * cf, (pre, mj, cf)
+            # momentum: m dv_com + m g t = the summed contact force over the compression
+            P = s[f"mujoco.{pre}contact_impulse_z_Ns"]
+            assert s[f"mujoco.{pre}momentum_residual_Ns"] <= 1e-3 * P
+            # the soft contact rebounds a little (the closed form has e = 0)
+            assert 0 <= s[f"mujoco.{pre}restitution"] < 0.5
+    assert (
+        s["closed_form.locked.frictionless.toe_normal_impulse_Ns"]
+        > 20 * (s["closed_form.free.frictionless.toe_normal_impulse_Ns"])
+    )
+    for kp in (0.0, 1e6):  # the servo illustration ran
+        assert np.isfinite(s[f"servo.kp_{kp:g}.toe_impulse_window_Ns"])
+    assert (tmp_path / "landing_mujoco" / "mujoco_impulse.png").exists()
