@@ -834,6 +834,9 @@ def _mujoco_notes(cfg, d, cases, rows, summary):
             f"{mj['momentum_residual_Ns']:.2g} |"
         )
     slides = [f"{j}" for j, c, _, _, _, ok in cases if c == "sticking" and not ok]
+    k_hi, a_hi, b_hi = max(rows, key=lambda r: r[0])
+    P_free = summary["closed_form.free.frictionless.toe_normal_impulse_Ns"]
+    P_lock = summary["closed_form.locked.frictionless.toe_normal_impulse_Ns"]
     lines += [
         "",
         f"The rigid-limit MuJoCo impulses agree with the closed forms to {100 * worst:.2g} % "
@@ -845,16 +848,18 @@ def _mujoco_notes(cfg, d, cases, rows, summary):
         + (
             f" With mu = {cfg.mu:g} the sticking impulse of the "
             + " and ".join(slides)
-            + " joints leaves the friction cone: the toe slides, in the closed form (the "
-            "Coulomb sliding impulse) and in MuJoCo alike."
+            + " joints leaves the friction cone: the closed form is the Coulomb sliding "
+            "impulse there (and MuJoCo's elliptic cone slides too)."
             if slides
             else f" With mu = {cfg.mu:g} every sticking impulse lies inside the friction cone."
         ),
         "",
         "Compliant joints (illustration only, frictionless toe): position servos of stiffness "
-        "kp holding the posture. A servo stores part of the impact energy and returns it within "
-        "the window (the joints' periods are of the order of the window), so neither the "
-        "compression nor the window impulse tends to the rigid limit as kp grows:",
+        "kp holding the posture. A servo stores part of the impact energy and returns it later, "
+        "so the toe's compression ends (the foot stops) before the body is stopped, and a fixed "
+        f"window counts the returned energy: the stiffest servo (kp = {k_hi:g} N m/rad) gives "
+        f"{a_hi:.4g} N s to the end of compression and {b_hi:.4g} N s over the window, against "
+        f"the rigid limits {P_free:.4g} (free) and {P_lock:.4g} N s (locked) of the closed form.",
         "",
         "| servo kp (N m/rad) | to the end of compression (N s) | over the window (N s) |",
         "|---|---|---|",
