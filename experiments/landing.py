@@ -150,18 +150,20 @@ def run_impulses(cfg: ImpulsesConfig, out: Path) -> dict:
         for c in ("free", "locked")
     }
     slides = [f"{n} / {c}" for (n, c), ok in in_cone.items() if not ok]
+    slip = [(r[0], r[8]) for r in rows if r[1] == "free" and r[2] == "frictionless"]
     notes += [
         "",
         f"Locking the joints multiplies the external impulse by {min(ratio):.3g} to "
-        f"{max(ratio):.3g} ({np.log10(min(ratio)):.2g} to {np.log10(max(ratio)):.2g} orders of "
+        f"{max(ratio):.3g} ({np.log10(min(ratio)):.3g} to {np.log10(max(ratio)):.3g} orders of "
         "magnitude): with free joints only the light foot (and what the free joints couple to "
         f"it) is stopped; with locked joints the whole {float(np.sum(d.mass)):.3g} kg body is one "
         "rigid body pivoting on the toe. The source's "
         "published bar values are not quoted in the spec, so no side-by-side table is given; "
         "the source's reduced effective-mass expression (see `impact.contact_impulse`, "
         "variant='source_reduced') is a documented [correction]. With free joints and a "
-        "frictionless toe the toe slides forward after the impact (`toe_slip_after_mps` in the "
-        f"CSV). Sticking contact with mu = {cfg.mu:g} "
+        "frictionless toe the toe moves along the ground after the impact at "
+        + " and ".join(f"{v:+.3g} m/s ({n})" for n, v in slip)
+        + f" (`toe_slip_after_mps` in the CSV). Sticking contact with mu = {cfg.mu:g} "
         + (
             "holds in every case (`*.sticking.in_friction_cone`)."
             if not slides
