@@ -86,7 +86,11 @@ def pinocchio_crba(pm, q):
 
 
 def mujoco_inverse(model: Model, q, qd, qdd):
-    """MuJoCo's mj_inverse on the exported MJCF (joint order = body order)."""
+    """MuJoCo's mj_inverse on the exported MJCF, in jaxkin's body order.
+
+    MuJoCo numbers the dofs depth-first (see :func:`jaxkin.export.to_mjcf`); the state goes in
+    and the torques come out through :func:`mjcf_dof_index`, so any topological numbering works.
+    """
     import mujoco
 
     from jaxkin.export import to_mjcf

@@ -3,8 +3,15 @@
 Each jaxkin body becomes an MJCF body with one hinge/slide joint. A massless body (mass and
 inertia exactly zero) is merged into its only child: MuJoCo rejects moving bodies without mass
 but allows several joints on one body, applied in order from the parent, each at its own anchor
-and axis expressed in the body frame at the reference configuration. Joint damping, armature and
-friction are zero, contact is off, so ``mj_inverse`` returns the rigid-body torques.
+and axis expressed in the body frame at the reference configuration. A massless body with no
+child or with several children cannot be merged and is refused (``ValueError``). Joint damping,
+armature and friction are zero, contact is off, so ``mj_inverse`` returns the rigid-body torques.
+
+One value is not the model's: a body with zero mass but a nonzero rotational inertia (a pure
+rotor) is written with mass ``MASS_FLOOR`` (1e-12 kg), since MuJoCo needs a positive mass on a
+body with inertia; the XML says so in a comment on that body. Its effect on the torques is of
+order ``MASS_FLOOR`` times the body's accelerations (far below float64 round-off of the other
+terms). Every other mass is written as given.
 """
 
 from __future__ import annotations
@@ -13,7 +20,10 @@ import numpy as np
 
 from jaxkin.model import Model
 
-__all__ = ["to_mjcf"]
+__all__ = ["to_mjcf", "MASS_FLOOR"]
+
+# mass (kg) written for a body with zero mass and nonzero rotational inertia (see the module doc)
+MASS_FLOOR = 1e-12
 
 
 def _quat(Rm):
@@ -30,7 +40,21 @@ def _f(v):
 def to_mjcf(model: Model, name: str = "model", timestep: float = 0.001) -> str:
     """The model as an MJCF string (loads with ``mujoco.MjModel.from_xml_string``).
 
-    The MuJoCo joint order (and qpos/qvel order) equals the jaxkin body order.
+    Joint ``j<i>`` is jaxkin body ``i``'s joint. MuJoCo numbers joints and dofs (the qpos/qvel
+    order) depth-first through the body tree as written here: roots in body order, each body
+    followed by its subtree, children in body order. That equals the jaxkin body order only
+    when the model is numbered depth-first; in general map it through the joint names, e.g.
+    ``mm.joint(f"j{i}").dofadr[0]`` (``experiments.peers.mjcf_dof_index``).
+
+    Args:
+        model: the jaxkin model (not batched).
+        name: the MJCF model name.
+        timestep: simulation step (s), written to ``<option>``.
+    Returns:
+        The MJCF document as a string.
+    Raises:
+        ValueError: ``model`` has a massless body (zero mass and inertia) that has no child or
+            several children (MuJoCo cannot represent it and it cannot be merged).
     """
     nb = model.nb
     axis = np.asarray(model.axis, float)
@@ -78,7 +102,13 @@ def to_mjcf(model: Model, name: str = "model", timestep: float = 0.001) -> str:
         if mass[last] > 0 or np.any(inertia[last]):
             I = inertia[last]
             full = (I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2])
-            m = max(mass[last], 1e-12)
+            m = mass[last]
+            if m == 0.0:
+                m = MASS_FLOOR
+                s += (
+                    f"{ind2}<!-- body {last}: mass 0 with nonzero rotational inertia; written as "
+                    f"mass {MASS_FLOOR:g} kg (MuJoCo needs a positive mass) -->\n"
+                )
             s += f'{ind2}<inertial pos="{_f(com[last])}" mass="{m:.17g}" fullinertia="{_f(full)}"/>\n'
         for c in children[last]:
             s += emit(c, ind2)
