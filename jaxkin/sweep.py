@@ -467,6 +467,226 @@ def _progress(total, initial, enabled, desc):
     return tqdm(total=total, initial=initial, desc=desc, file=sys.stderr, leave=False)
 
 
+# ----------------------------------------------------------------------------- run, in steps
+
+
+def _check_arguments(chunk, percentiles, rel_accuracy):
+    """Raise ``ValueError`` naming the parameter for a bad chunk, percentile or accuracy."""
+    if not isinstance(chunk, int) or chunk < 1:
+        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
+    if not 2e-4 <= float(rel_accuracy) <= 0.5:
+        raise ValueError(f"rel_accuracy must lie in [2e-4, 0.5], got {rel_accuracy}")
+    for p in percentiles:
+        if not 0 <= p <= 100:
+            raise ValueError(f"percentiles must lie in [0, 100], got {p}")
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """The chunks of a sweep and the spec that a resumed run must match.
+
+    Attributes:
+        spec: the manifest's ``spec`` (space description, sizes, function name, options).
+        bounds: (start, stop) of every chunk, in chunk order.
+        csize: every chunk is padded to this many points (one compilation).
+    """
+
+    spec: dict
+    bounds: list
+    csize: int
+
+    @property
+    def n(self) -> int:
+        return self.spec["n"]
+
+    @property
+    def n_chunks(self) -> int:
+        return self.spec["n_chunks"]
+
+
+def _plan_chunks(space, chunk, name, keep, percentiles, rel_accuracy) -> _Plan:
+    """Split ``space`` into chunks of ``chunk`` points and describe the sweep (its spec)."""
+    n = int(space.size)
+    n_chunks = math.ceil(n / chunk)
+    spec = {
+        "version": FORMAT_VERSION,
+        "space": space.describe(),
+        "n": n,
+        "chunk": chunk,
+        "n_chunks": n_chunks,
+        "fn": name,
+        "keep": bool(keep),
+        "rel_accuracy": float(rel_accuracy),
+        "percentiles": [float(p) for p in percentiles],
+    }
+    bounds = [(k * chunk, min(n, (k + 1) * chunk)) for k in range(n_chunks)]
+    return _Plan(spec=spec, bounds=bounds, csize=min(chunk, n))
+
+
+def _scan_resume(out_path: Path | None, plan: _Plan):
+    """(manifest or None, chunks already on disk) of ``out_path``; refuse a different sweep."""
+    if out_path is None:
+        return None, set()
+    out_path.mkdir(parents=True, exist_ok=True)
+    man = None
+    mp = out_path / MANIFEST
+    if mp.exists():
+        man = json.loads(mp.read_text())
+        if man.get("spec") != plan.spec:
+            raise ValueError(
+                f"out_dir {out_path} holds a different sweep (manifest spec {man.get('spec')}); "
+                "use a new out_dir or delete it"
+            )
+    done = {k for k in range(plan.n_chunks) if _chunk_path(out_path, k).exists()}
+    return man, done
+
+
+class _Store:
+    """Where finished chunks go: reduce each, write it (file or memory), tick the bar.
+
+    The output names and which outputs are sketched come from the manifest of a resumed sweep,
+    or are fixed by chunk 0 (:meth:`setup`, which writes the manifest).
+    """
+
+    def __init__(self, plan: _Plan, out_path, man, keep, percentiles, rel_accuracy, bar):
+        self.plan, self.out_path, self.keep, self.bar = plan, out_path, keep, bar
+        self.percentiles = percentiles
+        self.gamma = _sketch_gamma(float(rel_accuracy))
+        self.names: list | None = man["names"] if man else None
+        self.sketched: dict | None = man.get("sketched") if man else None
+        self.partials: dict[int, dict] = {}
+        self.kept: dict[int, dict] = {}
+        self.computed: list[int] = []
+
+    def setup(self, outputs):
+        """Fix the output names and which are sketched from chunk 0; write the manifest."""
+        leaves = jax.tree_util.tree_leaves(outputs)
+        self.names = _leaf_names(outputs)
+        self.sketched = {
+            nm: bool(self.percentiles) and np.issubdtype(np.asarray(x).dtype, np.floating)
+            for nm, x in zip(self.names, leaves)
+        }
+        if self.out_path is not None:
+            _atomic_json(
+                self.out_path / MANIFEST,
+                {"spec": self.plan.spec, "names": self.names, "sketched": self.sketched},
+            )
+
+    def finish(self, k, outputs):
+        """Reduce chunk ``k``, store it (an atomic ``chunk_<k>.npz`` or memory), tick."""
+        leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(outputs)]
+        p = {
+            nm: _partials(x, self.gamma if self.sketched[nm] else None)
+            for nm, x in zip(self.names, leaves)
+        }
+        if self.out_path is not None:
+            arrays = {}
+            for nm, d in p.items():
+                for s, v in d.items():
+                    arrays[f"red/{nm}/{s}"] = v
+            if self.keep:
+                for nm, x in zip(self.names, leaves):
+                    arrays[f"out/{nm}"] = x
+            _atomic_savez(_chunk_path(self.out_path, k), arrays)
+        else:
+            self.partials[k] = p
+            if self.keep:
+                self.kept[k] = outputs
+        self.computed.append(k)
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def chunk_partials(self, k) -> dict:
+        """The reduction partials of chunk ``k`` (from its file or from memory)."""
+        if self.out_path is None:
+            return self.partials[k]
+        with np.load(_chunk_path(self.out_path, k)) as z:
+            return {
+                nm: {
+                    s: z[f"red/{nm}/{s}"]
+                    for s in ("count", "sum", "min", "max", "sketch")
+                    if f"red/{nm}/{s}" in z.files
+                }
+                for nm in self.names
+            }
+
+
+def _compute_first(fn, batched, space, plan, pool, devices, store, done, todo):
+    """Compute chunk 0 (it fixes the output names) unless a manifest names them; the rest of todo."""
+    if store.names is not None:
+        return todo
+    if 0 in done:
+        raise ValueError(f"out_dir {store.out_path}: chunk 0 exists but the manifest has no names")
+    s0, e0 = plan.bounds[0]
+    if pool is None:
+        out0 = _to_numpy(
+            *_evaluate(fn, batched, space.points(s0, e0), e0 - s0, plan.csize, devices)
+        )
+    else:
+        out0 = pool.submit(_chunk_task, fn, batched, space, s0, e0, plan.csize).result()
+    store.setup(out0)
+    store.finish(0, out0)
+    return [k for k in todo if k != 0]
+
+
+def _compute_local(fn, batched, space, plan, devices, store, todo):
+    """This process: dispatch chunk k + 1 (asynchronous) before reducing/writing chunk k."""
+    pending = None
+    for k in todo:
+        s, e = plan.bounds[k]
+        try:
+            cur = (k, _evaluate(fn, batched, space.points(s, e), e - s, plan.csize, devices))
+        except BaseException:
+            if pending is not None:  # keep the finished chunk, then stop
+                store.finish(pending[0], _to_numpy(*pending[1]))
+            raise
+        if pending is not None:
+            store.finish(pending[0], _to_numpy(*pending[1]))
+        pending = cur
+    if pending is not None:
+        store.finish(pending[0], _to_numpy(*pending[1]))
+
+
+def _compute_executor(fn, batched, space, plan, pool, max_in_flight, store, todo):
+    """An executor: at most ``max_in_flight`` chunks submitted; finished ones stored as they come."""
+    import concurrent.futures as cf
+
+    limit = max_in_flight or 4
+    it = iter(todo)
+    inflight = {}
+    for k in it:
+        inflight[pool.submit(_chunk_task, fn, batched, space, *plan.bounds[k], plan.csize)] = k
+        if len(inflight) >= limit:
+            break
+    while inflight:
+        fin, _ = cf.wait(list(inflight), return_when=cf.FIRST_COMPLETED)
+        for f in fin:
+            k = inflight.pop(f)
+            store.finish(k, f.result())
+            nxt = next(it, None)
+            if nxt is not None:
+                task = pool.submit(_chunk_task, fn, batched, space, *plan.bounds[nxt], plan.csize)
+                inflight[task] = nxt
+
+
+def _reduce(store: _Store, plan: _Plan, percentiles, rel_accuracy):
+    """(reductions, outputs): partials merged in chunk order (bit-identical however the chunks
+    were scheduled); the outputs concatenated when they were kept in memory, else None."""
+    names = store.names
+    acc: dict = {nm: None for nm in names}
+    for k in range(plan.n_chunks):
+        p = store.chunk_partials(k)
+        for nm in names:
+            acc[nm] = _merge(acc[nm], p[nm])
+    reductions = {nm: _finalise(acc[nm], tuple(percentiles), float(rel_accuracy)) for nm in names}
+    outputs = None
+    if store.out_path is None and store.keep:
+        outputs = jax.tree_util.tree_map(
+            lambda *xs: np.concatenate(xs), *[store.kept[k] for k in range(plan.n_chunks)]
+        )
+    return reductions, outputs
+
+
 def run(
     fn: Callable,
     space: Space,
@@ -483,6 +703,11 @@ def run(
     devices=None,
 ) -> SweepResult:
     """Evaluate ``fn`` at every point of ``space``, chunk by chunk; stream reductions; resume.
+
+    Steps: plan the chunks, scan ``out_dir`` for a resumable sweep, compute chunk 0 (it fixes
+    the output names) then the others (locally with one chunk of look-ahead, or on the
+    executor), each reduced and written (chunk file, manifest) as it finishes, and merge the
+    partials in chunk order.
 
     Args:
         fn: pure function of one point (a pytree as ``space`` yields it) returning a pytree of
@@ -508,169 +733,30 @@ def run(
         ValueError: a bad chunk/percentile/rel_accuracy, or an ``out_dir`` holding a different
             sweep.
     """
-    if not isinstance(chunk, int) or chunk < 1:
-        raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
-    if not 2e-4 <= float(rel_accuracy) <= 0.5:
-        raise ValueError(f"rel_accuracy must lie in [2e-4, 0.5], got {rel_accuracy}")
-    for p in percentiles:
-        if not 0 <= p <= 100:
-            raise ValueError(f"percentiles must lie in [0, 100], got {p}")
-    n = int(space.size)
-    n_chunks = math.ceil(n / chunk)
+    _check_arguments(chunk, percentiles, rel_accuracy)
     name = name or getattr(fn, "__qualname__", type(fn).__name__)
-    spec = {
-        "version": FORMAT_VERSION,
-        "space": space.describe(),
-        "n": n,
-        "chunk": chunk,
-        "n_chunks": n_chunks,
-        "fn": name,
-        "keep": bool(keep),
-        "rel_accuracy": float(rel_accuracy),
-        "percentiles": [float(p) for p in percentiles],
-    }
-    csize = min(chunk, n)  # every chunk is padded to this size: one compilation
-    bounds = [(k * chunk, min(n, (k + 1) * chunk)) for k in range(n_chunks)]
+    plan = _plan_chunks(space, chunk, name, keep, percentiles, rel_accuracy)
     out_path = None if out_dir is None else Path(out_dir)
-    man = None
-    if out_path is not None:
-        out_path.mkdir(parents=True, exist_ok=True)
-        mp = out_path / MANIFEST
-        if mp.exists():
-            man = json.loads(mp.read_text())
-            if man.get("spec") != spec:
-                raise ValueError(
-                    f"out_dir {out_path} holds a different sweep (manifest spec {man.get('spec')}); "
-                    "use a new out_dir or delete it"
-                )
+    man, done = _scan_resume(out_path, plan)
     pool = executor.get_executor() if hasattr(executor, "get_executor") else executor
-    # state shared by the three paths
-    names: list | None = man["names"] if man else None
-    sketched: dict | None = man.get("sketched") if man else None
-    gamma = _sketch_gamma(float(rel_accuracy))
-    partials: dict[int, dict] = {}
-    kept: dict[int, dict] = {}
-    done = set()
-    if out_path is not None:
-        done = {k for k in range(n_chunks) if _chunk_path(out_path, k).exists()}
-    computed = []
-    bar = _progress(n_chunks, len(done), progress, desc=f"sweep {name}")
-
-    def setup(outputs):
-        """Fix the output names and which are sketched from chunk 0; write the manifest."""
-        nonlocal names, sketched
-        leaves = jax.tree_util.tree_leaves(outputs)
-        names = _leaf_names(outputs)
-        sketched = {
-            nm: bool(percentiles) and np.issubdtype(np.asarray(x).dtype, np.floating)
-            for nm, x in zip(names, leaves)
-        }
-        if out_path is not None:
-            _atomic_json(out_path / MANIFEST, {"spec": spec, "names": names, "sketched": sketched})
-
-    def finish(k, outputs):
-        """Reduce, store (file or memory), tick."""
-        leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(outputs)]
-        p = {nm: _partials(x, gamma if sketched[nm] else None) for nm, x in zip(names, leaves)}
-        if out_path is not None:
-            arrays = {}
-            for nm, d in p.items():
-                for s, v in d.items():
-                    arrays[f"red/{nm}/{s}"] = v
-            if keep:
-                for nm, x in zip(names, leaves):
-                    arrays[f"out/{nm}"] = x
-            _atomic_savez(_chunk_path(out_path, k), arrays)
-        else:
-            partials[k] = p
-            if keep:
-                kept[k] = outputs
-        computed.append(k)
-        if bar is not None:
-            bar.update(1)
-
-    todo = [k for k in range(n_chunks) if k not in done]
-    # chunk 0 fixes the names: compute it first if it is not on disk
-    if names is None:
-        if 0 in done:
-            raise ValueError(f"out_dir {out_path}: chunk 0 exists but the manifest has no names")
-        s0, e0 = bounds[0]
-        if pool is None:
-            out0 = _to_numpy(*_evaluate(fn, batched, space.points(s0, e0), e0 - s0, csize, devices))
-        else:
-            out0 = pool.submit(_chunk_task, fn, batched, space, s0, e0, csize).result()
-        setup(out0)
-        finish(0, out0)
-        todo = [k for k in todo if k != 0]
+    bar = _progress(plan.n_chunks, len(done), progress, desc=f"sweep {name}")
+    store = _Store(plan, out_path, man, keep, percentiles, rel_accuracy, bar)
+    todo = [k for k in range(plan.n_chunks) if k not in done]
+    todo = _compute_first(fn, batched, space, plan, pool, devices, store, done, todo)
     if pool is None:
-        # local: dispatch chunk k + 1 (asynchronous) before reducing/writing chunk k
-        pending = None
-        for k in todo:
-            s, e = bounds[k]
-            try:
-                cur = (k, _evaluate(fn, batched, space.points(s, e), e - s, csize, devices))
-            except BaseException:
-                if pending is not None:  # keep the finished chunk, then stop
-                    finish(pending[0], _to_numpy(*pending[1]))
-                raise
-            if pending is not None:
-                finish(pending[0], _to_numpy(*pending[1]))
-            pending = cur
-        if pending is not None:
-            finish(pending[0], _to_numpy(*pending[1]))
+        _compute_local(fn, batched, space, plan, devices, store, todo)
     else:
-        import concurrent.futures as cf
-
-        limit = max_in_flight or 4
-        it = iter(todo)
-        inflight = {}
-        for k in it:
-            inflight[pool.submit(_chunk_task, fn, batched, space, *bounds[k], csize)] = k
-            if len(inflight) >= limit:
-                break
-        while inflight:
-            fin, _ = cf.wait(list(inflight), return_when=cf.FIRST_COMPLETED)
-            for f in fin:
-                k = inflight.pop(f)
-                finish(k, f.result())
-                nxt = next(it, None)
-                if nxt is not None:
-                    inflight[pool.submit(_chunk_task, fn, batched, space, *bounds[nxt], csize)] = (
-                        nxt
-                    )
+        _compute_executor(fn, batched, space, plan, pool, max_in_flight, store, todo)
     if bar is not None:
         bar.close()
-
-    # merge the partials in chunk order (bit-identical however the chunks were scheduled)
-    acc: dict = {nm: None for nm in names}
-    for k in range(n_chunks):
-        if out_path is not None:
-            with np.load(_chunk_path(out_path, k)) as z:
-                p = {
-                    nm: {
-                        s: z[f"red/{nm}/{s}"]
-                        for s in ("count", "sum", "min", "max", "sketch")
-                        if f"red/{nm}/{s}" in z.files
-                    }
-                    for nm in names
-                }
-        else:
-            p = partials[k]
-        for nm in names:
-            acc[nm] = _merge(acc[nm], p[nm])
-    reductions = {nm: _finalise(acc[nm], tuple(percentiles), float(rel_accuracy)) for nm in names}
-    outputs = None
-    if out_path is None and keep:
-        outputs = jax.tree_util.tree_map(
-            lambda *xs: np.concatenate(xs), *[kept[k] for k in range(n_chunks)]
-        )
+    reductions, outputs = _reduce(store, plan, percentiles, rel_accuracy)
     return SweepResult(
         reductions=reductions,
-        names=list(names),
-        n=n,
+        names=list(store.names),
+        n=plan.n,
         chunk=chunk,
-        n_chunks=n_chunks,
-        computed=sorted(computed),
+        n_chunks=plan.n_chunks,
+        computed=sorted(store.computed),
         out_dir=out_path,
         outputs=outputs,
     )
