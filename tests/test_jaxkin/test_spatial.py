@@ -15,6 +15,12 @@ TOL = 1e-12
 # Euler extraction at gimbal lock goes through atan2 of entries of size ~eps: looser
 TOL_SINGULAR = 1e-9
 
+# jitted once for the module (eager op-by-op dispatch of these compiles every primitive)
+_exp = jax.jit(sp.exp_so3)
+_log = jax.jit(sp.log_so3)
+_q2m = jax.jit(sp.quat_to_matrix)
+_m2q = jax.jit(sp.matrix_to_quat)
+
 
 @pytest.mark.parametrize("order", sp.EULER_ORDERS)
 def test_euler_round_trip_and_scipy(order, rng):
@@ -58,15 +64,15 @@ def test_elementary_rotations_and_rodrigues(rng):
         assert_close(f(a), sp.rot_axis(e, a), TOL)
         assert_close(f(a), Rotation.from_rotvec(e * a).as_matrix(), TOL)
     w = rng.normal(size=3)
-    assert_close(sp.exp_so3(w), Rotation.from_rotvec(w).as_matrix(), TOL)
-    assert_close(sp.log_so3(sp.exp_so3(w)), w if np.linalg.norm(w) < np.pi else w, 1e-10)
+    assert_close(_exp(w), Rotation.from_rotvec(w).as_matrix(), TOL)
+    assert_close(_log(_exp(w)), w if np.linalg.norm(w) < np.pi else w, 1e-10)
     # exp near zero: finite gradient
-    g = jax.jacfwd(lambda x: sp.exp_so3(x))(jnp.zeros(3))
+    g = jax.jit(jax.jacfwd(sp.exp_so3))(jnp.zeros(3))
     assert np.all(np.isfinite(g))
     for _ in range(5):
         R = random_rotation(rng)
-        assert_close(sp.quat_to_matrix(sp.matrix_to_quat(R)), R, TOL)
-        assert_close(sp.exp_so3(sp.log_so3(R)), R, 1e-9)
+        assert_close(_q2m(_m2q(R)), R, TOL)
+        assert_close(_exp(_log(R)), R, 1e-9)
 
 
 def test_spatial_transforms_consistent(rng):
@@ -109,7 +115,7 @@ def test_planar_algebra_matches_spatial(rng):
 
 
 def test_safe_helpers_gradients():
-    g = jax.grad(lambda x: sp.safe_norm(x))(jnp.zeros(3))
+    g = jax.jit(jax.grad(sp.safe_norm))(jnp.zeros(3))
     assert np.all(np.isfinite(g))
     assert float(sp.safe_div(1.0, 0.0)) == 0.0
-    assert np.isfinite(jax.grad(lambda b: sp.safe_div(1.0, b))(0.0))
+    assert np.isfinite(jax.jit(jax.grad(lambda b: sp.safe_div(1.0, b)))(0.0))
