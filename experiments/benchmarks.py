@@ -2,13 +2,12 @@
 
 Measures states (configurations, postures) per second of
 
-- the gait chain's inverse dynamics (15 joints; ``gait_chain.build(Design.paper())``, or a
-  15-body random chain with coordinate axes when that module is missing): ``jaxkin.batched.rnea``
-  in float64 and float32, the textbook ``jit(vmap(jk.rnea))``, Pinocchio's ``rnea`` in a Python
-  loop, Pinocchio's ``rneaInParallel`` (C++, OpenMP, ``ModelPool``), MJX ``jit(vmap(inverse))``;
+- the gait chain's inverse dynamics (``gait_chain.build(Design.paper())``):
+  ``jaxkin.batched.rnea`` in float64 and float32, the textbook ``jit(vmap(jk.rnea))``,
+  Pinocchio's ``rnea`` in a Python loop, Pinocchio's ``rneaInParallel`` (C++, OpenMP,
+  ``ModelPool``), MJX ``jit(vmap(inverse))``;
 - the spherical module's IK + Jacobian + input torques, the pantograph's IK + 6x6 Jacobian +
-  singular values, the landing simulation and the gradient of its objective (each when its
-  module imports);
+  singular values, the landing simulation and the gradient of its objective;
 
 with each kernel's flops per state from ``jax.jit(f).lower(...).compile().cost_analysis()``
 beside the arithmetic the code emits (a count of the jaxpr's elementwise operations and
@@ -17,11 +16,19 @@ products, and for the RNEA the trace-time count of :func:`jaxkin.batched.rnea_fl
 XLA flags must be set before JAX starts: ``make bench`` sets
 ``--xla_force_host_platform_device_count=2 --xla_cpu_use_fusion_emitters=false``; the summary
 records the flags in effect. Times are best of ``repeats`` runs after a warm-up call.
+
+The project's own modules are imported directly: a broken module fails the benchmark. Only the
+peers from the extras may be missing: Pinocchio (``test``) and MJX (``mujoco.mjx``) are skipped
+when their package is not installed (``importlib.util.find_spec``), and so is every section
+that the config turns off; a skipped section writes no number keys, but a
+``<section>.skipped_reason`` string and a line in ``notes.md``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
+import inspect
 import math
 import os
 import time
@@ -39,6 +46,8 @@ TARGETS = {
     "rnea_gait.ratio_vs_mjx": 40.0,
     "spherical.configs_per_s_f64": 3e6,
     "pantograph.configs_per_s_f64": 5e5,
+    "landing.postures_per_s": 100.0,  # 1000 postures in < 10 s
+    "landing.grad_postures_per_s": 1000.0 / 30.0,  # gradients of 1000 postures in < 30 s
 }
 
 
@@ -81,15 +90,29 @@ class Config:
 
 def _best_time(f, repeats):
     """Best wall time of ``f()`` over ``repeats`` calls after one warm-up call."""
+    return _best_times(f, repeats)[0]
+
+
+def _best_times(f, repeats):
+    """(wall, process CPU time) of the fastest of ``repeats`` calls after one warm-up call."""
     import jax
 
     jax.block_until_ready(f())
-    best = math.inf
+    best = (math.inf, math.inf)
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         jax.block_until_ready(f())
-        best = min(best, time.perf_counter() - t)
+        best = min(best, (time.perf_counter() - t, time.process_time() - c))
     return best
+
+
+def _installed(module: str) -> bool:
+    """Whether ``module`` (e.g. ``mujoco.mjx``) is installed, without importing it (its parent
+    package is imported for a submodule)."""
+    parent = module.partition(".")[0]
+    if importlib.util.find_spec(parent) is None:
+        return False
+    return module == parent or importlib.util.find_spec(module) is not None
 
 
 def _cost_flops(compiled, n_states, loop_trips=1):
@@ -146,16 +169,10 @@ def jaxpr_flops(fn, *args) -> dict:
 
 
 def _gait_model():
-    """(model, name): the real gait chain if its module imports, else a random 15-body chain."""
-    try:
-        from jaxkin.mechanisms import gait_chain
+    """(model, name): the gait chain of the paper's design (its module must import)."""
+    from jaxkin.mechanisms import gait_chain
 
-        return gait_chain.build(gait_chain.Design.paper()), "gait_chain.build(Design.paper())"
-    except ImportError:
-        from jaxkin.testing import random_tree
-
-        model = random_tree(8, 15, chain=True, p_coordinate_axis=1.0)
-        return model, "random_tree(8, 15, chain=True, coordinate axes) [gait_chain missing]"
+    return gait_chain.build(gait_chain.Design.paper()), "gait_chain.build(Design.paper())"
 
 
 def _pinocchio_aligned(model):
@@ -163,6 +180,470 @@ def _pinocchio_aligned(model):
     from experiments.peers import to_pinocchio
 
     return to_pinocchio(model, aligned=True)
+
+
+# ----------------------------------------------------------------------------- the steps
+
+
+@dataclasses.dataclass
+class _Bench:
+    """What the steps share: the config, the gait model and its states, the outputs so far.
+
+    Attributes:
+        cfg, out: the study's config and output folder.
+        model, model_name: the gait chain and how it was built.
+        rng: the generator of the gait states and, later, of the landing postures.
+        Q, QD, QDD: (nmax, nb) gait states (rad, rad/s, rad/s^2).
+        sizes: the batch sizes of the throughput curve (with ``cfg.batch``).
+        k: states checked against ``jk.rnea`` and the peers.
+        summary: the summary being filled; notes: extra lines for ``notes.md``;
+        rows: (method, batch, states/s) for the curve.
+        tau_fast: (cfg.batch, nb) torques of the fast float64 kernel (set by its step).
+    """
+
+    cfg: Config
+    out: Path
+    model: object
+    model_name: str
+    rng: np.random.Generator
+    Q: np.ndarray
+    QD: np.ndarray
+    QDD: np.ndarray
+    sizes: list
+    k: int
+    summary: dict
+    notes: list = dataclasses.field(default_factory=list)
+    rows: list = dataclasses.field(default_factory=list)
+    tau_fast: np.ndarray | None = None
+
+    @property
+    def nb(self) -> int:
+        return self.model.nb
+
+    @property
+    def nmax(self) -> int:
+        return self.Q.shape[0]
+
+    def skip(self, key: str, reason: str):
+        """Record a skipped section: ``<key>_skipped_reason`` and a line in the notes."""
+        self.summary[f"{key}_skipped_reason"] = reason
+        self.notes.append(f"- `{key}` skipped: {reason}.")
+
+
+def _setup(cfg: Config, out: Path) -> _Bench:
+    import jax
+
+    rng = np.random.default_rng(cfg.seed)
+    summary: dict = {
+        "devices": jax.local_device_count(),
+        "xla_flags": os.environ.get("XLA_FLAGS", ""),
+        "batch": cfg.batch,
+        "load_avg_1min_start": os.getloadavg()[0],
+        "cpu_count": os.cpu_count(),
+    }
+    model, model_name = _gait_model()
+    summary["rnea_gait.model"] = model_name
+    nmax = max(cfg.batch, max(cfg.batch_sizes))
+    Q = rng.uniform(-1.0, 1.0, (nmax, model.nb))
+    QD = rng.normal(size=(nmax, model.nb))
+    QDD = rng.normal(size=(nmax, model.nb))
+    return _Bench(
+        cfg=cfg,
+        out=out,
+        model=model,
+        model_name=model_name,
+        rng=rng,
+        Q=Q,
+        QD=QD,
+        QDD=QDD,
+        sizes=sorted(set(cfg.batch_sizes) | {cfg.batch}),
+        k=min(256, cfg.batch),
+        summary=summary,
+    )
+
+
+def _n_sub() -> int:
+    """The stage-loop trips of ``batched.rnea`` (its ``n_sub`` default)."""
+    from jaxkin import batched
+
+    return int(inspect.signature(batched.rnea).parameters["n_sub"].default)
+
+
+def _gait_rnea_kernels(b: _Bench):
+    """``jaxkin.batched.rnea`` in float64 and float32 over the batch sizes, checked against
+    ``jk.rnea`` on the first ``b.k`` states."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+    from jaxkin import batched
+
+    cfg, s = b.cfg, b.summary
+
+    def fast(dtype, n):
+        m = b.model.astype(dtype)
+        f = jax.jit(lambda x, y, z: batched.rnea(m, x, y, z, chunk=cfg.chunk))
+        args = [batched.shard_batch(jnp.asarray(x[:n], dtype)) for x in (b.Q, b.QD, b.QDD)]
+        return f, args
+
+    n_sub = _n_sub()
+    for dtype, tag in ((jnp.float64, "f64"), (jnp.float32, "f32")):
+        for n in b.sizes:
+            f, args = fast(dtype, n)
+            c = f.lower(*args).compile()
+            t, cpu = _best_times(lambda c=c, args=args: c(*args), cfg.repeats)
+            b.rows.append((f"jaxkin.batched {tag}", n, n / t))
+            if n == cfg.batch:
+                s[f"rnea_gait.states_per_s_{tag}"] = n / t
+                s[f"rnea_gait.states_per_cpu_s_{tag}"] = n / cpu if cpu > 0 else math.nan
+                if tag == "f64":
+                    b.tau_fast = np.asarray(c(*args))
+                    # XLA counts a while body once: the chunk loop's body is one chunk, whose
+                    # stage loops each cover chunk / n_sub states
+                    eff_chunk = min(cfg.chunk, math.ceil(n / jax.local_device_count()))
+                    s["rnea_gait.flops_per_state_xla"] = _cost_flops(c, eff_chunk, n_sub)
+    # correctness beside the speed: the fast path against jk.rnea on a few states
+    k = b.k
+    ref = np.asarray(
+        jax.vmap(lambda x, y, z: jk.rnea(b.model, x, y, z))(b.Q[:k], b.QD[:k], b.QDD[:k])
+    )
+    s["rnea_gait.max_abs_diff_vs_jk_rnea"] = float(np.abs(b.tau_fast[:k] - ref).max())
+
+
+def _gait_flops(b: _Bench):
+    """Flops per state: XLA's count of the compiled kernels against the emitted arithmetic."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+    from jaxkin import batched
+
+    s, model, nb = b.summary, b.model, b.nb
+    cnt = batched.rnea_flop_count(model)
+    s["rnea_gait.flops_per_state_hand"] = cnt["flops"]
+    s["rnea_gait.sincos_per_state_hand"] = cnt["sincos"]
+    if b.cfg.flops_unmaterialised:
+        C = b.cfg.chunk
+        zc = jnp.zeros((nb, C))
+        unstaged = jax.jit(
+            lambda q, qd, qdd: jnp.stack(batched.rnea_columns(model, list(q), list(qd), list(qdd)))
+        )
+        s["rnea_gait.flops_per_state_xla_unmaterialised"] = _cost_flops(
+            unstaged.lower(zc, zc, zc).compile(), C
+        )
+    else:
+        b.skip(
+            "rnea_gait.flops_per_state_xla_unmaterialised", "config flops_unmaterialised = false"
+        )
+    z1 = jnp.zeros(nb)
+    s["rnea_gait.flops_per_state_hand_textbook"] = jaxpr_flops(
+        lambda x, y, z: jk.rnea(model, x, y, z), z1, z1, z1
+    )["flops"]
+
+
+def _gait_textbook(b: _Bench):
+    """The textbook ``jit(vmap(jk.rnea))`` on the main batch."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+
+    if not b.cfg.textbook:
+        b.skip("rnea_gait.states_per_s_textbook_jax", "config textbook = false")
+        return
+    n = b.cfg.batch
+    args = [jnp.asarray(x[:n]) for x in (b.Q, b.QD, b.QDD)]
+    tb = jax.jit(jax.vmap(lambda x, y, z: jk.rnea(b.model, x, y, z))).lower(*args).compile()
+    b.summary["rnea_gait.flops_per_state_xla_textbook"] = _cost_flops(tb, n)
+    t = _best_time(lambda: tb(*args), b.cfg.repeats)
+    b.summary["rnea_gait.states_per_s_textbook_jax"] = n / t
+    b.rows.append(("jit(vmap(jk.rnea))", n, n / t))
+
+
+def _peer_pinocchio(b: _Bench):
+    """Pinocchio's ``rnea`` in a Python loop and ``rneaInParallel`` over the batch sizes."""
+    if not _installed("pinocchio"):
+        b.skip("rnea_gait.pinocchio", "the pinocchio package is not installed (extra `test`)")
+        return
+    import pinocchio as pin
+
+    cfg, s, nb, k = b.cfg, b.summary, b.nb, b.k
+    pm = _pinocchio_aligned(b.model)
+    data = pm.createData()
+    nl = min(cfg.pinocchio_loop_n, b.nmax)
+    qs, vs, as_ = (np.ascontiguousarray(x[:nl]) for x in (b.Q, b.QD, b.QDD))
+    tau_pin = np.empty((nl, nb))
+    best = math.inf
+    for _ in range(max(1, cfg.repeats)):
+        t0 = time.perf_counter()
+        for i in range(nl):
+            tau_pin[i] = pin.rnea(pm, data, qs[i], vs[i], as_[i])
+        best = min(best, time.perf_counter() - t0)
+    loop_rate = nl / best
+    s["rnea_gait.states_per_s_pinocchio_loop"] = loop_rate
+    s["rnea_gait.pinocchio_loop_n"] = nl
+    s["rnea_gait.max_abs_diff_vs_pinocchio"] = float(
+        np.abs(tau_pin[: min(k, nl)] - b.tau_fast[: min(k, nl)]).max()
+    )
+    for n in b.sizes:
+        b.rows.append(("pinocchio loop", n, loop_rate))
+    threads = cfg.pinocchio_threads
+    pool = pin.ModelPool(pm, threads)
+    par = {}
+    for n in b.sizes:
+        qT, vT, aT = (np.asfortranarray(x[:n].T) for x in (b.Q, b.QD, b.QDD))
+        tauT = np.asfortranarray(np.zeros((nb, n)))
+        t = _best_time(lambda: pin.rneaInParallel(threads, pool, qT, vT, aT, tauT), cfg.repeats)
+        par[n] = n / t
+        b.rows.append((f"pinocchio rneaInParallel ({threads} threads)", n, n / t))
+        if n == cfg.batch:
+            s["rnea_gait.max_abs_diff_parallel_vs_loop"] = float(
+                np.abs(tauT.T[:nl] - tau_pin[: min(nl, n)]).max()
+            )
+    s["rnea_gait.states_per_s_pinocchio_parallel"] = par[cfg.batch]
+
+
+def _peer_mjx(b: _Bench):
+    """MJX ``jit(vmap(inverse))`` on the exported MJCF."""
+    if not b.cfg.mjx:
+        b.skip("rnea_gait.mjx", "config mjx = false")
+        return
+    if not _installed("mujoco.mjx"):
+        b.skip("rnea_gait.mjx", "the mujoco-mjx package is not installed")
+        return
+    import jax
+    import jax.numpy as jnp
+    import mujoco
+    from mujoco import mjx
+
+    from experiments.peers import mjcf_dof_index
+    from jaxkin.export import to_mjcf
+
+    cfg, s, k = b.cfg, b.summary, b.k
+    mm = mujoco.MjModel.from_xml_string(to_mjcf(b.model))
+    dof = mjcf_dof_index(mm, b.nb)
+    mx = mjx.put_model(mm)
+    d0 = mjx.make_data(mx)
+
+    def inv(q, qd, qdd):
+        d = d0.replace(
+            qpos=jnp.zeros(mm.nq).at[dof].set(q),
+            qvel=jnp.zeros(mm.nv).at[dof].set(qd),
+            qacc=jnp.zeros(mm.nv).at[dof].set(qdd),
+        )
+        return mjx.inverse(mx, d).qfrc_inverse[dof]
+
+    fm = jax.jit(jax.vmap(inv))
+    n = min(cfg.mjx_batch, b.nmax)
+    args = [jnp.asarray(x[:n]) for x in (b.Q, b.QD, b.QDD)]
+    t = _best_time(lambda: fm(*args), cfg.repeats)
+    s["rnea_gait.states_per_s_mjx"] = n / t
+    s["rnea_gait.mjx_batch"] = n
+    b.rows.append(("MJX jit(vmap(inverse))", n, n / t))
+    tau_mjx = np.asarray(fm(*args))[:k]
+    s["rnea_gait.max_abs_diff_vs_mjx"] = float(np.abs(tau_mjx - b.tau_fast[:k]).max())
+    if "xla_cpu_use_fusion_emitters=false" not in s["xla_flags"]:
+        b.notes.append("- MJX ran without `--xla_cpu_use_fusion_emitters=false` (slow on CPU).")
+
+
+_RATIOS = {
+    "rnea_gait.ratio_vs_pinocchio_loop": "rnea_gait.states_per_s_pinocchio_loop",
+    "rnea_gait.ratio_vs_pinocchio_parallel": "rnea_gait.states_per_s_pinocchio_parallel",
+    "rnea_gait.ratio_vs_mjx": "rnea_gait.states_per_s_mjx",
+    "rnea_gait.ratio_vs_textbook_jax": "rnea_gait.states_per_s_textbook_jax",
+}
+
+
+def _gait_ratios(b: _Bench):
+    """The fast float64 rate over each peer's that was measured (absent for a skipped peer)."""
+    s = b.summary
+    f64 = s["rnea_gait.states_per_s_f64"]
+    for key, peer in _RATIOS.items():
+        if peer in s:
+            s[key] = f64 / s[peer]
+    s["rnea_gait.fraction_of_arith_limit"] = f64 / PEAK["arith_limit_states_per_s"]
+
+
+def _sweep(b: _Bench):
+    """``jaxkin.sweep`` of the fast RNEA over a random sample: chunks on disk, reductions."""
+    import tempfile
+
+    from jaxkin import batched, sweep
+
+    cfg, s, nb, model = b.cfg, b.summary, b.nb, b.model
+    if cfg.sweep_n <= 0:
+        b.skip("sweep", "config sweep_n = 0")
+        return
+
+    def draw(r, n):
+        return {
+            "q": r.uniform(-1.0, 1.0, (n, nb)),
+            "qd": r.normal(size=(n, nb)),
+            "qdd": r.normal(size=(n, nb)),
+        }
+
+    def tau_batch(p):
+        return batched.rnea(model, p["q"], p["qd"], p["qdd"], chunk=cfg.chunk)
+
+    opts = dict(chunk=cfg.sweep_chunk, keep=False, batched=True, percentiles=(), progress=False)
+    space = sweep.Sample(cfg.sweep_n, draw, seed=cfg.seed, block=min(65536, cfg.sweep_chunk))
+    with tempfile.TemporaryDirectory(dir=b.out) as d:
+        # warm-up: one chunk compiles the evaluator (cached per function), not timed
+        t0 = time.perf_counter()
+        warm = sweep.Sample(cfg.sweep_chunk, draw, seed=cfg.seed + 7)
+        sweep.run(tau_batch, warm, out_dir=Path(d) / "warmup", **opts)
+        s["sweep.compile_and_first_chunk_s"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = sweep.run(tau_batch, space, out_dir=Path(d) / "sweep", **opts)
+        t = time.perf_counter() - t0
+    s["sweep.states_per_s"] = cfg.sweep_n / t
+    s["sweep.n"] = cfg.sweep_n
+    s["sweep.chunks"] = res.n_chunks
+    s["sweep.seconds"] = t
+    s["sweep.max_abs_tau"] = float(
+        max(
+            np.abs(res.reductions["out"]["min"]).max(),
+            np.abs(res.reductions["out"]["max"]).max(),
+        )
+    )
+
+
+def _spherical(b: _Bench, rot_rng):
+    """The spherical module's IK + Jacobian + input torques near its home pose."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+    from jaxkin.mechanisms import spherical_module as sm
+
+    s, nm = b.summary, b.cfg.mechanism_batch
+    design, subject = sm.Design.paper(), sm.Subject.paper()
+
+    def sph(R, w, wd):
+        theta, ok = sm.ik(design, R)
+        G = sm.jacobian(design, R)
+        tau = sm.input_torques(design, R, w, wd, subject)
+        return theta, ok, G, tau
+
+    # orientations within ~30 deg of the home pose (the module's workspace)
+    aa = rot_rng.normal(size=(nm, 3)) * 0.3
+    R = np.asarray(jax.vmap(jk.spatial.exp_so3)(jnp.asarray(aa)))
+    w, wd = rot_rng.normal(size=(nm, 3)), rot_rng.normal(size=(nm, 3))
+    args = [jnp.asarray(x) for x in (R, w, wd)]
+    fs = jax.jit(jax.vmap(sph)).lower(*args).compile()
+    t = _best_time(lambda: fs(*args), b.cfg.repeats)
+    s["spherical.configs_per_s_f64"] = nm / t
+    s["spherical.valid_fraction"] = float(np.mean(np.asarray(fs(*args)[1]).all(-1)))
+    b.rows.append(("spherical ik+jacobian+torques", nm, nm / t))
+    s["spherical.flops_per_config_xla"] = _cost_flops(fs, nm)
+    s["spherical.flops_per_config_hand"] = jaxpr_flops(sph, args[0][0], args[1][0], args[2][0])[
+        "flops"
+    ]
+
+
+def _pantograph(b: _Bench, rot_rng):
+    """The pantograph's IK + 6x6 Jacobian + singular values near the handle's home pose."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+    from jaxkin.indices import singular_values
+    from jaxkin.mechanisms import pantograph_haptic as ph
+
+    s, nm = b.summary, b.cfg.mechanism_batch
+    pdesign = ph.Design.paper()
+
+    def pan(p, R):
+        theta, ok = ph.ik(pdesign, p, R)
+        J = ph.jacobian(pdesign, p, R)
+        return theta, ok, singular_values(J)
+
+    home = np.array([0.0, 0.0, 0.27])  # the handle's home pose (spec / module tests)
+    p = home + rot_rng.uniform(-0.02, 0.02, (nm, 3))
+    aa = rot_rng.normal(size=(nm, 3)) * 0.2
+    R = np.asarray(jax.vmap(jk.spatial.exp_so3)(jnp.asarray(aa)))
+    args = [jnp.asarray(x) for x in (p, R)]
+    fp = jax.jit(jax.vmap(pan)).lower(*args).compile()
+    t = _best_time(lambda: fp(*args), b.cfg.repeats)
+    s["pantograph.configs_per_s_f64"] = nm / t
+    s["pantograph.valid_fraction"] = float(np.mean(np.asarray(fp(*args)[1])))
+    b.rows.append(("pantograph ik+jacobian+svd", nm, nm / t))
+    s["pantograph.flops_per_config_xla"] = _cost_flops(fp, nm)
+    s["pantograph.flops_per_config_hand"] = jaxpr_flops(pan, args[0][0], args[1][0])["flops"]
+
+
+def _mechanisms(b: _Bench):
+    """The spherical and pantograph pipelines (one generator of poses for both, in turn)."""
+    if not b.cfg.mechanisms:
+        b.skip("spherical", "config mechanisms = false")
+        b.skip("pantograph", "config mechanisms = false")
+        return
+    rot_rng = np.random.default_rng(b.cfg.seed + 1)
+    _spherical(b, rot_rng)
+    _pantograph(b, rot_rng)
+
+
+def _landing(b: _Bench):
+    """The landing simulation and the gradient of its objective over random postures."""
+    if not b.cfg.landing:
+        b.skip("landing", "config landing = false")
+        return
+    import jax
+    import jax.numpy as jnp
+
+    from jaxkin.mechanisms import landing_body
+    from zmp import landing
+
+    cfg, s = b.cfg, b.summary
+    ld = landing_body.Design.paper()
+    npost = cfg.landing_postures
+    base = np.deg2rad(np.asarray(landing_body.POSTURES["bent"], float))
+    post = base + np.deg2rad(b.rng.uniform(-5.0, 5.0, (npost, 4)))
+    steps = tuple(cfg.landing_steps)
+
+    def obj(a):
+        return landing.objective(ld, a, steps=steps)
+
+    def sim(a):
+        r = landing.simulate(ld, a, steps=steps)
+        return jax.tree_util.tree_map(lambda x: x[-1] if jnp.ndim(x) else x, r)
+
+    P = jnp.asarray(post)
+    reps = max(1, min(cfg.repeats, 2))
+    fsim = jax.jit(jax.vmap(sim))
+    t0 = time.perf_counter()
+    jax.block_until_ready(fsim(P))
+    s["landing.compile_and_first_s"] = time.perf_counter() - t0
+    t = _best_time(lambda: fsim(P), reps)
+    s["landing.postures_per_s"] = npost / t
+    s["landing.seconds_per_batch"] = t
+    fgrad = jax.jit(jax.vmap(jax.grad(obj)))
+    t0 = time.perf_counter()
+    jax.block_until_ready(fgrad(P))
+    s["landing.grad_compile_and_first_s"] = time.perf_counter() - t0
+    t = _best_time(lambda: fgrad(P), reps)
+    s["landing.grad_postures_per_s"] = npost / t
+    s["landing.grad_seconds_per_batch"] = t
+    s["landing.postures"] = npost
+    s["landing.steps_total"] = int(sum(steps))
+    b.rows.append(("landing simulate", npost, npost / s["landing.seconds_per_batch"]))
+
+
+def _report(b: _Bench):
+    """throughput.csv, methods.txt, the throughput figure and notes.md."""
+    b.summary["load_avg_1min_end"] = os.getloadavg()[0]
+    rows = b.rows
+    write_csv(
+        b.out / "throughput.csv",
+        {
+            "method": [i for i, _ in enumerate(rows)],
+            "batch": [r[1] for r in rows],
+            "states_per_s": [r[2] for r in rows],
+        },
+    )
+    (b.out / "methods.txt").write_text("\n".join(f"{i},{r[0]}" for i, r in enumerate(rows)) + "\n")
+    _plot(b.out, rows)
+    _notes(b.out, b.summary, b.notes, b.cfg, b.nb)
 
 
 # ----------------------------------------------------------------------------- the study
@@ -173,356 +654,18 @@ def run(cfg: Config, out: Path) -> dict:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    import jax.numpy as jnp
-
-    import jaxkin as jk
-    from jaxkin import batched
-
-    rng = np.random.default_rng(cfg.seed)
-    summary: dict = {
-        "devices": jax.local_device_count(),
-        "xla_flags": os.environ.get("XLA_FLAGS", ""),
-        "batch": cfg.batch,
-        "load_avg_1min_start": os.getloadavg()[0],
-        "cpu_count": os.cpu_count(),
-    }
-    notes: list[str] = []
-    rows: list[tuple[str, int, float]] = []  # (method, batch, states/s) for the curve
-
-    model, model_name = _gait_model()
-    nb = model.nb
-    summary["rnea_gait.model"] = model_name
-    nmax = max(cfg.batch, max(cfg.batch_sizes))
-    Q = rng.uniform(-1.0, 1.0, (nmax, nb))
-    QD = rng.normal(size=(nmax, nb))
-    QDD = rng.normal(size=(nmax, nb))
-
-    # --- jaxkin.batched.rnea, float64 and float32, over the batch sizes
-    def fast(dtype, n):
-        m = model.astype(dtype)
-        f = jax.jit(lambda a, b, c: batched.rnea(m, a, b, c, chunk=cfg.chunk))
-        args = [batched.shard_batch(jnp.asarray(x[:n], dtype)) for x in (Q, QD, QDD)]
-        return f, args
-
-    sizes = sorted(set(cfg.batch_sizes) | {cfg.batch})
-    tau_fast = None
-    n_sub = 2  # batched.rnea's default stage loop trips
-    for dtype, tag in ((jnp.float64, "f64"), (jnp.float32, "f32")):
-        for n in sizes:
-            f, args = fast(dtype, n)
-            c = f.lower(*args).compile()
-            t = _best_time(lambda c=c, args=args: c(*args), cfg.repeats)
-            rows.append((f"jaxkin.batched {tag}", n, n / t))
-            if n == cfg.batch:
-                summary[f"rnea_gait.states_per_s_{tag}"] = n / t
-                if tag == "f64":
-                    tau_fast = np.asarray(c(*args))
-                    # XLA counts a while body once: the chunk loop's body is one chunk, whose
-                    # stage loops each cover chunk / n_sub states
-                    eff_chunk = min(cfg.chunk, math.ceil(n / jax.local_device_count()))
-                    summary["rnea_gait.flops_per_state_xla"] = _cost_flops(c, eff_chunk, n_sub)
-    # correctness beside the speed: the fast path against jk.rnea on a few states
-    k = min(256, cfg.batch)
-    ref = np.asarray(jax.vmap(lambda a, b, c: jk.rnea(model, a, b, c))(Q[:k], QD[:k], QDD[:k]))
-    summary["rnea_gait.max_abs_diff_vs_jk_rnea"] = float(np.abs(tau_fast[:k] - ref).max())
-
-    # --- flops per state: XLA's count of the compiled kernel vs the emitted arithmetic
-    cnt = batched.rnea_flop_count(model)
-    summary["rnea_gait.flops_per_state_hand"] = cnt["flops"]
-    summary["rnea_gait.sincos_per_state_hand"] = cnt["sincos"]
-    C = cfg.chunk
-    summary["rnea_gait.flops_per_state_xla_unmaterialised"] = None
-    if cfg.flops_unmaterialised:
-        zc = jnp.zeros((nb, C))
-        unstaged = jax.jit(
-            lambda q, qd, qdd: jnp.stack(batched.rnea_columns(model, list(q), list(qd), list(qdd)))
-        )
-        summary["rnea_gait.flops_per_state_xla_unmaterialised"] = _cost_flops(
-            unstaged.lower(zc, zc, zc).compile(), C
-        )
-    z1 = jnp.zeros(nb)
-    summary["rnea_gait.flops_per_state_hand_textbook"] = jaxpr_flops(
-        lambda a, b, c: jk.rnea(model, a, b, c), z1, z1, z1
-    )["flops"]
-
-    # --- textbook JAX
-    if cfg.textbook:
-        n = cfg.batch
-        args = [jnp.asarray(x[:n]) for x in (Q, QD, QDD)]
-        tb = jax.jit(jax.vmap(lambda a, b, c: jk.rnea(model, a, b, c))).lower(*args).compile()
-        summary["rnea_gait.flops_per_state_xla_textbook"] = _cost_flops(tb, n)
-        t = _best_time(lambda: tb(*args), cfg.repeats)
-        summary["rnea_gait.states_per_s_textbook_jax"] = n / t
-        rows.append(("jit(vmap(jk.rnea))", n, n / t))
-    else:
-        summary["rnea_gait.states_per_s_textbook_jax"] = None
-
-    # --- Pinocchio: loop and rneaInParallel
-    try:
-        import pinocchio as pin
-
-        pm = _pinocchio_aligned(model)
-        data = pm.createData()
-        nl = min(cfg.pinocchio_loop_n, nmax)
-        qs, vs, as_ = (np.ascontiguousarray(x[:nl]) for x in (Q, QD, QDD))
-        tau_pin = np.empty((nl, nb))
-        best = math.inf
-        for _ in range(max(1, cfg.repeats)):
-            t0 = time.perf_counter()
-            for i in range(nl):
-                tau_pin[i] = pin.rnea(pm, data, qs[i], vs[i], as_[i])
-            best = min(best, time.perf_counter() - t0)
-        loop_rate = nl / best
-        summary["rnea_gait.states_per_s_pinocchio_loop"] = loop_rate
-        summary["rnea_gait.max_abs_diff_vs_pinocchio"] = float(
-            np.abs(tau_pin[: min(k, nl)] - tau_fast[: min(k, nl)]).max()
-        )
-        for n in sizes:
-            rows.append(("pinocchio loop", n, loop_rate))
-        threads = cfg.pinocchio_threads
-        pool = pin.ModelPool(pm, threads)
-        par = {}
-        for n in sizes:
-            qT, vT, aT = (np.asfortranarray(x[:n].T) for x in (Q, QD, QDD))
-            tauT = np.asfortranarray(np.zeros((nb, n)))
-            t = _best_time(lambda: pin.rneaInParallel(threads, pool, qT, vT, aT, tauT), cfg.repeats)
-            par[n] = n / t
-            rows.append((f"pinocchio rneaInParallel ({threads} threads)", n, n / t))
-            if n == cfg.batch:
-                summary["rnea_gait.max_abs_diff_parallel_vs_loop"] = float(
-                    np.abs(tauT.T[:nl] - tau_pin[: min(nl, n)]).max()
-                )
-        summary["rnea_gait.states_per_s_pinocchio_parallel"] = par[cfg.batch]
-    except ImportError as e:
-        notes.append(f"- Pinocchio not importable ({e}); its rows are skipped.")
-        summary["rnea_gait.states_per_s_pinocchio_loop"] = None
-        summary["rnea_gait.states_per_s_pinocchio_parallel"] = None
-
-    # --- MJX
-    summary["rnea_gait.states_per_s_mjx"] = None
-    if cfg.mjx:
-        try:
-            import mujoco
-            from mujoco import mjx
-
-            from experiments.peers import mjcf_dof_index
-            from jaxkin.export import to_mjcf
-
-            mm = mujoco.MjModel.from_xml_string(to_mjcf(model))
-            dof = mjcf_dof_index(mm, nb)
-            mx = mjx.put_model(mm)
-            d0 = mjx.make_data(mx)
-
-            def inv(q, qd, qdd):
-                d = d0.replace(
-                    qpos=jnp.zeros(mm.nq).at[dof].set(q),
-                    qvel=jnp.zeros(mm.nv).at[dof].set(qd),
-                    qacc=jnp.zeros(mm.nv).at[dof].set(qdd),
-                )
-                return mjx.inverse(mx, d).qfrc_inverse[dof]
-
-            fm = jax.jit(jax.vmap(inv))
-            n = min(cfg.mjx_batch, nmax)
-            args = [jnp.asarray(x[:n]) for x in (Q, QD, QDD)]
-            t = _best_time(lambda: fm(*args), cfg.repeats)
-            summary["rnea_gait.states_per_s_mjx"] = n / t
-            summary["rnea_gait.mjx_batch"] = n
-            rows.append(("MJX jit(vmap(inverse))", n, n / t))
-            tau_mjx = np.asarray(fm(*args))[:k]
-            summary["rnea_gait.max_abs_diff_vs_mjx"] = float(np.abs(tau_mjx - tau_fast[:k]).max())
-            if "xla_cpu_use_fusion_emitters=false" not in summary["xla_flags"]:
-                notes.append(
-                    "- MJX ran without `--xla_cpu_use_fusion_emitters=false` (slow on CPU)."
-                )
-        except Exception as e:  # MJX is optional for the study
-            notes.append(f"- MJX skipped: {type(e).__name__}: {e}")
-
-    f64 = summary["rnea_gait.states_per_s_f64"]
-
-    def ratio(key):
-        v = summary.get(key)
-        return None if not v else f64 / v
-
-    summary["rnea_gait.ratio_vs_pinocchio_loop"] = ratio("rnea_gait.states_per_s_pinocchio_loop")
-    summary["rnea_gait.ratio_vs_pinocchio_parallel"] = ratio(
-        "rnea_gait.states_per_s_pinocchio_parallel"
-    )
-    summary["rnea_gait.ratio_vs_mjx"] = ratio("rnea_gait.states_per_s_mjx")
-    summary["rnea_gait.ratio_vs_textbook_jax"] = ratio("rnea_gait.states_per_s_textbook_jax")
-    summary["rnea_gait.fraction_of_arith_limit"] = f64 / PEAK["arith_limit_states_per_s"]
-
-    # --- the sweep machinery around the fast kernel: chunks on disk, streamed reductions
-    summary["sweep.states_per_s"] = None
-    if cfg.sweep_n > 0:
-        import tempfile
-
-        from jaxkin import sweep
-
-        def draw(r, n):
-            return {
-                "q": r.uniform(-1.0, 1.0, (n, nb)),
-                "qd": r.normal(size=(n, nb)),
-                "qdd": r.normal(size=(n, nb)),
-            }
-
-        def tau_batch(p):
-            return batched.rnea(model, p["q"], p["qd"], p["qdd"], chunk=cfg.chunk)
-
-        space = sweep.Sample(cfg.sweep_n, draw, seed=cfg.seed, block=min(65536, cfg.sweep_chunk))
-        with tempfile.TemporaryDirectory(dir=out) as d:
-            # warm-up: one chunk compiles the evaluator (cached per function), not timed
-            t0 = time.perf_counter()
-            sweep.run(
-                tau_batch,
-                sweep.Sample(cfg.sweep_chunk, draw, seed=cfg.seed + 7),
-                chunk=cfg.sweep_chunk,
-                out_dir=Path(d) / "warmup",
-                keep=False,
-                batched=True,
-                percentiles=(),
-                progress=False,
-            )
-            summary["sweep.compile_and_first_chunk_s"] = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            res = sweep.run(
-                tau_batch,
-                space,
-                chunk=cfg.sweep_chunk,
-                out_dir=Path(d) / "sweep",
-                keep=False,
-                batched=True,
-                percentiles=(),
-                progress=False,
-            )
-            t = time.perf_counter() - t0
-        summary["sweep.states_per_s"] = cfg.sweep_n / t
-        summary["sweep.n"] = cfg.sweep_n
-        summary["sweep.chunks"] = res.n_chunks
-        summary["sweep.seconds"] = t
-        summary["sweep.max_abs_tau"] = float(
-            max(
-                np.abs(res.reductions["out"]["min"]).max(),
-                np.abs(res.reductions["out"]["max"]).max(),
-            )
-        )
-
-    # --- mechanism pipelines
-    summary["spherical.configs_per_s_f64"] = None
-    summary["pantograph.configs_per_s_f64"] = None
-    nm = cfg.mechanism_batch
-    if cfg.mechanisms:
-        rot_rng = np.random.default_rng(cfg.seed + 1)
-        try:
-            from jaxkin.mechanisms import spherical_module as sm
-
-            design, subject = sm.Design.paper(), sm.Subject.paper()
-
-            def sph(R, w, wd):
-                theta, ok = sm.ik(design, R)
-                G = sm.jacobian(design, R)
-                tau = sm.input_torques(design, R, w, wd, subject)
-                return theta, ok, G, tau
-
-            # orientations within ~30 deg of the home pose (the module's workspace)
-            aa = rot_rng.normal(size=(nm, 3)) * 0.3
-            R = np.asarray(jax.vmap(jk.spatial.exp_so3)(jnp.asarray(aa)))
-            w, wd = rot_rng.normal(size=(nm, 3)), rot_rng.normal(size=(nm, 3))
-            args = [jnp.asarray(x) for x in (R, w, wd)]
-            fs = jax.jit(jax.vmap(sph)).lower(*args).compile()
-            t = _best_time(lambda: fs(*args), cfg.repeats)
-            summary["spherical.configs_per_s_f64"] = nm / t
-            summary["spherical.valid_fraction"] = float(np.mean(np.asarray(fs(*args)[1]).all(-1)))
-            rows.append(("spherical ik+jacobian+torques", nm, nm / t))
-            summary["spherical.flops_per_config_xla"] = _cost_flops(fs, nm)
-            summary["spherical.flops_per_config_hand"] = jaxpr_flops(
-                sph, args[0][0], args[1][0], args[2][0]
-            )["flops"]
-        except ImportError as e:
-            notes.append(f"- spherical pipeline skipped: {e}")
-        try:
-            from jaxkin.indices import singular_values
-            from jaxkin.mechanisms import pantograph_haptic as ph
-
-            pdesign = ph.Design.paper()
-
-            def pan(p, R):
-                theta, ok = ph.ik(pdesign, p, R)
-                J = ph.jacobian(pdesign, p, R)
-                return theta, ok, singular_values(J)
-
-            home = np.array([0.0, 0.0, 0.27])  # the handle's home pose (spec / module tests)
-            p = home + rot_rng.uniform(-0.02, 0.02, (nm, 3))
-            aa = rot_rng.normal(size=(nm, 3)) * 0.2
-            R = np.asarray(jax.vmap(jk.spatial.exp_so3)(jnp.asarray(aa)))
-            args = [jnp.asarray(x) for x in (p, R)]
-            fp = jax.jit(jax.vmap(pan)).lower(*args).compile()
-            t = _best_time(lambda: fp(*args), cfg.repeats)
-            summary["pantograph.configs_per_s_f64"] = nm / t
-            summary["pantograph.valid_fraction"] = float(np.mean(np.asarray(fp(*args)[1])))
-            rows.append(("pantograph ik+jacobian+svd", nm, nm / t))
-            summary["pantograph.flops_per_config_xla"] = _cost_flops(fp, nm)
-            summary["pantograph.flops_per_config_hand"] = jaxpr_flops(pan, args[0][0], args[1][0])[
-                "flops"
-            ]
-        except ImportError as e:
-            notes.append(f"- pantograph pipeline skipped: {e}")
-
-    # --- landing
-    summary["landing.postures_per_s"] = None
-    summary["landing.grad_postures_per_s"] = None
-    if cfg.landing:
-        try:
-            from jaxkin.mechanisms import landing_body
-            from zmp import landing
-
-            ld = landing_body.Design.paper()
-            npost = cfg.landing_postures
-            base = np.deg2rad(np.asarray(landing_body.POSTURES["bent"], float))
-            post = base + np.deg2rad(rng.uniform(-5.0, 5.0, (npost, 4)))
-            steps = tuple(cfg.landing_steps)
-
-            def obj(a):
-                return landing.objective(ld, a, steps=steps)
-
-            def sim(a):
-                r = landing.simulate(ld, a, steps=steps)
-                return jax.tree_util.tree_map(lambda x: x[-1] if jnp.ndim(x) else x, r)
-
-            P = jnp.asarray(post)
-            fsim = jax.jit(jax.vmap(sim))
-            t0 = time.perf_counter()
-            jax.block_until_ready(fsim(P))
-            summary["landing.compile_and_first_s"] = time.perf_counter() - t0
-            t = _best_time(lambda: fsim(P), max(1, min(cfg.repeats, 2)))
-            summary["landing.postures_per_s"] = npost / t
-            summary["landing.seconds_per_batch"] = t
-            fgrad = jax.jit(jax.vmap(jax.grad(obj)))
-            t0 = time.perf_counter()
-            jax.block_until_ready(fgrad(P))
-            summary["landing.grad_compile_and_first_s"] = time.perf_counter() - t0
-            t = _best_time(lambda: fgrad(P), max(1, min(cfg.repeats, 2)))
-            summary["landing.grad_postures_per_s"] = npost / t
-            summary["landing.grad_seconds_per_batch"] = t
-            summary["landing.postures"] = npost
-            summary["landing.steps_total"] = int(sum(steps))
-            rows.append(("landing simulate", npost, npost / summary["landing.seconds_per_batch"]))
-        except ImportError as e:
-            notes.append(f"- landing pipeline skipped: {e}")
-
-    summary["load_avg_1min_end"] = os.getloadavg()[0]
-    # --- outputs
-    write_csv(
-        out / "throughput.csv",
-        {
-            "method": [i for i, _ in enumerate(rows)],
-            "batch": [r[1] for r in rows],
-            "states_per_s": [r[2] for r in rows],
-        },
-    )
-    (out / "methods.txt").write_text("\n".join(f"{i},{r[0]}" for i, r in enumerate(rows)) + "\n")
-    _plot(out, rows)
-    _notes(out, summary, notes, cfg)
-    return summary
+    b = _setup(cfg, out)
+    _gait_rnea_kernels(b)
+    _gait_flops(b)
+    _gait_textbook(b)
+    _peer_pinocchio(b)
+    _peer_mjx(b)
+    _gait_ratios(b)
+    _sweep(b)
+    _mechanisms(b)
+    _landing(b)
+    _report(b)
+    return b.summary
 
 
 def _plot(out: Path, rows):
@@ -551,65 +694,89 @@ def _plot(out: Path, rows):
 
 
 def _fmt(v):
-    if v is None:
-        return "skipped"
     if isinstance(v, float):
         return f"{v:.3g}"
     return str(v)
 
 
-def _notes(out: Path, s: dict, notes: list[str], cfg: Config):
+# (summary key, the key whose *_skipped_reason explains its absence) of the notes' table
+_TABLE = (
+    ("rnea_gait.states_per_s_f64", None),
+    ("rnea_gait.states_per_s_f32", None),
+    ("rnea_gait.states_per_cpu_s_f64", None),
+    ("rnea_gait.states_per_s_textbook_jax", "rnea_gait.states_per_s_textbook_jax"),
+    ("rnea_gait.states_per_s_pinocchio_loop", "rnea_gait.pinocchio"),
+    ("rnea_gait.states_per_s_pinocchio_parallel", "rnea_gait.pinocchio"),
+    ("rnea_gait.states_per_s_mjx", "rnea_gait.mjx"),
+    ("rnea_gait.ratio_vs_pinocchio_loop", "rnea_gait.pinocchio"),
+    ("rnea_gait.ratio_vs_pinocchio_parallel", "rnea_gait.pinocchio"),
+    ("rnea_gait.ratio_vs_mjx", "rnea_gait.mjx"),
+    ("rnea_gait.flops_per_state_hand", None),
+    ("rnea_gait.flops_per_state_xla", None),
+    (
+        "rnea_gait.flops_per_state_xla_unmaterialised",
+        "rnea_gait.flops_per_state_xla_unmaterialised",
+    ),
+    ("spherical.configs_per_s_f64", "spherical"),
+    ("pantograph.configs_per_s_f64", "pantograph"),
+    ("sweep.states_per_s", "sweep"),
+    ("landing.postures_per_s", "landing"),
+    ("landing.grad_postures_per_s", "landing"),
+)
+
+
+def _cell(s: dict, key: str, why: str | None) -> str:
+    if key in s:
+        return _fmt(s[key])
+    return f"skipped ({s.get(f'{why}_skipped_reason', 'not measured')})"
+
+
+def _notes(out: Path, s: dict, notes: list[str], cfg: Config, nb: int):
     lines = [
         "Throughput on this machine, all local devices, best of "
-        f"{cfg.repeats} after a warm-up; batch {cfg.batch}; model: {s.get('rnea_gait.model')}; "
-        f"devices: {s['devices']}; XLA_FLAGS: `{s['xla_flags'] or '(none)'}`.",
+        f"{cfg.repeats} after a warm-up; batch {cfg.batch}; model: {s.get('rnea_gait.model')} "
+        f"({nb} joints); devices: {s['devices']}; XLA_FLAGS: `{s['xla_flags'] or '(none)'}`.",
         "",
-        "| quantity | measured | PERFORMANCE.md target / reference |",
+        "| quantity | measured | target |",
         "|---|---|---|",
     ]
-    ref = {
-        "rnea_gait.states_per_s_f64": ">= 4e6 (measured there: 3.85e6)",
-        "rnea_gait.states_per_s_f32": "7.4e6 (measured there)",
-        "rnea_gait.states_per_s_textbook_jax": "3e5 - 6e5",
-        "rnea_gait.states_per_s_pinocchio_loop": "2.0e5",
-        "rnea_gait.states_per_s_pinocchio_parallel": "5.9e5",
-        "rnea_gait.states_per_s_mjx": "8.6e4 (with the flag)",
-        "rnea_gait.ratio_vs_pinocchio_loop": ">= 20",
-        "rnea_gait.ratio_vs_pinocchio_parallel": ">= 6",
-        "rnea_gait.ratio_vs_mjx": ">= 40",
-        "rnea_gait.flops_per_state_hand": "~850",
-        "rnea_gait.flops_per_state_xla": "near the hand count",
-        "rnea_gait.flops_per_state_xla_unmaterialised": "~9500 (the duplication)",
-        "spherical.configs_per_s_f64": ">= 3e6",
-        "pantograph.configs_per_s_f64": ">= 5e5",
-        "sweep.states_per_s": "(sweep machinery: inputs drawn, kernel, reductions, files)",
-        "landing.seconds_per_batch": "< 10 s for 1000 postures",
-        "landing.grad_seconds_per_batch": "< 30 s for 1000 postures",
-    }
-    for k, r in ref.items():
-        lines.append(f"| `{k}` | {_fmt(s.get(k))} | {r} |")
+    for k, why in _TABLE:
+        target = f">= {TARGETS[k]:.3g}" if k in TARGETS else ""
+        lines.append(f"| `{k}` | {_cell(s, k, why)} | {target} |")
     lines += [""]
     load = max(s.get("load_avg_1min_start", 0.0), s.get("load_avg_1min_end", 0.0))
     if load > 1.5 * (s.get("cpu_count") or 1):
         lines += [
             f"**Warning:** the 1-minute load average reached {load:.1f} on {s.get('cpu_count')} "
             "cores during this run: other jobs shared the CPUs, so every throughput here is low "
-            "by an unknown factor (ratios between methods are less affected). Rerun on an idle "
-            "machine (`make bench`).",
+            "by an unknown factor (ratios between methods and the rate per CPU-second "
+            "`states_per_cpu_s_f64` are less affected). Rerun on an idle machine (`make bench`).",
             "",
         ]
+    f64, f32 = s["rnea_gait.states_per_s_f64"], s["rnea_gait.states_per_s_f32"]
+    target = TARGETS["rnea_gait.states_per_s_f64"]
+    lines += [
+        f"The fast float64 RNEA ran at {f64:.3g} states/s ({f64 / target:.2f} of the "
+        f"{target:.3g} target, {s['rnea_gait.fraction_of_arith_limit']:.2f} of the arithmetic "
+        f"limit of {PEAK['arith_limit_states_per_s']:.3g} states/s that PERFORMANCE.md "
+        f"estimates), {s['rnea_gait.states_per_cpu_s_f64']:.3g} states per CPU-second of this "
+        f"process; float32 ran {f32 / f64:.2f}x as fast. The fast path agrees with `jk.rnea` "
+        f"to {s['rnea_gait.max_abs_diff_vs_jk_rnea']:.2g} N m on the first "
+        f"{min(256, cfg.batch)} states.",
+        "",
+    ]
     hand, xla = s.get("rnea_gait.flops_per_state_hand"), s.get("rnea_gait.flops_per_state_xla")
     if hand and xla:
+        unmat = s.get("rnea_gait.flops_per_state_xla_unmaterialised")
+        unmat = "not measured in this run" if unmat is None else f"{unmat:.0f}"
         lines += [
             f"XLA's flops per state of the fast RNEA: {xla:.0f} against {hand} emitted "
-            f"({xla / hand:.2f}x; without the materialised stages: "
-            f"{_fmt(s.get('rnea_gait.flops_per_state_xla_unmaterialised'))}).",
+            f"({xla / hand:.2f}x; without the materialised stages: {unmat}; the textbook "
+            f"`jk.rnea` emits {s['rnea_gait.flops_per_state_hand_textbook']:.0f}).",
             "",
         ]
-    pl, pp = (
-        s.get("rnea_gait.states_per_s_pinocchio_loop"),
-        s.get("rnea_gait.states_per_s_pinocchio_parallel"),
-    )
+    pl = s.get("rnea_gait.states_per_s_pinocchio_loop")
+    pp = s.get("rnea_gait.states_per_s_pinocchio_parallel")
     if pl and pp and pp < pl:
         lines += [
             "Pinocchio's `rneaInParallel` ran slower than its own Python loop here: its OpenMP "
@@ -617,43 +784,40 @@ def _notes(out: Path, s: dict, notes: list[str], cfg: Config):
             "`ratio_vs_pinocchio_parallel` of this run flatters jaxkin.",
             "",
         ]
-    missed = [k for k, v in TARGETS.items() if s.get(k) is not None and s.get(k) < v]
+    missed = [k for k, v in TARGETS.items() if k in s and s[k] < v]
     if missed:
         lines += [
             "Targets not met in this run: " + ", ".join(f"`{k}`" for k in missed) + ".",
             "",
         ]
+    n_sub = _n_sub()
     lines += [
         "How the fast RNEA works (`jaxkin.batched`): body-frame (Craig) recursion on per-component "
         "columns with the model's numbers folded at trace time (coordinate axes, zero offsets, "
-        "massless bodies cost nothing), batch-last chunks of `chunk` states (`lax.map`), split "
-        "over the local devices with `shard_map`, and every body's outputs materialised by "
-        "running each stage inside a `lax.map` over two sub-blocks: without that XLA:CPU fuses "
-        "each of the 15 outputs with its whole producer graph "
-        "(`flops_per_state_xla_unmaterialised`, 15 copies of every sin/cos). The XLA count of "
-        "the materialised kernel multiplies the stage-loop body by its trip count (XLA's cost "
-        "analysis counts a while body once).",
+        f"massless bodies cost nothing), batch-last chunks of {cfg.chunk} states (`lax.map`), "
+        "split over the local devices with `shard_map`, and every body's outputs materialised "
+        f"by running each stage inside a `lax.map` over {n_sub} sub-blocks: without that "
+        f"XLA:CPU fuses each of the {nb} outputs with its whole producer graph "
+        "(`flops_per_state_xla_unmaterialised`, a copy of every sin/cos per output). The XLA "
+        "count of the materialised kernel multiplies the stage-loop body by its trip count "
+        "(XLA's cost analysis counts a while body once). PERFORMANCE.md discusses where the "
+        "remaining time goes.",
         "",
-        "Gaps and their causes, as measured while this study was written (2026-12-14, load "
-        "average 13-16 on the 2 cores from other jobs, so only CPU-time rates are usable): the "
-        "fast float64 RNEA of the gait chain ran at about 7e5 states per CPU-second per core "
-        "with `--xla_cpu_use_fusion_emitters=false` (4.5e5 without the flag; float32 1.2e6), "
-        "i.e. roughly 1.4e6-2e6 states/s on two idle cores, short of the 4e6 target. Causes, "
-        "in the order we believe they matter: (1) the materialisation costs loop overhead: "
-        "35 stage loops (sin/cos, 15 outward, 4 body-force, 15 inward) of 2 trips per chunk, "
-        "each trip a handful of XLA:CPU thunks of ~0.5-1 us, i.e. ~0.2-0.3 us per state, "
-        "comparable to the arithmetic; fewer, larger stages (``group`` > 1) duplicate more "
-        "work inside a stage and measured slower; (2) the residual duplication inside a stage "
-        "(XLA flops / emitted flops above, ~1.2x), e.g. the parent's acceleration rotated once "
-        "per output component; (3) 12 sin/cos pairs per state, ~30 ns each in float64 "
-        "(PERFORMANCE.md item 6). Chunk sizes 512-4096 and 2-4 sub-blocks measured within the "
-        "noise of the default (1024, 2).",
-        "",
-        "`sweep.states_per_s` (jaxkin.sweep around the same kernel, random states drawn per "
-        "chunk, reductions and chunk files, compile excluded) is below the bare kernel's rate: "
-        "the host-side numpy work per chunk (drawing 45 random numbers per state, the partial "
-        "reductions, the .npz) runs between the kernel calls and is not hidden by the one-chunk "
-        "look-ahead when it is slower than the kernel.",
     ]
+    if "sweep.states_per_s" in s:
+        sw = s["sweep.states_per_s"]
+        lines.append(
+            f"`sweep.states_per_s` ({sw:.3g}: jaxkin.sweep around the same kernel over "
+            f"{s['sweep.n']} random states in {s['sweep.chunks']} chunks, compile excluded) is "
+            f"{sw / f64:.2f}x the bare kernel's rate."
+        )
+        if sw < f64:
+            lines[-1] += (
+                " The host-side numpy work per chunk (drawing "
+                f"{3 * nb} random numbers per state, the partial reductions, the .npz) runs "
+                "between the kernel calls and is not hidden by the one-chunk look-ahead when it "
+                "is slower than the kernel."
+            )
+        lines.append("")
     lines += notes
     (out / "notes.md").write_text("\n".join(lines) + "\n")

@@ -9,19 +9,43 @@ from experiments.runner import run_study
 # the fast RNEA and Pinocchio agree to float64 round-off on O(100) N m torques
 TOL_TORQUE_ABS = 1e-9
 
-KEYS = (
+# the sections the smoke table runs: gait kernels, flops, Pinocchio, sweep, spherical, pantograph
+RATES = (
     "rnea_gait.states_per_s_f64",
     "rnea_gait.states_per_s_f32",
+    "rnea_gait.states_per_cpu_s_f64",
+    "rnea_gait.states_per_s_pinocchio_loop",
+    "rnea_gait.states_per_s_pinocchio_parallel",
     "rnea_gait.ratio_vs_pinocchio_loop",
     "rnea_gait.ratio_vs_pinocchio_parallel",
-    "rnea_gait.ratio_vs_mjx",
+    "sweep.states_per_s",
     "spherical.configs_per_s_f64",
     "pantograph.configs_per_s_f64",
-    "landing.postures_per_s",
-    "landing.grad_postures_per_s",
+)
+KEYS = (
+    *RATES,
     "rnea_gait.flops_per_state_hand",
     "rnea_gait.flops_per_state_xla",
+    "rnea_gait.flops_per_state_hand_textbook",
+    "rnea_gait.fraction_of_arith_limit",
+    "sweep.max_abs_tau",
+    "spherical.valid_fraction",
+    "spherical.flops_per_config_xla",
+    "pantograph.valid_fraction",
+    "pantograph.flops_per_config_xla",
 )
+# the sections the smoke table turns off: no number, a reason (key prefix -> its number keys)
+SKIPPED = {
+    "rnea_gait.mjx": ("rnea_gait.states_per_s_mjx", "rnea_gait.ratio_vs_mjx"),
+    "landing": ("landing.postures_per_s", "landing.grad_postures_per_s"),
+    "rnea_gait.states_per_s_textbook_jax": (
+        "rnea_gait.states_per_s_textbook_jax",
+        "rnea_gait.ratio_vs_textbook_jax",
+    ),
+    "rnea_gait.flops_per_state_xla_unmaterialised": (
+        "rnea_gait.flops_per_state_xla_unmaterialised",
+    ),
+}
 
 
 @pytest.mark.slow
@@ -29,22 +53,33 @@ def test_benchmarks_smoke(tmp_path):
     s = run_study("benchmarks", tmp_path, smoke=True)
     for k in KEYS:
         assert k in s, k
-    assert s["rnea_gait.states_per_s_f64"] > 0 and s["rnea_gait.states_per_s_f32"] > 0
-    assert s["rnea_gait.ratio_vs_pinocchio_loop"] > 0
+        assert isinstance(s[k], int | float) and math.isfinite(s[k]), (k, s[k])
+    for k in RATES:
+        assert s[k] > 0, (k, s[k])
     # speed numbers come with correctness: the fast path against jk.rnea and Pinocchio
     assert s["rnea_gait.max_abs_diff_vs_jk_rnea"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_vs_pinocchio"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_parallel_vs_loop"] < TOL_TORQUE_ABS
+    assert s["rnea_gait.model"] == "gait_chain.build(Design.paper())"
     # the materialised kernel stays within 2x of the arithmetic it emits (XLA:CPU duplicated
     # it ~10x without the stages), and the folded hand count is far below the textbook's
     hand = s["rnea_gait.flops_per_state_hand"]
     assert hand < 0.5 * s["rnea_gait.flops_per_state_hand_textbook"]
     assert hand <= s["rnea_gait.flops_per_state_xla"] < 2.0 * hand
     assert s["rnea_gait.sincos_per_state_hand"] == 12
-    # the smoke table skips MJX and the landing: reported as null, not as a number
-    assert s["rnea_gait.ratio_vs_mjx"] is None and s["landing.postures_per_s"] is None
-    for k in ("spherical.configs_per_s_f64", "pantograph.configs_per_s_f64"):
-        assert s[k] is None or (s[k] > 0 and math.isfinite(s[k]))
+    # the mechanism pipelines ran on poses inside their workspaces
+    assert 0 < s["spherical.valid_fraction"] <= 1 and 0 < s["pantograph.valid_fraction"] <= 1
+    # sections the smoke table turns off: no number under their keys, a reason instead
+    for prefix, number_keys in SKIPPED.items():
+        reason = s.get(f"{prefix}_skipped_reason")
+        assert isinstance(reason, str) and "config" in reason, (prefix, reason)
+        for k in number_keys:
+            assert k not in s, k
+    assert not [k for k, v in s.items() if v is None], "no null numbers in the summary"
     out = tmp_path / "benchmarks"
     for name in ("summary.json", "throughput.csv", "throughput_vs_batch.png", "notes.md"):
         assert (out / name).exists(), name
+    notes = (out / "notes.md").read_text()
+    assert "as measured while this study was written" not in notes
+    for prefix in SKIPPED:
+        assert f"`{prefix}` skipped:" in notes, prefix
