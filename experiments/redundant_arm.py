@@ -305,7 +305,7 @@ def e6_problem(ra, cfg, base):
     import jax
     import jax.numpy as jnp
 
-    from jaxkin import indices
+    from jaxkin import optimize
 
     _, _, grid = _grid(cfg, cfg.e6_step_deg)
     grid = jnp.asarray(grid)
@@ -332,7 +332,7 @@ def e6_problem(ra, cfg, base):
     def objective(geom):
         F, V, A, lev, L = grid_values(geom)
         t = cfg.e6_temperature
-        worst = [indices.smooth_min(x / s, t) for x, s in zip((F, V, A), scale)]
+        worst = [optimize.soft_min(x / s, t, normalization="sum") for x, s in zip((F, V, A), scale)]
         # lever-sign constraint: each actuator keeps the sign of its lever arms everywhere
         sign_pen = jnp.sum(jax.nn.relu(-sign0[None] * lev) ** 2) * 1e3
         ratio = jnp.max(L, 0) / jnp.min(L, 0)

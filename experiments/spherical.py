@@ -870,21 +870,6 @@ def _balance_samples(n, q_deg=(-20.0, 20.0), T=2.0):
     return jnp.concatenate(Rs), jnp.concatenate(ws), jnp.concatenate(wds)
 
 
-def _lse_max(x, t):
-    """The smooth maximum t logsumexp(x / t) (>= max x) from ``optimize.soft_max``.
-
-    soft_max(0_n, t) is the library's value for n equal entries (its normalisation: 0 for the
-    mean form t log mean exp, t log n for the sum form), so the difference below is the sum
-    form whichever the library uses, and the study's numbers do not depend on it.
-    """
-    import jax.numpy as jnp
-
-    from jaxkin import optimize
-
-    x = jnp.ravel(x)
-    return optimize.soft_max(x, t) - optimize.soft_max(jnp.zeros_like(x), t) + t * math.log(x.size)
-
-
 def _alpha_problem(cfg):
     """(design_of, objective, evaluate, x_paper) of the twist-angle optimisation.
 
@@ -929,8 +914,8 @@ def _alpha_problem(cfg):
 
     def objective(x, bound):
         inv, reach, tau = parts(design_of(x))
-        soft_worst = -_lse_max(-inv, cfg.softmin_temperature)
-        peak = _lse_max(jnp.abs(tau) / bound, cfg.peak_temperature)
+        soft_worst = optimize.soft_min(inv, cfg.softmin_temperature, normalization="sum")
+        peak = optimize.soft_max(jnp.abs(tau) / bound, cfg.peak_temperature, normalization="sum")
         pen_tau = cfg.torque_penalty * jax.nn.relu(peak - 1.0) ** 2
         pen_reach = cfg.reach_penalty * jnp.sum(jax.nn.relu(cfg.reach_margin - reach) ** 2)
         return -soft_worst + pen_tau + pen_reach

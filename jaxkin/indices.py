@@ -32,7 +32,6 @@ from jaxkin.capacity import (
     velocity_capacity,
     zonogon_load_capacity,
 )
-from jaxkin.optimize import soft_min
 
 __all__ = [
     "singular_values",
@@ -60,7 +59,6 @@ __all__ = [
     "size_acceleration",
     "size_velocity",
     "SIZING_VELOCITY_MODES",
-    "smooth_min",
 ]
 
 
@@ -218,12 +216,3 @@ def sensitivity(J, E=None, n_lin: int = 3):
         K = jnp.concatenate([K[:n_lin], jnp.linalg.solve(E, K[n_lin:])], axis=0)
     S = jnp.sum(jnp.abs(K), axis=1)
     return jnp.where(ok, S, jnp.inf)
-
-
-def smooth_min(x, t):
-    """Smooth minimum -t log sum exp(-x / t) (<= min x, within t log n of it), for optimisation.
-
-    An alias of ``jaxkin.optimize.soft_min(x, t, normalization="sum")`` (same numbers), kept for
-    its callers; new code calls :func:`jaxkin.optimize.soft_min`.
-    """
-    return soft_min(x, t, normalization="sum")

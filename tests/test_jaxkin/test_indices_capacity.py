@@ -157,10 +157,9 @@ def test_zonogon_exact_load_capacity(rng, W):
 
 def test_smooth_min():
     x = jnp.array([3.0, 1.0, 2.0])
-    s = indices.smooth_min(x, 0.1)
+    s = optimize.soft_min(x, 0.1, normalization="sum")
     assert float(s) <= 1.0 and float(s) >= 1.0 - 0.1 * np.log(3)
-    # the alias of the one smooth minimum, "sum" normalisation, to the bit
-    assert float(s) == float(optimize.soft_min(x, 0.1, normalization="sum"))
+    assert not hasattr(indices, "smooth_min")  # one smooth minimum: jaxkin.optimize.soft_min
     # "mean" = "sum" + t log n, and lies above the minimum; soft_max mirrors soft_min
     mean = optimize.soft_min(x, 0.1)
     np.testing.assert_allclose(mean - s, 0.1 * np.log(3), rtol=1e-12)

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxkin import indices
+from jaxkin import indices, optimize
 from jaxkin import kic as jkic
 from jaxkin.mechanisms import redundant_arm as ra
 
@@ -507,7 +507,9 @@ def test_grad_wrt_geometry_is_finite():
 
     def worst(design):
         F, V, A = jax.vmap(lambda q: ra.capacities(design, q))(jnp.asarray(POSTURES))
-        return indices.smooth_min(F / 1e4, 0.01) + indices.smooth_min(A / 10, 0.01)
+        return optimize.soft_min(F / 1e4, 0.01, normalization="sum") + optimize.soft_min(
+            A / 10, 0.01, normalization="sum"
+        )
 
     g = jax.jit(jax.grad(worst))(d4)
     leaves = [np.asarray(leg.P) for leg in g.legs] + [np.asarray(leg.Q) for leg in g.legs]
