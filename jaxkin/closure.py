@@ -5,9 +5,11 @@ coordinates q (the chart, n_q of them) and dependent coordinates x (n_x), and by
 residual ``residual(q, x, params) -> (n_x,)`` that vanishes on the mechanism (one equation per
 dependent coordinate: cut-joint position, angle or length constraints). The dependent
 coordinates come from a closed form when one is given, else from a FIXED number of Newton steps
-(damped least squares, so a singular constraint Jacobian gives a finite step). Derivatives of the
-solution never go through the iterations: :func:`solve` is a ``jax.custom_jvp`` whose tangent is
-the implicit-function relation
+(damped least squares, so a singular constraint Jacobian gives a finite step). :func:`newton` is
+the library's one Newton solver over any residual (step cap, backtracking, a retraction for
+unknowns on a manifold such as SO(3), a convergence flag); the mechanisms use it too. Derivatives
+of the solution never go through the iterations: :func:`newton` is a ``jax.custom_jvp`` whose
+tangent is the implicit-function relation
 
     Phi_x dx = -(Phi_q dq + Phi_p dp),
 
@@ -33,8 +35,9 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-__all__ = ["ClosedChain", "ClosureSolution", "solve", "tree_coordinates", "newton_solve"]
+__all__ = ["ClosedChain", "ClosureSolution", "solve", "newton", "newton_solve", "tree_coordinates"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,17 +103,21 @@ class ClosedChain:
 
 
 class ClosureSolution(NamedTuple):
-    """Result of :func:`solve`.
+    """Result of :func:`solve` and :func:`newton`.
 
     Attributes:
-        x: (n_x,) dependent coordinates.
-        converged: bool scalar, residual norm <= tol and finite.
-        residual: scalar, 2-norm of Phi(q, x) at the returned x.
+        x: (n_x,) dependent coordinates (for :func:`newton` with a ``retract``: a pytree shaped
+            like the start point, e.g. a (3, 3) rotation).
+        converged: bool scalar, residual norm <= tol and x finite.
+        residual: scalar, norm of Phi(q, x) at the returned x (the 2-norm, or the max-norm where
+            :func:`newton` was called with ``ord=inf``; units of the residual).
+        steps: int scalar, number of Newton steps that changed x (0 for a closed form).
     """
 
     x: jax.Array
     converged: jax.Array
     residual: jax.Array
+    steps: jax.Array
 
 
 def _check_vec(name, v, n):
@@ -134,48 +141,235 @@ def _residual_checked(chain, q, x, params):
     return r
 
 
+@dataclasses.dataclass(frozen=True)
+class _Newton:
+    """Static settings of :func:`newton` (hashable: the non-differentiable part of the solve)."""
+
+    residual: Callable
+    retract: Callable | None
+    n_steps: int
+    damping: float
+    max_step: float | None
+    line_search: int
+    stop_at_tol: bool
+    tol: float | None
+    ord: float
+
+    def move(self, x, dx):
+        return x + dx if self.retract is None else self.retract(x, dx)
+
+    def chart_jacobian(self, q, x, params, m, dtype):
+        """A = d Phi(q, retract(x, d)) / d d at d = 0, (m, m) (= Phi_x without a retract)."""
+        if self.retract is None:
+            return jax.jacfwd(self.residual, argnums=1)(q, x, params)
+        d0 = jnp.zeros(m, dtype)
+        return jax.jacfwd(lambda d: self.residual(q, self.retract(x, d), params))(d0)
+
+    def norm(self, r):
+        r = jax.lax.stop_gradient(r)
+        if self.ord == 2:
+            return jnp.sqrt(jnp.sum(r * r))
+        return jnp.max(jnp.abs(r))
+
+    def tol_for(self, dtype):
+        return self.tol if self.tol is not None else 1e4 * jnp.finfo(dtype).eps
+
+
+def _dtype_of(x):
+    return jnp.result_type(*jax.tree_util.tree_leaves(x))
+
+
+def _iterate(cfg: _Newton, q, x0, params):
+    """The fixed-length Newton loop of :func:`newton`: (x, number of accepted steps)."""
+    dtype = _dtype_of(x0)
+    m = jnp.shape(cfg.residual(q, x0, params))[0]
+    eye = jnp.eye(m, dtype=dtype)
+    tiny = jnp.finfo(dtype).tiny ** 0.5
+    tol = cfg.tol_for(dtype)
+    if cfg.line_search:
+        lams = jnp.asarray(0.5 ** np.arange(cfg.line_search), dtype)  # 1, 1/2, 1/4, ...
+
+    def step(_, carry):
+        x, k = carry
+        r = cfg.residual(q, x, params)
+        rn = cfg.norm(r)
+        # damped least squares: (A^T A + mu I) dx = -A^T r, mu = damping trace(A^T A) + floor
+        A = cfg.chart_jacobian(q, x, params, m, dtype)
+        AtA = A.T @ A
+        mu = cfg.damping * jnp.trace(AtA) + tiny
+        dx = jnp.linalg.solve(AtA + mu * eye, -(A.T @ r))
+        ok = jnp.all(jnp.isfinite(dx))
+        dx = jnp.where(ok, dx, 0.0)
+        if cfg.max_step is not None:
+            # step-size cap: |dx|_2 <= max_step
+            nd = jnp.sqrt(jnp.sum(dx * dx))
+            dx = dx * jnp.minimum(1.0, cfg.max_step / jnp.maximum(nd, jnp.finfo(dtype).eps))
+        if cfg.line_search:
+            # backtracking: the longest of 1, 1/2, ... that lowers the residual norm
+            cands = jax.vmap(lambda lam: cfg.move(x, lam * dx))(lams)
+            norms = jax.vmap(lambda c: cfg.norm(cfg.residual(q, c, params)))(cands)
+            better = norms < rn
+            ok = ok & jnp.any(better)
+            x_new = jax.tree_util.tree_map(lambda c: c[jnp.argmax(better)], cands)
+        else:
+            x_new = cfg.move(x, dx)
+        if cfg.stop_at_tol:
+            ok = ok & ~(rn <= tol)
+        x = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), x_new, x)
+        return x, k + ok.astype(k.dtype)
+
+    return jax.lax.fori_loop(0, int(cfg.n_steps), step, (x0, jnp.asarray(0)))
+
+
 def newton_solve(residual, q, x0, params, n_steps: int, damping: float = 1e-12):
     """A fixed number of damped Newton steps on ``residual(q, x, params) = 0`` for x.
 
-    Each step solves (A^T A + mu I) dx = -A^T r with A = dPhi/dx and mu = damping * trace(A^T A)
-    (+ a tiny absolute floor), so a singular A gives a finite (least-squares) step; a non-finite
-    step is rejected. A ``lax.fori_loop`` of static length (never differentiated: see :func:`solve`).
+    The iterations of :func:`newton` without its derivative rule (see there).
 
     Returns:
-        x (n_x,) after the steps (no derivative rule of its own: use :func:`solve`).
+        x (n_x,) after the steps (no derivative rule of its own: use :func:`newton`).
     """
-    eye = jnp.eye(x0.shape[0], dtype=x0.dtype)
-    tiny = jnp.finfo(x0.dtype).tiny ** 0.5
-
-    def step(_, x):
-        r = residual(q, x, params)
-        A = jax.jacfwd(residual, argnums=1)(q, x, params)
-        AtA = A.T @ A
-        mu = damping * jnp.trace(AtA) + tiny
-        dx = jnp.linalg.solve(AtA + mu * eye, -(A.T @ r))
-        ok = jnp.all(jnp.isfinite(dx))
-        return jnp.where(ok, x + jnp.where(ok, dx, 0.0), x)
-
-    return jax.lax.fori_loop(0, int(n_steps), step, x0)
+    cfg = _Newton(residual, None, int(n_steps), float(damping), None, 0, False, None, 2)
+    return _iterate(cfg, q, x0, params)[0]
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _solve_newton(chain, q, params, x0):
-    return newton_solve(
-        chain.residual, q, jax.lax.stop_gradient(x0), params, chain.n_steps, chain.damping
-    )
+def _newton_x(cfg, q, params, x0):
+    return _iterate(cfg, q, jax.lax.stop_gradient(x0), params)
 
 
-@_solve_newton.defjvp
-def _solve_newton_jvp(chain, primals, tangents):
-    # implicit-function theorem: Phi_x dx = -(Phi_q dq + Phi_p dp); the guess has no influence
+@_newton_x.defjvp
+def _newton_x_jvp(cfg, primals, tangents):
+    # implicit-function theorem in the chart of the retraction: A delta = -(Phi_q dq + Phi_p dp),
+    # dx = d retract(x, delta); the start point has no influence
     q, params, x0 = primals
     dq, dparams, _ = tangents
-    x = _solve_newton(chain, q, params, x0)
-    _, rhs = jax.jvp(lambda qq, pp: chain.residual(qq, x, pp), (q, params), (dq, dparams))
-    Phi_x = jax.jacfwd(chain.residual, argnums=1)(q, x, params)
-    dx = -jnp.linalg.solve(Phi_x, rhs)
-    return x, dx
+    x, k = _newton_x(cfg, q, params, x0)
+    _, rhs = jax.jvp(lambda qq, pp: cfg.residual(qq, x, pp), (q, params), (dq, dparams))
+    dtype = _dtype_of(x)
+    m = rhs.shape[0]
+    A = cfg.chart_jacobian(q, x, params, m, dtype)
+    # an exactly singular or non-finite A gives a zero tangent (finite in both modes)
+    As = jax.lax.stop_gradient(A)
+    ok = jnp.all(jnp.isfinite(As)) & (jnp.abs(jnp.linalg.det(As)) > jnp.finfo(dtype).tiny ** 0.5)
+    delta = -jnp.linalg.solve(jnp.where(ok, A, jnp.eye(m, dtype=dtype)), rhs)
+    delta = jnp.where(ok, delta, 0.0)
+    if cfg.retract is None:
+        dx = delta
+    else:
+        _, dx = jax.jvp(lambda d: cfg.retract(x, d), (jnp.zeros(m, dtype),), (delta,))
+    return (x, k), (dx, np.zeros((), jax.dtypes.float0))
+
+
+def newton(
+    residual,
+    q,
+    x0,
+    params=None,
+    *,
+    n_steps: int = 12,
+    damping: float = 1e-12,
+    max_step: float | None = None,
+    line_search: int = 0,
+    stop_at_tol: bool = False,
+    retract: Callable | None = None,
+    tol: float | None = None,
+    ord: float = 2,
+) -> ClosureSolution:
+    """Solve ``residual(q, x, params) = 0`` for x by a fixed number of Newton steps.
+
+    Each step linearises the residual in the chart of ``retract`` (A = d Phi(q, retract(x, d)) /
+    d d at d = 0; A = Phi_x without a retract) and solves the damped least-squares system
+
+        (A^T A + mu I) d = -A^T r,    mu = damping * trace(A^T A) + sqrt(tiny),
+
+    so a singular A gives a finite step (a non-finite step is rejected); the step is then capped to
+    |d|_2 <= max_step, shortened by backtracking (the first of 1, 1/2, ..., 2^(1 - line_search)
+    that lowers the residual norm; none: x stays) and applied, x <- retract(x, d). The loop has a
+    static length (``lax.fori_loop``); with ``stop_at_tol`` the steps after convergence leave x
+    unchanged, so it returns what an early-exit loop would.
+
+    Derivatives never go through the iterations: the result is a ``jax.custom_jvp`` whose tangent
+    is the implicit-function relation A delta = -(Phi_q dq + Phi_p dp), dx = d retract(x, delta)
+    (zero where A is exactly singular or not finite), itself differentiable, so ``jax.jacfwd``,
+    ``jax.jacrev``, ``jax.hessian`` and ``jax.grad`` with respect to q and params work to any
+    order. No derivative flows into x0.
+
+    Args:
+        residual: ``residual(q, x, params) -> (m,)``, m equations (one per unknown, in the chart).
+            A module-level function or other hashable callable that closes over no traced value:
+            everything differentiable goes through q and params.
+        q: pytree of independent inputs (differentiable), e.g. (n_q,) coordinates.
+        x0: start point (selects the branch): (m,) without a retract, else any pytree retract
+            accepts.
+        params: pytree of numeric parameters (differentiable), or None.
+        n_steps: number of Newton steps (static, >= 0).
+        damping: relative Levenberg-Marquardt damping (dimensionless, >= 0).
+        max_step: cap on the 2-norm of a step (units of the chart), or None.
+        line_search: number of backtracking step lengths tried (0: full steps).
+        stop_at_tol: freeze x once the residual norm is <= tol.
+        retract: ``retract(x, d) -> x`` applying a step d (m,) on a manifold (e.g. x = R in SO(3),
+            ``Exp(d) R``); None: x + d.
+        tol: residual norm below which the solution counts as converged (units of the residual);
+            None = 1e4 machine epsilons of the dtype.
+        ord: norm of the residual, 2 or ``inf`` (max |r_i|), for ``residual``, ``tol`` and the
+            line search.
+
+    Returns:
+        :class:`ClosureSolution` (x, converged, residual, steps).
+
+    Raises:
+        ValueError: bad settings, or a residual that is not one equation per chart coordinate.
+
+    References:
+        J. Nocedal, S. J. Wright, Numerical Optimization, 2nd ed. (2006), ch. 3 (backtracking) and
+        10.3 (Levenberg-Marquardt); P.-A. Absil, R. Mahony, R. Sepulchre, Optimization Algorithms
+        on Matrix Manifolds (2008), ch. 4 and 6 (retractions, Newton on manifolds).
+    """
+    if not callable(residual):
+        raise ValueError("residual must be callable residual(q, x, params) -> (m,)")
+    if retract is not None and not callable(retract):
+        raise ValueError("retract must be callable retract(x, d) -> x, or None")
+    if not isinstance(n_steps, int | np.integer) or int(n_steps) < 0:
+        raise ValueError(f"n_steps must be an int >= 0, got {n_steps!r}")
+    if not float(damping) >= 0.0:
+        raise ValueError(f"damping must be >= 0, got {damping!r}")
+    if max_step is not None and not float(max_step) > 0.0:
+        raise ValueError(f"max_step must be > 0 or None, got {max_step!r}")
+    if not isinstance(line_search, int | np.integer) or int(line_search) < 0:
+        raise ValueError(f"line_search must be an int >= 0, got {line_search!r}")
+    if ord not in (2, jnp.inf):
+        raise ValueError(f"ord must be 2 or inf, got {ord!r}")
+    if retract is None:
+        x0 = jnp.asarray(x0)
+        if x0.ndim != 1:
+            raise ValueError(f"x0 must have shape (n_x,) without a retract, got {x0.shape}")
+        if not jnp.issubdtype(x0.dtype, jnp.floating):
+            x0 = x0.astype(jnp.zeros(()).dtype)
+    r0 = jnp.asarray(residual(q, x0, params))
+    m = r0.shape[0] if r0.ndim == 1 else -1
+    n_chart = x0.shape[0] if retract is None else m
+    if r0.ndim != 1 or m != n_chart:
+        raise ValueError(
+            f"residual must return shape ({n_chart},) (one equation per unknown), got {r0.shape}"
+        )
+    cfg = _Newton(
+        residual,
+        retract,
+        int(n_steps),
+        float(damping),
+        None if max_step is None else float(max_step),
+        int(line_search),
+        bool(stop_at_tol),
+        None if tol is None else float(tol),
+        2 if ord == 2 else jnp.inf,
+    )
+    x, k = _newton_x(cfg, q, params, x0)
+    rn = cfg.norm(residual(q, x, params))
+    tol = cfg.tol_for(_dtype_of(x))
+    finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(v)) for v in jax.tree_util.tree_leaves(x)]))
+    converged = jnp.isfinite(rn) & (rn <= tol) & finite
+    return ClosureSolution(x=x, converged=converged, residual=rn, steps=k)
 
 
 def solve(chain: ClosedChain, q, params=None, guess=None) -> ClosureSolution:
@@ -188,8 +382,9 @@ def solve(chain: ClosedChain, q, params=None, guess=None) -> ClosureSolution:
         guess: (n_x,) starting point of the Newton steps (selects the assembly branch); zeros if
             None. Ignored when the chain has a closed form. No derivative flows into it.
     Returns:
-        :class:`ClosureSolution` (x, converged, residual). Derivatives of x with respect to q and
-        params follow the implicit-function relation (or the closed form), never the iterations.
+        :class:`ClosureSolution` (x, converged, residual, steps). Derivatives of x with respect to
+        q and params follow the implicit-function relation (:func:`newton`) or the closed form,
+        never the iterations.
     Raises:
         ValueError: q or guess of the wrong shape, or a residual of the wrong shape.
     """
@@ -199,16 +394,23 @@ def solve(chain: ClosedChain, q, params=None, guess=None) -> ClosureSolution:
     if guess is None:
         guess = jnp.zeros(chain.n_x, q.dtype)
     guess = _check_vec("guess", guess, chain.n_x).astype(q.dtype)
-    if chain.closed_form is not None:
-        x = _check_vec("closed_form(q, params)", chain.closed_form(q, params), chain.n_x)
-    else:
+    if chain.closed_form is None:
         _residual_checked(chain, q, guess, params)  # trace-time shape check
-        x = _solve_newton(chain, q, params, guess)
+        return newton(
+            chain.residual,
+            q,
+            guess,
+            params,
+            n_steps=chain.n_steps,
+            damping=chain.damping,
+            tol=chain.tol,
+        )
+    x = _check_vec("closed_form(q, params)", chain.closed_form(q, params), chain.n_x)
     r = _residual_checked(chain, q, x, params)
     rn = jnp.sqrt(jnp.sum(jax.lax.stop_gradient(r) ** 2))
     tol = chain.tol if chain.tol is not None else 1e4 * jnp.finfo(q.dtype).eps
     converged = jnp.isfinite(rn) & (rn <= tol) & jnp.all(jnp.isfinite(x))
-    return ClosureSolution(x=x, converged=converged, residual=rn)
+    return ClosureSolution(x=x, converged=converged, residual=rn, steps=jnp.asarray(0))
 
 
 def tree_coordinates(chain: ClosedChain, q, x):
