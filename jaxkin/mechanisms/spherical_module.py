@@ -51,7 +51,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin import spatial
+from jaxkin import closure, spatial
+from jaxkin.numerics import concrete, guard, safe_sqrt
 
 __all__ = [
     "Design",
@@ -161,24 +162,17 @@ class Subject:
 # ----------------------------------------------------------------------------- checks
 
 
-def _concrete(x):
-    try:
-        return np.asarray(x, dtype=float)
-    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
-        return None
-
-
 def _check_design(design):
     if not isinstance(design, Design):
         raise ValueError(f"design must be a spherical_module.Design, got {type(design).__name__}")
     for name in ("alpha1", "alpha2"):
-        v = _concrete(getattr(design, name))
+        v = concrete(getattr(design, name), float)
         if v is not None and np.any(np.abs(np.sin(v)) < 1e-9):
             raise ValueError(f"design.{name} must have sin({name}) != 0, got {float(np.max(v))!r}")
-    v = _concrete(design.alpha3)
+    v = concrete(design.alpha3, float)
     if v is not None and np.any((v <= 0) | (v >= math.pi / 2)):
         raise ValueError(f"design.alpha3 must satisfy 0 < alpha3 < pi/2, got {v!r}")
-    v = _concrete(design.alpha0)
+    v = concrete(design.alpha0, float)
     if v is not None and np.any((v <= 0) | (v >= math.pi)):
         raise ValueError(f"design.alpha0 must satisfy 0 < alpha0 < pi, got {v!r}")
     if len(design.gamma) != 3:
@@ -210,16 +204,6 @@ def _tiny(dtype):
 
 def _dtype(*xs):
     return jnp.result_type(*[jnp.asarray(x) for x in xs], float)
-
-
-def _safe_sqrt(x, tiny):
-    ok = x > tiny
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
-
-
-def _guard(d, tiny):
-    """d with |d| >= tiny (sign kept, + at 0): a finite stand-in for division."""
-    return jnp.where(jnp.abs(d) < tiny, jnp.where(d < 0, -tiny, tiny), d)
 
 
 def _safe_arccos(x, tiny):
@@ -298,9 +282,9 @@ def _middle_axes(design, S1, S3, sigma, tiny):
         base = a * s1 + b * s3
         r = 1.0 - jnp.dot(base, base)  # = c^2 (1 - k^2)
         r = jnp.where(ok, r, -1.0)
-        c = -sigma[m] * _safe_sqrt(r, tiny * tiny) / jnp.where(ok, jnp.sqrt(den_s), 1.0)
+        c = -sigma[m] * safe_sqrt(r, tiny * tiny) / jnp.where(ok, jnp.sqrt(den_s), 1.0)
         S2.append(base + c * jnp.cross(s1, s3))
-        D.append(sigma[m] * _safe_sqrt(r * den, tiny * tiny))
+        D.append(sigma[m] * safe_sqrt(r * den, tiny * tiny))
         rad.append(r)
     return jnp.stack(S2), jnp.stack(D), jnp.stack(rad)
 
@@ -388,14 +372,14 @@ def ik(design, R, branch=0):
         P, Q, W = sa1 * z3x, -sa1 * z3y, ca2 - ca1 * z3z
         rho2 = P * P + Q * Q
         ok = (rho2 > tiny * tiny) & (W * W <= rho2 * (1.0 + 8 * tiny))
-        rho = _safe_sqrt(rho2, tiny * tiny)
+        rho = safe_sqrt(rho2, tiny * tiny)
         nz = rho > 0
         rho_s = jnp.where(nz, rho, 1.0)
         # theta1 = atan2(P, Q) + sigma arccos(-W / rho), composed without evaluating the angles:
         # sin/cos of phi = atan2(P, Q) and of psi = arccos(-W / rho)
         sphi, cphi = jnp.where(nz, P / rho_s, 0.0), jnp.where(nz, Q / rho_s, 1.0)
         cpsi = jnp.clip(-W / rho_s, -1.0, 1.0)
-        spsi = _safe_sqrt(1.0 - cpsi * cpsi, tiny * tiny)
+        spsi = safe_sqrt(1.0 - cpsi * cpsi, tiny * tiny)
         s1 = sphi * cpsi + sigma[m] * cphi * spsi
         c1 = cphi * cpsi - sigma[m] * sphi * spsi
         th1 = _safe_atan2(s1, c1, tiny)
@@ -403,7 +387,7 @@ def ik(design, R, branch=0):
         s2 = (-c1 * z3x - s1 * z3y) / sa2
         c2 = (ca1 * ca2 - z3z) / (sa1 * sa2)
         th2 = _safe_atan2(s2, c2, tiny)
-        n2 = _safe_sqrt(s2 * s2 + c2 * c2, tiny * tiny)
+        n2 = safe_sqrt(s2 * s2 + c2 * c2, tiny * tiny)
         n2 = jnp.where(n2 > 0, n2, 1.0)
         # section 3.4: r^T x3 with r = Rz(th1 + pi) Rx(a1) Rz(th2)
         y0 = -c1 * x3[0] - s1 * x3[1]
@@ -483,7 +467,7 @@ def jacobian(design, R, branch=0):
         G (3, 3), rad/rad.
     """
     _, _, _, A, D, _, tiny = _kin(design, R, branch)
-    Dg = _guard(D, tiny)
+    Dg = guard(D, tiny)
     return A / Dg[:, None]
 
 
@@ -500,7 +484,7 @@ def jacobian_inverse(design, R, branch=0):
     _, _, _, A, D, _, tiny = _kin(design, R, branch)
     C, detA = _adjugate_rows(A)
     # A^{-1} = C^T / det A
-    return (C.T / _guard(detA, tiny)) * D[None, :]
+    return (C.T / guard(detA, tiny)) * D[None, :]
 
 
 def singularity_measures(design, R, branch=0):
@@ -513,7 +497,7 @@ def singularity_measures(design, R, branch=0):
         (>= 0 inside the workspace of each dyad).
     """
     _, _, _, A, D, rad, tiny = _kin(design, R, branch)
-    G = A / _guard(D, tiny)[:, None]
+    G = A / guard(D, tiny)[:, None]
     _, detA = _adjugate_rows(A)
     s = jnp.linalg.svd(G, compute_uv=False)
     smax = jnp.maximum(s[0], tiny)
@@ -535,7 +519,7 @@ def dyad_joint_rates(design, R, omega, branch=0):
     """
     _check_shape("omega", omega, (3,))
     S1, S2, S3, _, D, _, tiny = _kin(design, R, branch)
-    Dg = _guard(D, tiny)
+    Dg = guard(D, tiny)
     out = []
     for m in range(3):
         Jinv = jnp.stack(
@@ -556,7 +540,7 @@ def friction_plate_torque(design, R, tau_f, branch=0):
     """
     _check_shape("tau_f", tau_f, (3, 3))
     S1, S2, S3, _, D, _, tiny = _kin(design, R, branch)
-    Dg = _guard(D, tiny)
+    Dg = guard(D, tiny)
     T = 0.0
     for m in range(3):
         T = (
@@ -582,7 +566,7 @@ def hessians(design, R, branch=0):
     """
     S1, S2, S3, A, D, _, tiny = _kin(design, R, branch)
     ca1, ca2 = jnp.cos(design.alpha1), jnp.cos(design.alpha2)
-    Dg = _guard(D, tiny)
+    Dg = guard(D, tiny)
     eye = jnp.eye(3, dtype=S1.dtype)
     Hs = []
     for m in range(3):
@@ -667,7 +651,7 @@ def _inv_transpose_apply(design, R, branch, x):
     """G^{-T} x = diag(D) A^{-T} x, closed form."""
     _, _, _, A, D, _, tiny = _kin(design, R, branch)
     C, detA = _adjugate_rows(A)
-    return D * (C @ x) / _guard(detA, tiny)
+    return D * (C @ x) / guard(detA, tiny)
 
 
 def input_torques(
@@ -843,51 +827,37 @@ def fk_residual(design, theta_in, R):
     return jnp.sum(S2 * S3, axis=1) - jnp.cos(design.alpha2)
 
 
-def _newton(design, theta_in, R, iters, max_step=0.5):
-    """Newton on SO(3) (spec 4.4 a): J delta = -f, J rows = s3 x s2, R <- Exp(delta) R."""
-    S2 = _s2_from_theta1(design, theta_in)
-    V = plate_axes_local(design).astype(R.dtype)
-    ca2 = jnp.cos(design.alpha2)
-    tiny = _tiny(R.dtype)
-
-    def step(_, R):
-        S3 = jnp.stack([R @ V[m] for m in range(3)])
-        f = jnp.sum(S2 * S3, axis=1) - ca2
-        J = jnp.stack([jnp.cross(S3[m], S2[m]) for m in range(3)])
-        C, detJ = _adjugate_rows(J)
-        delta = -(C.T @ f) / _guard(detJ, tiny)
-        nd = spatial.safe_norm(delta)
-        delta = delta * jnp.minimum(1.0, max_step / jnp.maximum(nd, tiny))
-        return _orthonormalize(spatial.exp_so3(delta) @ R, steps=1)
-
-    return jax.lax.fori_loop(0, iters, step, R)
+def _closure_residual(theta_in, R, design):
+    """fk_residual in the argument order of ``jaxkin.closure.newton`` (q, x, params)."""
+    return fk_residual(design, theta_in, R)
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
-def _fk_track_R(design, theta_in, R0, iters):
-    return _newton(design, theta_in, R0, iters)
+def _so3_retract(R, delta):
+    """R <- Exp(delta) R, re-orthonormalised (one step): the chart of the Newton steps."""
+    return _orthonormalize(spatial.exp_so3(delta) @ R, steps=1)
 
 
-@_fk_track_R.defjvp
-def _fk_track_R_jvp(iters, primals, tangents):
-    design, theta_in, R0 = primals
-    d_design, d_theta, _ = tangents
-    R = _fk_track_R(design, theta_in, R0, iters)
-    # implicit function: f(Exp(delta) R, theta, design) = 0  =>  J delta = -df/d(theta, design)
-    _, df = jax.jvp(lambda d, th: fk_residual(d, th, R), (design, theta_in), (d_design, d_theta))
-    S2 = _s2_from_theta1(design, theta_in)
-    S3 = plate_axes(design, R)
-    J = jnp.stack([jnp.cross(S3[m], S2[m]) for m in range(3)])
-    C, detJ = _adjugate_rows(J)
-    delta = -(C.T @ df) / _guard(detJ, _tiny(R.dtype))
-    # for theta tangents only this is delta = G^{-1} theta_dot
-    return R, spatial.skew(delta) @ R
+def _newton(design, theta_in, R0, iters, tol=None):
+    """Newton on SO(3) (spec 4.4 a): J delta = -f with J rows s3 x s2 (the derivative of f along
+    R <- Exp(delta) R), steps capped to |delta| <= 0.5 rad, by ``jaxkin.closure.newton``."""
+    return closure.newton(
+        _closure_residual,
+        theta_in,
+        R0,
+        design,
+        n_steps=iters,
+        max_step=0.5,
+        retract=_so3_retract,
+        tol=tol,
+        ord=jnp.inf,
+    )
 
 
 def fk_track(design, theta_in, R0=None, iters=30):
     """Tracking forward position: Newton on SO(3) from R0 (spec 4.4 a).
 
-    Differentiable through the implicit-function rule (custom JVP): a change d theta of the
+    Differentiable through the implicit-function rule (the custom JVP of
+    ``jaxkin.closure.newton``, never through the steps): a change d theta of the
     inputs moves the plate by the rotation vector G^{-1} d theta (R_dot = hat(G^{-1} theta_dot) R);
     design tangents are handled by the same rule.
 
@@ -907,10 +877,9 @@ def fk_track(design, theta_in, R0=None, iters=30):
     _check_shape("R0", R0, (3, 3))
     if not isinstance(iters, int) or iters < 1:
         raise ValueError(f"iters must be a positive int, got {iters!r}")
-    R = _fk_track_R(design, theta_in, R0, iters)
-    res = jnp.max(jnp.abs(fk_residual(design, theta_in, R)))
     tol = 1e-10 if dtype == jnp.float64 else 1e-4
-    return R, res < tol
+    sol = _newton(design, theta_in, R0, iters, tol)
+    return sol.x, sol.residual < tol
 
 
 # -- all assembly modes: quaternion quadrics + Macaulay null space (spec 4.4 b)
@@ -1011,7 +980,7 @@ def fk_details(design, theta_in, polish_iters=8):
     q = Pj @ Y.real  # (4, 8)
     Rs = jax.vmap(lambda qq: spatial.quat_to_matrix(qq))(q.T)
     if polish_iters:
-        Rs = jax.vmap(lambda R: _newton(design, theta_in, R, polish_iters))(Rs)
+        Rs = jax.vmap(lambda R: _newton(design, theta_in, R, polish_iters).x)(Rs)
     res = jax.vmap(lambda R: jnp.max(jnp.abs(fk_residual(design, theta_in, R))))(Rs)
     ok = (imag < (1e-6 if f64 else 1e-2)) & (res < (1e-9 if f64 else 1e-4)) & ~degenerate
     # deduplicate: drop a solution equal to an earlier valid one
