@@ -31,7 +31,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import spatial
-from jaxkin.mechanisms.pantograph_haptic import _check_nonneg, _check_pose, _safe_sqrt, _unit
+from jaxkin.mechanisms.pantograph_haptic import check_length, check_pose, unit_vector
+from jaxkin.numerics import safe_sqrt
 
 __all__ = [
     "Design",
@@ -45,6 +46,8 @@ __all__ = [
     "feasible",
     "reference_pose",
 ]
+
+_TINY = 1e-30  # radicand floor of the safe square roots (as in pantograph_haptic)
 
 VARIANTS = ("uci", "kaist")
 
@@ -71,8 +74,8 @@ class Design:
 
     def __post_init__(self):
         for name in ("L1", "L2", "R0", "R1"):
-            _check_nonneg(name, getattr(self, name), positive=True)
-        _check_nonneg("B", self.B, positive=False)
+            check_length(name, getattr(self, name), positive=True)
+        check_length("B", self.B, positive=False)
         for name in ("delta", "eps"):
             v = getattr(self, name)
             if isinstance(v, (tuple, list, np.ndarray)):
@@ -105,7 +108,7 @@ class RivalIK(NamedTuple):
 
 def ik_full(design: Design, p, R) -> RivalIK:
     """Closed-form IK of a rival leg set (spec 11.2), all intermediates."""
-    p, R = _check_pose(p, R)
+    p, R = check_pose(p, R)
     dt = p.dtype
     L1, L2, Bm, R0, R1 = (
         jnp.asarray(x, dt) for x in (design.L1, design.L2, design.B, design.R0, design.R1)
@@ -123,17 +126,17 @@ def ik_full(design: Design, p, R) -> RivalIK:
     r = jnp.sum(d * n, axis=-1)
     zd = d[:, 2]
     beta = jnp.arctan2(r, zd)
-    w = _safe_sqrt(r * r + zd * zd)
+    w = safe_sqrt(r * r + zd * zd, _TINY)
     up = jnp.cos(beta)[:, None] * z3 + jnp.sin(beta)[:, None] * n
     m = jnp.cos(beta)[:, None] * n - jnp.sin(beta)[:, None] * z3
     half = 0.5 * Bm
     offs = jnp.stack([half, -half])  # motor R at +B/2, motor L at -B/2
     yrel = yy[:, None] - offs[None, :]  # (3, 2)
     D2 = yrel * yrel + w[:, None] ** 2
-    D = _safe_sqrt(D2)
+    D = safe_sqrt(D2, _TINY)
     Ds = jnp.where(D > 1e-15, D, 1.0)
     cphi = (D2 + L1 * L1 - L2 * L2) / (2.0 * Ds * L1)
-    phi = jnp.arctan2(_safe_sqrt(1.0 - cphi * cphi), cphi)
+    phi = jnp.arctan2(safe_sqrt(1.0 - cphi * cphi, _TINY), cphi)
     sgn = jnp.array([-1.0, 1.0], dt)  # elbows outwards: R minus, L plus
     theta2 = jnp.arctan2(w[:, None], yrel) + sgn * phi
     motors = M[:, None, :] + offs[None, :, None] * y[:, None, :]
@@ -142,7 +145,7 @@ def ik_full(design: Design, p, R) -> RivalIK:
     )
     reach = (D > jnp.abs(L1 - L2)) & (D < L1 + L2) & (jnp.abs(cphi) < 1.0)
     bvec = R[:, 2]
-    leg = _unit(d)
+    leg = unit_vector(d)
     ball = jnp.arctan2(spatial.safe_norm(jnp.cross(leg, bvec), axis=-1), leg @ bvec)
     valid = jnp.all(reach) & jnp.all(w > 1e-12)
     return RivalIK(theta2.reshape(6), valid, beta, ball, E, D, motors, elbows, m, zd)
@@ -159,7 +162,7 @@ def jacobian(design: Design, p, R):
 
     Row = [t^T, ((E_i - P) x t)^T] / W, t = (E_i - elbow)/L2, W = m_i.((E_i - motor) x t).
     """
-    p, R = _check_pose(p, R)
+    p, R = check_pose(p, R)
     s = ik_full(design, p, R)
     L2 = jnp.asarray(design.L2, p.dtype)
     t = (s.E[:, None, :] - s.elbows) / L2
@@ -172,7 +175,7 @@ def jacobian(design: Design, p, R):
 
 def jacobian_ik(design: Design, p, R):
     """Rival Jacobian by forward-mode differentiation of the IK (check of :func:`jacobian`)."""
-    p, R = _check_pose(p, R)
+    p, R = check_pose(p, R)
 
     def th(xi):
         return ik_full(design, p + xi[:3], spatial.exp_so3(xi[3:]) @ R).theta
@@ -222,5 +225,5 @@ def reference_pose(design: Design, dtype=float):
     """
     L1, L2, Bm = (jnp.asarray(x, dtype) for x in (design.L1, design.L2, design.B))
     c = jnp.cos(jnp.asarray(np.pi / 4, dtype))
-    z = L1 * c + _safe_sqrt(L2 * L2 - (0.5 * Bm + L1 * c) ** 2)
+    z = L1 * c + safe_sqrt(L2 * L2 - (0.5 * Bm + L1 * c) ** 2, _TINY)
     return jnp.stack([0.0 * z, 0.0 * z, z]), jnp.eye(3, dtype=dtype)

@@ -32,7 +32,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin import spatial
+from jaxkin import closure, spatial
+from jaxkin.numerics import safe_sqrt
 
 __all__ = [
     "Design",
@@ -62,6 +63,9 @@ __all__ = [
     "feasible",
     "euler_xyz",
     "euler_rates_matrix",
+    "check_length",
+    "check_pose",
+    "unit_vector",
 ]
 
 _TINY = 1e-30
@@ -72,7 +76,9 @@ FK_MODES = ("reference", "any", 1, -1)
 # ----------------------------------------------------------------------------- design
 
 
-def _check_nonneg(name, value, positive=True):
+def check_length(name, value, positive=True):
+    """Raise ValueError unless a concrete design length ``name`` is a finite scalar > 0 (>= 0
+    with ``positive=False``), metres; traced values pass unchecked."""
     if isinstance(value, (int, float, np.ndarray, np.generic)):
         v = np.asarray(value, dtype=float)
         if v.shape != ():
@@ -113,8 +119,8 @@ class Design:
 
     def __post_init__(self):
         for name in ("L1", "L2", "L3", "R0", "R1", "p_d", "t_bracket"):
-            _check_nonneg(name, getattr(self, name), positive=True)
-        _check_nonneg("SL1", self.SL1, positive=False)
+            check_length(name, getattr(self, name), positive=True)
+        check_length("SL1", self.SL1, positive=False)
         for name in ("delta", "eps"):
             v = getattr(self, name)
             if isinstance(v, (tuple, list, np.ndarray)):
@@ -156,7 +162,8 @@ def _dtype(*xs):
     return jnp.result_type(*[jnp.asarray(x) for x in xs], float)
 
 
-def _check_pose(p, R):
+def check_pose(p, R):
+    """(p (3,), R (3, 3)) as arrays of one float dtype; ValueError naming p or R on a bad shape."""
     p = jnp.asarray(p)
     R = jnp.asarray(R)
     if p.shape != (3,):
@@ -199,11 +206,6 @@ def _hand_axes(design, R, dt):
     a = jnp.stack([c, s, z], axis=-1) @ R.T
     h = jnp.stack([-s, c, z], axis=-1) @ R.T
     return a, h, R[:, 2]
-
-
-def _safe_sqrt(x, tiny=_TINY):
-    ok = x > tiny
-    return jnp.where(ok, jnp.sqrt(jnp.where(ok, x, 1.0)), 0.0)
 
 
 def _wrap(a):
@@ -259,7 +261,7 @@ def ik_full(design: Design, p, R, branch: int = 0) -> IKSolution:
         IKSolution; at unreachable poses every value stays finite and ``valid`` is False.
     """
     _check_branch(branch)
-    p, R = _check_pose(p, R)
+    p, R = check_pose(p, R)
     dt = p.dtype
     L1, L2, L3 = (jnp.asarray(x, dt) for x in (design.L1, design.L2, design.L3))
     R1, RQ = jnp.asarray(design.R1, dt), jnp.asarray(design.RQ, dt)
@@ -274,7 +276,7 @@ def ik_full(design: Design, p, R, branch: int = 0) -> IKSolution:
     s2 = rho2 - c * c
     rho_ok = rho2 > 1e-24
     alpha_ok = rho_ok & (s2 >= 0.0)
-    s = _safe_sqrt(s2)
+    s = safe_sqrt(s2, _TINY)
     rho2s = jnp.where(rho_ok, rho2, 1.0)
     sgn = 1.0 if branch == 0 else -1.0
     sin_a = (c * Ac - sgn * s * Bc) / rho2s
@@ -286,13 +288,13 @@ def ik_full(design: Design, p, R, branch: int = 0) -> IKSolution:
     yq = jnp.sum(y * Q, axis=-1)
     zq = Q[:, 2]
     Lm2 = yq * yq + zq * zq
-    Lm = _safe_sqrt(Lm2)
+    Lm = safe_sqrt(Lm2, _TINY)
     th_m = jnp.arctan2(zq, yq)
     Lms = jnp.where(Lm > 1e-15, Lm, 1.0)
     cp = (Lm2 + L1 * L1 - L2 * L2) / (2.0 * Lms * L1)
     reach = (Lm > jnp.abs(L1 - L2)) & (Lm < L1 + L2) & (jnp.abs(cp) < 1.0)
     convex = Lm2 > L1 * L1 - L2 * L2  # convex-kite mode (binds only for L1 > L2)
-    th_p = jnp.arctan2(_safe_sqrt(1.0 - cp * cp), cp)
+    th_p = jnp.arctan2(safe_sqrt(1.0 - cp * cp, _TINY), cp)
     th1 = th_m - th_p
     th2 = th_m + th_p
     theta = jnp.stack([th1, th2], axis=-1).reshape(6)
@@ -339,7 +341,8 @@ def ik(design: Design, p, R, branch: int = 0):
 # ----------------------------------------------------------------------------- Jacobians
 
 
-def _unit(v):
+def unit_vector(v):
+    """v / |v| along the last axis (v itself where |v| <= 1e-300; finite gradient at 0)."""
     nrm = spatial.safe_norm(v, axis=-1)
     return v / jnp.where(nrm > 1e-300, nrm, 1.0)[..., None]
 
@@ -356,8 +359,8 @@ def reciprocal_screws(design: Design, p, R, branch: int = 0):
     nN = jnp.cross(Q - E, sol.h)  # (P23) normal of the plane through Q and the alpha axis
     q1 = jnp.cross(Q - sol.A, sol.n)  # (P24) normal of the plane through Q and the elbow axis
     q2 = jnp.cross(Q - sol.B, sol.n)  # (P27)
-    t1 = _unit(jnp.cross(nN, q1))  # (P25) [fix]: q1 in the denominator
-    t2 = _unit(jnp.cross(nN, q2))
+    t1 = unit_vector(jnp.cross(nN, q1))  # (P25) [fix]: q1 in the denominator
+    t2 = unit_vector(jnp.cross(nN, q2))
     t = jnp.stack([t1, t2], axis=1)
     Mp = jnp.asarray(design.RQ, Q.dtype) * sol.n
     W = jnp.einsum("ik,ijk->ij", sol.n, jnp.cross((Q - Mp)[:, None, :], t))
@@ -378,7 +381,7 @@ def jacobian(design: Design, p, R, branch: int = 0):
     Returns:
         J (6, 6), columns multiplying (v_P; omega) in {b}, lengths in metres.
     """
-    p, R = _check_pose(p, R)
+    p, R = check_pose(p, R)
     t, W, sol = reciprocal_screws(design, p, R, branch)
     mom = jnp.cross((sol.Q - p)[:, None, :], t)
     rows = jnp.concatenate([t, mom], axis=-1)  # (3, 2, 6)
@@ -391,7 +394,7 @@ def jacobian_ik(design: Design, p, R, branch: int = 0):
 
     Column k perturbs v_P (k < 3) or omega by a left rotation increment exp([xi]x) R (k >= 3).
     """
-    p, R = _check_pose(p, R)
+    p, R = check_pose(p, R)
 
     def th(xi):
         return ik_full(design, p + xi[:3], spatial.exp_so3(xi[3:]) @ R, branch).theta
@@ -408,7 +411,7 @@ def singularity_measures(design: Design, p, R, branch: int = 0) -> dict:
         ``min_s`` (the smallest s_i of (P2); 0 at the bar-normal case), ``min_line_angle`` (the
         smallest angle between the two lines of a leg, rad).
     """
-    p, R = _check_pose(p, R)
+    p, R = check_pose(p, R)
     t, W, sol = reciprocal_screws(design, p, R, branch)
     mom = jnp.cross((sol.Q - p)[:, None, :], t)
     Jx = jnp.concatenate([t, mom], axis=-1).reshape(6, 6)
@@ -547,7 +550,7 @@ def sphere_centres(design: Design, theta):
     th_m = 0.5 * (th[:, 0] + th[:, 1])
     th_p = 0.5 * (th[:, 1] - th[:, 0])
     disc = L2 * L2 - (L1 * jnp.sin(th_p)) ** 2
-    Lm = L1 * jnp.cos(th_p) + _safe_sqrt(disc)
+    Lm = L1 * jnp.cos(th_p) + safe_sqrt(disc, _TINY)
     n, y = _leg_axes(design, dt)
     z3 = jnp.array([0.0, 0.0, 1.0], dt)
     Q = jnp.asarray(design.RQ, dt) * n + Lm[:, None] * (
@@ -591,21 +594,9 @@ def distance_residual(design: Design, alpha, Q):
     return jnp.stack(F), jnp.stack(rows)
 
 
-def _solve3(A, b):
-    """Cramer's rule for a 3x3 system, with a guarded determinant: (x, det)."""
-    det = jnp.linalg.det(A)
-    ok = jnp.abs(det) > 1e-300
-    dets = jnp.where(ok, det, 1.0)
-    cols = []
-    for k in range(3):
-        Ak = A.at[:, k].set(b)
-        cols.append(jnp.linalg.det(Ak) / dets)
-    return jnp.where(ok, jnp.stack(cols), 0.0), det
-
-
 def _triangle_frame(X):
-    u = _unit(X[0] - X[2])
-    w = _unit(jnp.cross(X[1] - X[0], X[2] - X[0]))
+    u = unit_vector(X[0] - X[2])
+    w = unit_vector(jnp.cross(X[1] - X[0], X[2] - X[0]))
     v = jnp.cross(w, u)
     return jnp.stack([u, v, w], axis=1)
 
@@ -644,8 +635,8 @@ def reference_pose(design: Design, dtype=None):
     L1, L2, L3 = (jnp.asarray(x, dt) for x in (design.L1, design.L2, design.L3))
     c0 = (jnp.asarray(design.R1, dt) - jnp.asarray(design.RQ, dt)) / L3
     sp = jnp.sin(jnp.asarray(np.pi / 4, dt))
-    Lm = L1 * jnp.cos(jnp.asarray(np.pi / 4, dt)) + _safe_sqrt(L2 * L2 - (L1 * sp) ** 2)
-    ca = _safe_sqrt(1.0 - c0 * c0)
+    Lm = L1 * jnp.cos(jnp.asarray(np.pi / 4, dt)) + safe_sqrt(L2 * L2 - (L1 * sp) ** 2, _TINY)
+    ca = safe_sqrt(1.0 - c0 * c0, _TINY)
     z = Lm + L3 * ca
     p = jnp.stack([jnp.zeros_like(z), jnp.zeros_like(z), z])
     alpha = jnp.full((3,), jnp.arctan2(c0, ca))
@@ -666,7 +657,7 @@ def cold_start_alpha(design: Design, theta):
     Q, _ = sphere_centres(design, theta)
     L3 = jnp.asarray(design.L3, dt)
     c0 = (jnp.asarray(design.R1, dt) - jnp.asarray(design.RQ, dt)) / L3
-    p0 = jnp.mean(Q, axis=0) + jnp.stack([0.0 * c0, 0.0 * c0, L3 * _safe_sqrt(1.0 - c0 * c0)])
+    p0 = jnp.mean(Q, axis=0) + jnp.stack([0.0 * c0, 0.0 * c0, L3 * safe_sqrt(1.0 - c0 * c0, _TINY)])
     sol = ik_full(design, p0, jnp.eye(3, dtype=dt), 0)
     ok = (sol.rho > 1e-12) & (sol.s > 0.0)
     return jnp.where(ok, sol.alpha, jnp.arcsin(jnp.clip(c0, -1.0, 1.0)))
@@ -696,36 +687,39 @@ def _tols(dt, tol, theta_tol):
     return tol, theta_tol
 
 
+def _alpha_residual(Q, alpha, design):
+    """(P9) F(alpha) for the sphere centres Q, in the argument order of ``closure.newton``."""
+    return distance_residual(design, alpha, Q)[0]
+
+
 def _newton_alpha(design, Q, alpha0, max_iter, tol):
-    """Newton-Raphson on the distance system with a backtracking line search (spec 4.2)."""
-    dt = alpha0.dtype
-    lams = jnp.asarray(0.5 ** np.arange(14), dt)  # 1 ... 1.2e-4 >= 1e-4
+    """Newton-Raphson on the distance system with a backtracking line search (spec 4.2).
 
-    def fnorm(al):
-        F, _ = distance_residual(design, al, Q)
-        return jnp.max(jnp.abs(F)), F
+    ``jaxkin.closure.newton``: at most ``max_iter`` steps, each the longest of 1, 1/2, ...,
+    2^-13 (>= 1e-4) that lowers max|F|, frozen once max|F| < tol or when no step length helps.
 
-    def cond(state):
-        al, k, fn, stalled = state
-        return (k < max_iter) & (fn >= tol) & (~stalled)
+    Returns:
+        (alpha (3,), steps () int, max|F| () m^2).
+    """
+    sol = closure.newton(
+        _alpha_residual,
+        Q,
+        alpha0,
+        design,
+        n_steps=max_iter,
+        damping=0.0,
+        line_search=14,
+        stop_at_tol=True,
+        tol=tol,
+        ord=jnp.inf,
+    )
+    return sol.x, sol.steps, sol.residual
 
-    def body(state):
-        al, k, fn, _ = state
-        F, JF = distance_residual(design, al, Q)
-        step, _ = _solve3(JF, -F)
-        cands = al[None, :] + lams[:, None] * step[None, :]
-        fns = jax.vmap(lambda a: fnorm(a)[0])(cands)
-        better = fns < fn
-        idx = jnp.argmax(better)
-        stalled = ~jnp.any(better)
-        al_new = jnp.where(stalled, al, cands[idx])
-        fn_new = jnp.where(stalled, fn, fns[idx])
-        return al_new, k + jnp.where(stalled, 0, 1), fn_new, stalled
 
-    fn0, _ = fnorm(alpha0)
-    state = (alpha0, jnp.asarray(0), fn0, jnp.asarray(False))
-    al, k, fn, _ = jax.lax.while_loop(cond, body, state)
-    return al, k, fn
+def _pose_residual(theta, x, pose0):
+    """theta - IK(p0 + x[:3], Exp(x[3:]) R0) (wrapped), rad: the closure in pose coordinates."""
+    design, p0, R0 = pose0
+    return _wrap(theta - ik_full(design, p0 + x[:3], spatial.exp_so3(x[3:]) @ R0, 0).theta)
 
 
 def _check_mode(mode):
@@ -797,12 +791,13 @@ def fk_solve(
         converged = validated
     else:
         converged = validated & (lbl == mode)
-    # implicit differentiation: one pose-space Newton step x = x0 + J^-1 (theta - IK(x0)),
-    # whose value change is the (tiny) residual and whose derivative is J^-1 d(theta - IK)
-    J = jacobian(design, p0, R0, 0)
-    J = jnp.where(validated, J, jnp.eye(6, dtype=dt))
-    r = jnp.where(validated, _wrap(theta - sol.theta), 0.0)
-    dx = jnp.linalg.solve(J, r)
+    # implicit differentiation: one pose-space Newton step from (p0, R0) on theta - IK(x) = 0
+    # (closure.newton), whose value change is the (tiny) residual and whose derivative is the
+    # implicit one, dx = J^-1 d(theta - IK); none where the solution is not validated
+    step = closure.newton(
+        _pose_residual, theta, jnp.zeros(6, dt), (design, p0, R0), n_steps=1, damping=0.0
+    )
+    dx = jnp.where(validated, step.x, 0.0)
     p = p0 + dx[:3]
     R = spatial.exp_so3(dx[3:]) @ R0
     feas = feasible(d_sg, p0, R0)
