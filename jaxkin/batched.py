@@ -41,7 +41,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from jaxkin.model import Model, _concrete
+from jaxkin.model import Model
+from jaxkin.numerics import concrete as _concrete
 
 __all__ = ["rnea", "rnea_columns", "rnea_flop_count", "local_mesh", "shard_batch"]
 

@@ -24,17 +24,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.numerics import concrete
+
 __all__ = ["Joint", "Body", "Model", "JOINT_KINDS"]
 
 JOINT_KINDS = ("revolute", "prismatic")
-
-
-def _concrete(x):
-    """x as a numpy array if it is concrete (not a tracer), else None."""
-    try:
-        return np.asarray(x)
-    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
-        return None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,7 +158,7 @@ class Model:
             if ax.shape != (3,):
                 raise ValueError(f"joints[{i}].axis must have shape (3,), got {ax.shape}")
             code, sign = -1, 1
-            axc = _concrete(jt.axis)
+            axc = concrete(jt.axis)
             if axc is not None:
                 axc = axc.astype(float)
                 if abs(np.linalg.norm(axc) - 1.0) > 1e-6:
@@ -187,7 +181,7 @@ class Model:
                     raise ValueError(
                         f"joints[{i}].rotation must have shape (3, 3), got {rmat.shape}"
                     )
-                rc = _concrete(jt.rotation)
+                rc = concrete(jt.rotation)
                 ident = False
                 if rc is not None:
                     rc = rc.astype(float)
@@ -197,7 +191,7 @@ class Model:
             m = jnp.asarray(bd.mass, dtype=dtype)
             if m.shape != ():
                 raise ValueError(f"bodies[{i}].mass must be a scalar, got shape {m.shape}")
-            mc = _concrete(bd.mass)
+            mc = concrete(bd.mass)
             zero_mass = False
             if mc is not None:
                 if float(mc) < 0 or not np.isfinite(float(mc)):
@@ -215,7 +209,7 @@ class Model:
                 raise ValueError(
                     f"bodies[{i}].inertia must have shape (3, 3) or (3,) (diagonal), got {inert.shape}"
                 )
-            ic = _concrete(inert)
+            ic = concrete(inert)
             if ic is not None:
                 ic = ic.astype(float)
                 if np.abs(ic - ic.T).max() > 1e-9 * max(1.0, np.abs(ic).max()):
