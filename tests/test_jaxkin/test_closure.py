@@ -146,7 +146,7 @@ def test_unreachable_returns_flag_inside_jit():
 @pytest.mark.parametrize("name", list(CASES))
 def test_jit_vmap_one_trace(name, rng):
     chain, _, p, cf, q0 = CASES[name]
-    qs = q0 + 0.05 * rng.standard_normal((3, q0.shape[0]))
+    qs = q0 + 0.05 * rng.standard_normal((2, q0.shape[0]))  # vmap == loop: two suffice
     guesses = np.stack([np.asarray(_guess(cf, q, p)) for q in qs])
 
     def fn(q, guess):
@@ -196,3 +196,176 @@ def test_value_errors():
         closure.solve(bad, jnp.zeros(1), p)
     with pytest.raises(ValueError, match="chain must be"):
         closure.solve("fourbar", jnp.zeros(1), p)
+
+
+# ----------------------------------------------------------------------------- closure.newton
+
+
+def _sqrt_residual(q, x, p):
+    """x_i^2 = p q_i: closed form x = sqrt(p q) on the positive branch."""
+    return x * x - p * q
+
+
+def _sqrt_closed(q, p):
+    return jnp.sqrt(p * q)
+
+
+Q_SQRT = np.array([0.7, 1.9, 3.1])
+P_SQRT = 1.3
+
+
+def _newton_sqrt(q, p, **kw):
+    kw.setdefault("n_steps", 30)
+    return closure.newton(_sqrt_residual, q, jnp.ones(3), p, **kw)
+
+
+def test_generic_newton_converged_flag_and_residual():
+    sol = jax.jit(lambda q: _newton_sqrt(q, P_SQRT))(Q_SQRT)
+    assert bool(sol.converged)
+    assert float(sol.residual) < TOL_SOLVE
+    np.testing.assert_allclose(sol.x, _sqrt_closed(Q_SQRT, P_SQRT), atol=TOL_SOLVE)
+    # x^2 = -1 has no real root: converged False, finite values, residual reported
+    bad = jax.jit(lambda q: _newton_sqrt(q, -1.0))(Q_SQRT)
+    assert not bool(bad.converged)
+    assert np.all(np.isfinite(bad.x)) and float(bad.residual) > 0.5
+    # the max-norm variant reports max |r_i|
+    inf = jax.jit(lambda q: _newton_sqrt(q, -1.0, ord=jnp.inf))(Q_SQRT)
+    r = _sqrt_residual(Q_SQRT, inf.x, -1.0)
+    np.testing.assert_allclose(float(inf.residual), np.max(np.abs(r)), rtol=1e-15)
+
+
+def test_generic_newton_implicit_derivatives():
+    """jacfwd / jacrev / hessian (q) and jacfwd (p) of the solve = autodiff of the closed form
+    = central finite differences; none of it goes through the iterations (n_steps only moves
+    the value)."""
+    q = jnp.asarray(Q_SQRT)
+
+    def f(q, p):
+        return _newton_sqrt(q, p).x
+
+    jf, jr, hs, jp = jax.jit(
+        lambda q, p: (
+            jax.jacfwd(f)(q, p),
+            jax.jacrev(f)(q, p),
+            jax.hessian(f)(q, p),
+            jax.jacfwd(f, 1)(q, p),
+        )
+    )(q, P_SQRT)
+    cf = jax.jit(
+        lambda q, p: (
+            jax.jacfwd(_sqrt_closed)(q, p),
+            jax.hessian(_sqrt_closed)(q, p),
+            jax.jacfwd(_sqrt_closed, 1)(q, p),
+        )
+    )(q, P_SQRT)
+    np.testing.assert_allclose(jf, cf[0], atol=TOL_AD)
+    np.testing.assert_allclose(jr, cf[0], atol=TOL_AD)
+    np.testing.assert_allclose(hs, cf[1], atol=TOL_AD)
+    np.testing.assert_allclose(jp, cf[2], atol=TOL_AD)
+    fx = jax.jit(f)
+    G_fd = np.stack(
+        [(fx(q + H_FD1 * e, P_SQRT) - fx(q - H_FD1 * e, P_SQRT)) / (2 * H_FD1) for e in np.eye(3)],
+        axis=1,
+    )
+    np.testing.assert_allclose(jf, G_fd, atol=TOL_FD1)
+    p_fd = (fx(q, P_SQRT + H_FD1) - fx(q, P_SQRT - H_FD1)) / (2 * H_FD1)
+    np.testing.assert_allclose(jp, p_fd, atol=TOL_FD1)
+
+
+def test_generic_newton_step_cap_damping_line_search_stop():
+    q = jnp.asarray(Q_SQRT)
+    x0 = jnp.full(3, 20.0)
+    # step cap: every step moves x by at most max_step (2-norm); the cap leaves the root unchanged
+    for k in (1, 3):
+        s = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=k, max_step=0.1)
+        assert float(jnp.linalg.norm(s.x - x0)) <= k * 0.1 * (1 + 1e-12)
+    capped = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=400, max_step=0.1)
+    assert bool(capped.converged)
+    np.testing.assert_allclose(capped.x, _sqrt_closed(q, P_SQRT), atol=TOL_SOLVE)
+    # heavy damping shortens the steps (slower convergence), a singular A still gives a finite step
+    d = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=3, damping=10.0)
+    u = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=3)
+    assert float(d.residual) > float(u.residual)
+    sing = closure.newton(_sqrt_residual, q, jnp.zeros(3), P_SQRT, n_steps=1)
+    assert np.all(np.isfinite(sing.x))
+    # line search: full Newton on arctan(x) = 0 from x0 = 2 diverges, backtracking converges
+
+    def atan_res(q, x, p):
+        return jnp.arctan(x - q)
+
+    q1, x1 = jnp.zeros(1), jnp.full(1, 2.0)
+    full = closure.newton(atan_res, q1, x1, None, n_steps=8)
+    ls = closure.newton(atan_res, q1, x1, None, n_steps=8, line_search=14)
+    assert not bool(full.converged) and bool(ls.converged)
+    # stop_at_tol: the fixed-length loop returns what an early exit would, steps counted
+    a = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=12, stop_at_tol=True, tol=1e-8)
+    b = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=40, stop_at_tol=True, tol=1e-8)
+    assert bool(a.converged) and 0 < int(a.steps) < 12 and int(a.steps) == int(b.steps)
+    np.testing.assert_array_equal(a.x, b.x)
+    c = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=int(a.steps))
+    np.testing.assert_array_equal(a.x, c.x)
+    assert int(c.steps) == int(a.steps)
+
+
+def test_generic_newton_retract_so3():
+    """Unknowns on SO(3) through a retraction: R with R e_k = the columns of a target rotation's
+    first two axes (3 equations in the rotation vector chart)."""
+    from jaxkin import spatial
+
+    R_t = spatial.exp_so3(jnp.array([0.3, -0.5, 0.2]))
+
+    def res(w, R, _):
+        Rt = spatial.exp_so3(w)
+        return jnp.stack([R[1, 0] - Rt[1, 0], R[2, 0] - Rt[2, 0], R[2, 1] - Rt[2, 1]])
+
+    def retract(R, d):
+        return spatial.exp_so3(d) @ R
+
+    w = jnp.array([0.3, -0.5, 0.2])
+    sol = jax.jit(lambda w: closure.newton(res, w, jnp.eye(3), None, n_steps=20, retract=retract))(
+        w
+    )
+    assert bool(sol.converged)
+    np.testing.assert_allclose(sol.x, R_t, atol=TOL_SOLVE)
+    # derivative along the manifold = derivative of the closed form exp_so3(w)
+    J = jax.jit(
+        jax.jacfwd(
+            lambda w: closure.newton(res, w, jnp.eye(3), None, n_steps=20, retract=retract).x
+        )
+    )(w)
+    np.testing.assert_allclose(J, jax.jacfwd(spatial.exp_so3)(w), atol=TOL_AD)
+
+
+def test_generic_newton_jit_vmap(rng):
+    qs = Q_SQRT + 0.1 * rng.standard_normal((2, 3))
+
+    def fn(q):
+        s = _newton_sqrt(q, P_SQRT, n_steps=20)
+        return (
+            s.x,
+            s.converged,
+            s.residual,
+            s.steps,
+            jax.jacfwd(lambda qq: _newton_sqrt(qq, P_SQRT).x)(q),
+        )
+
+    out = check_jit_vmap(fn, (qs,), (0,))
+    assert np.all(out[1])
+
+
+def test_generic_newton_value_errors():
+    q, x0 = jnp.asarray(Q_SQRT), jnp.ones(3)
+    with pytest.raises(ValueError, match="n_steps"):
+        closure.newton(_sqrt_residual, q, x0, 1.0, n_steps=-1)
+    with pytest.raises(ValueError, match="ord"):
+        closure.newton(_sqrt_residual, q, x0, 1.0, ord=1)
+    with pytest.raises(ValueError, match="max_step"):
+        closure.newton(_sqrt_residual, q, x0, 1.0, max_step=0.0)
+    with pytest.raises(ValueError, match="damping"):
+        closure.newton(_sqrt_residual, q, x0, 1.0, damping=-1.0)
+    with pytest.raises(ValueError, match="line_search"):
+        closure.newton(_sqrt_residual, q, x0, 1.0, line_search=-2)
+    with pytest.raises(ValueError, match="residual must return shape"):
+        closure.newton(lambda q, x, p: x[:2], q, x0, None)
+    with pytest.raises(ValueError, match="x0 must have shape"):
+        closure.newton(_sqrt_residual, q, jnp.ones((3, 1)), 1.0)

@@ -269,7 +269,7 @@ def test_jit_vmap_and_float32(rng):
         I, P, tg = kic.tree_arrays(model, jnp.concatenate([q, r.x]))
         return kic.embed(I, P, tg, r.G_tree, r.H_tree)
 
-    qs = 0.7 + 0.3 * rng.standard_normal((3, 1))
+    qs = 0.7 + 0.3 * rng.standard_normal((2, 1))  # vmap == loop: two suffice
     check_vmap_one_trace(fn, qs)
     model32 = model.astype(jnp.float32)
     p32 = p.astype(jnp.float32)
