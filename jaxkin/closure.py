@@ -182,7 +182,7 @@ def _dtype_of(x):
 def _iterate(cfg: _Newton, q, x0, params):
     """The fixed-length Newton loop of :func:`newton`: (x, number of accepted steps)."""
     dtype = _dtype_of(x0)
-    m = jnp.shape(cfg.residual(q, x0, params))[0]
+    m = jax.eval_shape(cfg.residual, q, x0, params).shape[0]
     eye = jnp.eye(m, dtype=dtype)
     tiny = jnp.finfo(dtype).tiny ** 0.5
     tol = cfg.tol_for(dtype)
@@ -346,10 +346,10 @@ def newton(
             raise ValueError(f"x0 must have shape (n_x,) without a retract, got {x0.shape}")
         if not jnp.issubdtype(x0.dtype, jnp.floating):
             x0 = x0.astype(jnp.zeros(()).dtype)
-    r0 = jnp.asarray(residual(q, x0, params))
-    m = r0.shape[0] if r0.ndim == 1 else -1
+    r0 = jax.eval_shape(residual, q, x0, params)  # trace-time shape check, no evaluation
+    m = r0.shape[0] if len(r0.shape) == 1 else -1
     n_chart = x0.shape[0] if retract is None else m
-    if r0.ndim != 1 or m != n_chart:
+    if len(r0.shape) != 1 or m != n_chart:
         raise ValueError(
             f"residual must return shape ({n_chart},) (one equation per unknown), got {r0.shape}"
         )
