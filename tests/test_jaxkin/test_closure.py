@@ -6,6 +6,8 @@ central finite differences, jax autodiff of the closed form.
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -20,9 +22,9 @@ from closure_linkages import (
     fivebar_closed,
     fourbar_closed,
 )
-from helpers import check_jit_vmap
+from helpers import TraceCounter, check_jit_vmap
 
-from jaxkin import closure, kic
+from jaxkin import closure, kic, spatial
 
 # Newton to convergence in float64: the solution agrees with the closed form to round-off
 TOL_SOLVE = 1e-12
@@ -220,136 +222,151 @@ def _newton_sqrt(q, p, **kw):
 
 
 def test_generic_newton_converged_flag_and_residual():
-    sol = jax.jit(lambda q: _newton_sqrt(q, P_SQRT))(Q_SQRT)
+    @jax.jit
+    def run(q):
+        return _newton_sqrt(q, P_SQRT), _newton_sqrt(q, -1.0), _newton_sqrt(q, -1.0, ord=jnp.inf)
+
+    sol, bad, inf = run(Q_SQRT)
     assert bool(sol.converged)
     assert float(sol.residual) < TOL_SOLVE
     np.testing.assert_allclose(sol.x, _sqrt_closed(Q_SQRT, P_SQRT), atol=TOL_SOLVE)
-    # x^2 = -1 has no real root: converged False, finite values, residual reported
-    bad = jax.jit(lambda q: _newton_sqrt(q, -1.0))(Q_SQRT)
+    # x^2 = -q has no real root: converged False, finite values, residual reported
     assert not bool(bad.converged)
     assert np.all(np.isfinite(bad.x)) and float(bad.residual) > 0.5
     # the max-norm variant reports max |r_i|
-    inf = jax.jit(lambda q: _newton_sqrt(q, -1.0, ord=jnp.inf))(Q_SQRT)
     r = _sqrt_residual(Q_SQRT, inf.x, -1.0)
     np.testing.assert_allclose(float(inf.residual), np.max(np.abs(r)), rtol=1e-15)
 
 
 def test_generic_newton_implicit_derivatives():
     """jacfwd / jacrev / hessian (q) and jacfwd (p) of the solve = autodiff of the closed form
-    = central finite differences; none of it goes through the iterations (n_steps only moves
-    the value)."""
+    = central finite differences; none of it goes through the iterations."""
     q = jnp.asarray(Q_SQRT)
 
     def f(q, p):
         return _newton_sqrt(q, p).x
 
-    jf, jr, hs, jp = jax.jit(
+    jf, jr, hs, jp, cf = jax.jit(
         lambda q, p: (
             jax.jacfwd(f)(q, p),
             jax.jacrev(f)(q, p),
             jax.hessian(f)(q, p),
             jax.jacfwd(f, 1)(q, p),
-        )
-    )(q, P_SQRT)
-    cf = jax.jit(
-        lambda q, p: (
-            jax.jacfwd(_sqrt_closed)(q, p),
-            jax.hessian(_sqrt_closed)(q, p),
-            jax.jacfwd(_sqrt_closed, 1)(q, p),
+            (
+                jax.jacfwd(_sqrt_closed)(q, p),
+                jax.hessian(_sqrt_closed)(q, p),
+                jax.jacfwd(_sqrt_closed, 1)(q, p),
+            ),
         )
     )(q, P_SQRT)
     np.testing.assert_allclose(jf, cf[0], atol=TOL_AD)
     np.testing.assert_allclose(jr, cf[0], atol=TOL_AD)
     np.testing.assert_allclose(hs, cf[1], atol=TOL_AD)
     np.testing.assert_allclose(jp, cf[2], atol=TOL_AD)
-    fx = jax.jit(f)
-    G_fd = np.stack(
-        [(fx(q + H_FD1 * e, P_SQRT) - fx(q - H_FD1 * e, P_SQRT)) / (2 * H_FD1) for e in np.eye(3)],
-        axis=1,
-    )
-    np.testing.assert_allclose(jf, G_fd, atol=TOL_FD1)
-    p_fd = (fx(q, P_SQRT + H_FD1) - fx(q, P_SQRT - H_FD1)) / (2 * H_FD1)
-    np.testing.assert_allclose(jp, p_fd, atol=TOL_FD1)
+    # central differences of the solve, all 2 * (3 + 1) evaluations in one vmapped call
+    e = H_FD1 * np.eye(4)
+    qp = np.concatenate([np.asarray(q)[None] + e[:, :3], np.asarray(q)[None] - e[:, :3]])
+    pp = P_SQRT + np.concatenate([e[:, 3], -e[:, 3]])
+    xs = np.asarray(jax.jit(jax.vmap(f))(qp, pp))
+    fd = (xs[:4] - xs[4:]) / (2 * H_FD1)  # (4, 3): rows d/dq_j (j < 3) and d/dp
+    np.testing.assert_allclose(jf, fd[:3].T, atol=TOL_FD1)
+    np.testing.assert_allclose(jp, fd[3], atol=TOL_FD1)
+
+
+def _atan_res(q, x, p):
+    return jnp.arctan(x - q)
 
 
 def test_generic_newton_step_cap_damping_line_search_stop():
     q = jnp.asarray(Q_SQRT)
     x0 = jnp.full(3, 20.0)
+
+    @jax.jit
+    def run(q, x0):
+        nw = partial(closure.newton, _sqrt_residual, q)
+        q1, x1 = jnp.zeros(1), jnp.full(1, 2.0)
+        return {
+            "cap2": nw(x0, P_SQRT, n_steps=2, max_step=0.1),
+            "capped": nw(x0, P_SQRT, n_steps=400, max_step=0.1),
+            "damped": nw(x0, P_SQRT, n_steps=3, damping=10.0),
+            "plain3": nw(x0, P_SQRT, n_steps=3),
+            "singular": nw(jnp.zeros(3), P_SQRT, n_steps=1),
+            "full": closure.newton(_atan_res, q1, x1, None, n_steps=8),
+            "ls": closure.newton(_atan_res, q1, x1, None, n_steps=8, line_search=14),
+            "stop12": nw(x0, P_SQRT, n_steps=12, stop_at_tol=True, tol=1e-8),
+            "stop40": nw(x0, P_SQRT, n_steps=40, stop_at_tol=True, tol=1e-8),
+        }
+
+    r = run(q, x0)
     # step cap: every step moves x by at most max_step (2-norm); the cap leaves the root unchanged
-    for k in (1, 3):
-        s = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=k, max_step=0.1)
-        assert float(jnp.linalg.norm(s.x - x0)) <= k * 0.1 * (1 + 1e-12)
-    capped = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=400, max_step=0.1)
-    assert bool(capped.converged)
-    np.testing.assert_allclose(capped.x, _sqrt_closed(q, P_SQRT), atol=TOL_SOLVE)
-    # heavy damping shortens the steps (slower convergence), a singular A still gives a finite step
-    d = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=3, damping=10.0)
-    u = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=3)
-    assert float(d.residual) > float(u.residual)
-    sing = closure.newton(_sqrt_residual, q, jnp.zeros(3), P_SQRT, n_steps=1)
-    assert np.all(np.isfinite(sing.x))
+    assert 0.1 < float(jnp.linalg.norm(r["cap2"].x - x0)) <= 2 * 0.1 * (1 + 1e-12)
+    assert bool(r["capped"].converged)
+    np.testing.assert_allclose(r["capped"].x, _sqrt_closed(q, P_SQRT), atol=TOL_SOLVE)
+    # heavy damping shortens the steps (slower convergence); a singular A gives a finite step
+    assert float(r["damped"].residual) > float(r["plain3"].residual)
+    assert np.all(np.isfinite(r["singular"].x))
     # line search: full Newton on arctan(x) = 0 from x0 = 2 diverges, backtracking converges
-
-    def atan_res(q, x, p):
-        return jnp.arctan(x - q)
-
-    q1, x1 = jnp.zeros(1), jnp.full(1, 2.0)
-    full = closure.newton(atan_res, q1, x1, None, n_steps=8)
-    ls = closure.newton(atan_res, q1, x1, None, n_steps=8, line_search=14)
-    assert not bool(full.converged) and bool(ls.converged)
+    assert not bool(r["full"].converged) and bool(r["ls"].converged)
     # stop_at_tol: the fixed-length loop returns what an early exit would, steps counted
-    a = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=12, stop_at_tol=True, tol=1e-8)
-    b = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=40, stop_at_tol=True, tol=1e-8)
+    a, b = r["stop12"], r["stop40"]
     assert bool(a.converged) and 0 < int(a.steps) < 12 and int(a.steps) == int(b.steps)
     np.testing.assert_array_equal(a.x, b.x)
-    c = closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=int(a.steps))
+    c = jax.jit(lambda x0: closure.newton(_sqrt_residual, q, x0, P_SQRT, n_steps=int(a.steps)))(x0)
     np.testing.assert_array_equal(a.x, c.x)
     assert int(c.steps) == int(a.steps)
 
 
+def _so3_res(w, R, _):
+    """R e_x and the z-component of R e_y equal those of Exp(w): 3 equations for R in SO(3)."""
+    Rt = spatial.exp_so3(w)
+    return jnp.stack([R[1, 0] - Rt[1, 0], R[2, 0] - Rt[2, 0], R[2, 1] - Rt[2, 1]])
+
+
+def _so3_retract(R, d):
+    return spatial.exp_so3(d) @ R
+
+
 def test_generic_newton_retract_so3():
-    """Unknowns on SO(3) through a retraction: R with R e_k = the columns of a target rotation's
-    first two axes (3 equations in the rotation vector chart)."""
-    from jaxkin import spatial
+    """Unknowns on SO(3) through a retraction; the derivative along the manifold equals
+    jacfwd of the closed form Exp(w)."""
 
-    R_t = spatial.exp_so3(jnp.array([0.3, -0.5, 0.2]))
-
-    def res(w, R, _):
-        Rt = spatial.exp_so3(w)
-        return jnp.stack([R[1, 0] - Rt[1, 0], R[2, 0] - Rt[2, 0], R[2, 1] - Rt[2, 1]])
-
-    def retract(R, d):
-        return spatial.exp_so3(d) @ R
+    def solve_R(w):
+        return closure.newton(_so3_res, w, jnp.eye(3), None, n_steps=20, retract=_so3_retract)
 
     w = jnp.array([0.3, -0.5, 0.2])
-    sol = jax.jit(lambda w: closure.newton(res, w, jnp.eye(3), None, n_steps=20, retract=retract))(
-        w
-    )
-    assert bool(sol.converged)
-    np.testing.assert_allclose(sol.x, R_t, atol=TOL_SOLVE)
-    # derivative along the manifold = derivative of the closed form exp_so3(w)
-    J = jax.jit(
-        jax.jacfwd(
-            lambda w: closure.newton(res, w, jnp.eye(3), None, n_steps=20, retract=retract).x
+    sol, J, J_cf = jax.jit(
+        lambda w: (
+            solve_R(w),
+            jax.jacfwd(lambda w: solve_R(w).x)(w),
+            jax.jacfwd(spatial.exp_so3)(w),
         )
     )(w)
-    np.testing.assert_allclose(J, jax.jacfwd(spatial.exp_so3)(w), atol=TOL_AD)
+    assert bool(sol.converged)
+    np.testing.assert_allclose(sol.x, spatial.exp_so3(w), atol=TOL_SOLVE)
+    np.testing.assert_allclose(J, J_cf, atol=TOL_AD)
 
 
 def test_generic_newton_jit_vmap(rng):
+    """jit(vmap) traces once and equals the jitted solve (and its derivative) per sample."""
     qs = Q_SQRT + 0.1 * rng.standard_normal((2, 3))
 
     def fn(q):
         s = _newton_sqrt(q, P_SQRT, n_steps=20)
-        return (
-            s.x,
-            s.converged,
-            s.residual,
-            s.steps,
-            jax.jacfwd(lambda qq: _newton_sqrt(qq, P_SQRT).x)(q),
-        )
+        G = jax.jacfwd(lambda qq: _newton_sqrt(qq, P_SQRT, n_steps=20).x)(q)
+        return s.x, s.converged, s.residual, s.steps, G
 
-    out = check_jit_vmap(fn, (qs,), (0,))
+    counter = TraceCounter(fn)
+    batched = jax.jit(jax.vmap(counter))
+    out, again = batched(qs), batched(qs)
+    assert counter.count == 1
+    single = jax.jit(fn)
+    for k in range(len(qs)):
+        jax.tree_util.tree_map(
+            lambda a, b: np.testing.assert_allclose(np.asarray(a)[k], b, atol=TOL_SOLVE),
+            out,
+            single(qs[k]),
+        )
+    jax.tree_util.tree_map(np.testing.assert_array_equal, out, again)
     assert np.all(out[1])
 
 
