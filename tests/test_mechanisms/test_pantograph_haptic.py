@@ -275,9 +275,9 @@ def test_fk_design_gradient_matches_finite_differences():
     def z_of(L3):
         return ph.fk(GENERAL.replace(L3=L3), sol.theta, sol.alpha)[0][2]
 
-    g = jax.jit(jax.grad(z_of))(GENERAL.L3)
-    zj = jax.jit(z_of)
-    fd = (zj(GENERAL.L3 + FD_STEP) - zj(GENERAL.L3 - FD_STEP)) / (2 * FD_STEP)
+    vg = jax.jit(jax.value_and_grad(z_of))  # one compilation for the gradient and the values
+    _, g = vg(GENERAL.L3)
+    fd = (vg(GENERAL.L3 + FD_STEP)[0] - vg(GENERAL.L3 - FD_STEP)[0]) / (2 * FD_STEP)
     np.testing.assert_allclose(g, fd, rtol=TOL_FD, atol=TOL_FD)
 
 

@@ -460,8 +460,8 @@ def test_no_nan_at_or_near_singular_pose(offset):
     assert np.all(np.isfinite(np.asarray(_hess(PAPER, R, 0))))
     assert np.all(np.isfinite(np.asarray(_fk(PAPER, _ik(PAPER, R, 0)[0][:, 0])[0])))
     if offset == 0.0:
-        assert not bool(sm.ik(PAPER, R, 0)[1])  # rho = 0 on the leg boundary
-        assert float(sm.singularity_measures(PAPER, R)["cond"]) > 1e3
+        assert not bool(_ik(PAPER, R, 0)[1])  # rho = 0 on the leg boundary
+        assert float(_meas(PAPER, R, 0)["cond"]) > 1e3
 
 
 # ----------------------------------------------------------------------------- errors
