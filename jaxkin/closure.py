@@ -147,6 +147,7 @@ class _Newton:
 
     residual: Callable
     retract: Callable | None
+    jacobian: Callable | None
     n_steps: int
     damping: float
     max_step: float | None
@@ -160,6 +161,8 @@ class _Newton:
 
     def chart_jacobian(self, q, x, params, m, dtype):
         """A = d Phi(q, retract(x, d)) / d d at d = 0, (m, m) (= Phi_x without a retract)."""
+        if self.jacobian is not None:
+            return jnp.asarray(self.jacobian(q, x, params))
         if self.retract is None:
             return jax.jacfwd(self.residual, argnums=1)(q, x, params)
         d0 = jnp.zeros(m, dtype)
@@ -229,7 +232,7 @@ def newton_solve(residual, q, x0, params, n_steps: int, damping: float = 1e-12):
     Returns:
         x (n_x,) after the steps (no derivative rule of its own: use :func:`newton`).
     """
-    cfg = _Newton(residual, None, int(n_steps), float(damping), None, 0, False, None, 2)
+    cfg = _Newton(residual, None, None, int(n_steps), float(damping), None, 0, False, None, 2)
     return _iterate(cfg, q, x0, params)[0]
 
 
@@ -273,6 +276,7 @@ def newton(
     line_search: int = 0,
     stop_at_tol: bool = False,
     retract: Callable | None = None,
+    jacobian: Callable | None = None,
     tol: float | None = None,
     ord: float = 2,
 ) -> ClosureSolution:
@@ -310,6 +314,9 @@ def newton(
         stop_at_tol: freeze x once the residual norm is <= tol.
         retract: ``retract(x, d) -> x`` applying a step d (m,) on a manifold (e.g. x = R in SO(3),
             ``Exp(d) R``); None: x + d.
+        jacobian: optional ``jacobian(q, x, params) -> (m, m)``, the closed form of A (same
+            argument rules as ``residual``; differentiable, since the tangent rule uses it);
+            None: A by ``jax.jacfwd``.
         tol: residual norm below which the solution counts as converged (units of the residual);
             None = 1e4 machine epsilons of the dtype.
         ord: norm of the residual, 2 or ``inf`` (max |r_i|), for ``residual``, ``tol`` and the
@@ -330,6 +337,8 @@ def newton(
         raise ValueError("residual must be callable residual(q, x, params) -> (m,)")
     if retract is not None and not callable(retract):
         raise ValueError("retract must be callable retract(x, d) -> x, or None")
+    if jacobian is not None and not callable(jacobian):
+        raise ValueError("jacobian must be callable jacobian(q, x, params) -> (m, m), or None")
     if not isinstance(n_steps, int | np.integer) or int(n_steps) < 0:
         raise ValueError(f"n_steps must be an int >= 0, got {n_steps!r}")
     if not float(damping) >= 0.0:
@@ -356,6 +365,7 @@ def newton(
     cfg = _Newton(
         residual,
         retract,
+        jacobian,
         int(n_steps),
         float(damping),
         None if max_step is None else float(max_step),

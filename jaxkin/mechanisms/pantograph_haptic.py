@@ -692,6 +692,11 @@ def _alpha_residual(Q, alpha, design):
     return distance_residual(design, alpha, Q)[0]
 
 
+def _alpha_jacobian(Q, alpha, design):
+    """(P9) J_F = dF/dalpha, (3, 3)."""
+    return distance_residual(design, alpha, Q)[1]
+
+
 def _newton_alpha(design, Q, alpha0, max_iter, tol):
     """Newton-Raphson on the distance system with a backtracking line search (spec 4.2).
 
@@ -709,6 +714,7 @@ def _newton_alpha(design, Q, alpha0, max_iter, tol):
         n_steps=max_iter,
         damping=0.0,
         line_search=14,
+        jacobian=_alpha_jacobian,
         stop_at_tol=True,
         tol=tol,
         ord=jnp.inf,
@@ -720,6 +726,12 @@ def _pose_residual(theta, x, pose0):
     """theta - IK(p0 + x[:3], Exp(x[3:]) R0) (wrapped), rad: the closure in pose coordinates."""
     design, p0, R0 = pose0
     return _wrap(theta - ik_full(design, p0 + x[:3], spatial.exp_so3(x[3:]) @ R0, 0).theta)
+
+
+def _pose_jacobian(theta, x, pose0):
+    """d _pose_residual / dx = -J(p, R) (the screw Jacobian, exact at x = 0), (6, 6)."""
+    design, p0, R0 = pose0
+    return -jacobian(design, p0 + x[:3], spatial.exp_so3(x[3:]) @ R0, 0)
 
 
 def _check_mode(mode):
@@ -795,7 +807,13 @@ def fk_solve(
     # (closure.newton), whose value change is the (tiny) residual and whose derivative is the
     # implicit one, dx = J^-1 d(theta - IK); none where the solution is not validated
     step = closure.newton(
-        _pose_residual, theta, jnp.zeros(6, dt), (design, p0, R0), n_steps=1, damping=0.0
+        _pose_residual,
+        theta,
+        jnp.zeros(6, dt),
+        (design, p0, R0),
+        n_steps=1,
+        damping=0.0,
+        jacobian=_pose_jacobian,
     )
     dx = jnp.where(validated, step.x, 0.0)
     p = p0 + dx[:3]

@@ -832,6 +832,13 @@ def _closure_residual(theta_in, R, design):
     return fk_residual(design, theta_in, R)
 
 
+def _closure_jacobian(theta_in, R, design):
+    """d f / d delta along R <- Exp(delta) R: rows s3^(m) x s2^(m) (spec 4.4 a), (3, 3)."""
+    S2 = _s2_from_theta1(design, theta_in)
+    S3 = plate_axes(design, R)
+    return jnp.stack([jnp.cross(S3[m], S2[m]) for m in range(3)])
+
+
 def _so3_retract(R, delta):
     """R <- Exp(delta) R, re-orthonormalised (one step): the chart of the Newton steps."""
     return _orthonormalize(spatial.exp_so3(delta) @ R, steps=1)
@@ -848,6 +855,7 @@ def _newton(design, theta_in, R0, iters, tol=None):
         n_steps=iters,
         max_step=0.5,
         retract=_so3_retract,
+        jacobian=_closure_jacobian,
         tol=tol,
         ord=jnp.inf,
     )

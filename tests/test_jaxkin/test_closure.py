@@ -216,6 +216,11 @@ Q_SQRT = np.array([0.7, 1.9, 3.1])
 P_SQRT = 1.3
 
 
+def _sqrt_jacobian(q, x, p):
+    """The closed form of Phi_x = diag(2 x)."""
+    return jnp.diag(2.0 * x)
+
+
 def _newton_sqrt(q, p, **kw):
     kw.setdefault("n_steps", 30)
     return closure.newton(_sqrt_residual, q, jnp.ones(3), p, **kw)
@@ -246,7 +251,10 @@ def test_generic_newton_implicit_derivatives():
     def f(q, p):
         return _newton_sqrt(q, p).x
 
-    jf, jr, hs, jp, cf = jax.jit(
+    def f_an(q, p):  # the same solve with the closed-form Jacobian
+        return _newton_sqrt(q, p, jacobian=_sqrt_jacobian).x
+
+    jf, jr, hs, jp, cf, an = jax.jit(
         lambda q, p: (
             jax.jacfwd(f)(q, p),
             jax.jacrev(f)(q, p),
@@ -257,8 +265,11 @@ def test_generic_newton_implicit_derivatives():
                 jax.hessian(_sqrt_closed)(q, p),
                 jax.jacfwd(_sqrt_closed, 1)(q, p),
             ),
+            (f_an(q, p), jax.hessian(f_an)(q, p)),
         )
     )(q, P_SQRT)
+    np.testing.assert_allclose(an[0], _sqrt_closed(q, P_SQRT), atol=TOL_SOLVE)
+    np.testing.assert_allclose(an[1], cf[1], atol=TOL_AD)
     np.testing.assert_allclose(jf, cf[0], atol=TOL_AD)
     np.testing.assert_allclose(jr, cf[0], atol=TOL_AD)
     np.testing.assert_allclose(hs, cf[1], atol=TOL_AD)
