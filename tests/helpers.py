@@ -36,19 +36,22 @@ class TraceCounter:
 
 
 def check_jit_vmap(fn, batched_args, in_axes, atol=TOL_F64):
-    """jit == eager, vmap == loop, one trace for the batch. Returns the batched result."""
+    """jit == eager (first sample), vmap == loop, one trace for the batch. Returns the batched result."""
     counter = TraceCounter(fn)
     jf = jax.jit(jax.vmap(counter, in_axes=in_axes))
     out1 = jf(*batched_args)
     out2 = jf(*batched_args)
     assert counter.count == 1, f"traced {counter.count} times for one batch shape"
     n = next(np.shape(a)[0] for a, ax in zip(batched_args, in_axes) if ax is not None)
+    # the loop's reference: eager for the first sample (jit == eager), then one jitted
+    # single-sample function (vmap == loop) instead of n eager calls, which dominate the cost
+    single = jax.jit(fn)
     for k in range(n):
         args_k = [
             a if ax is None else jax.tree_util.tree_map(lambda x: x[k], a)
             for a, ax in zip(batched_args, in_axes)
         ]
-        ref = fn(*args_k)
+        ref = fn(*args_k) if k == 0 else single(*args_k)
         jax.tree_util.tree_map(
             lambda x, y: np.testing.assert_allclose(np.asarray(x)[k], np.asarray(y), atol=atol),
             out1,
