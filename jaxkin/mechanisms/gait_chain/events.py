@@ -1,0 +1,121 @@
+"""Trial-level utilities of the gait chain: walking direction (spec 1.1), gait events and the
+normalised gait cycle (spec 8.4).
+
+:func:`gait_events` finds foot strikes and toe-offs by threshold crossings of a plate's vertical
+force (concrete data only); :func:`normalize_cycle` resamples a signal over one cycle to
+0..100 %; :func:`align_walking_direction` turns a trial walked along -X by 180 deg about Z.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxkin.numerics import concrete
+
+__all__ = [
+    "walking_direction",
+    "rotate_about_z",
+    "align_walking_direction",
+    "gait_events",
+    "normalize_cycle",
+]
+
+
+def walking_direction(O_UB) -> float:
+    """+1 if the root point moves along +X over the trial, -1 along -X (concrete input only)."""
+    O = np.asarray(O_UB)
+    if O.ndim != 2 or O.shape[1] != 3:
+        raise ValueError(f"O_UB must have shape (T, 3), got {O.shape}")
+    dx = float(O[-1, 0] - O[0, 0])
+    return 1.0 if dx >= 0 else -1.0
+
+
+def rotate_about_z(angle, segments: Mapping | None = None, grf=None, cop=None, free_moment=None):
+    """Rotate every global quantity of a trial about Z (spec 1.1; angle pi for walking in -X).
+
+    Args:
+        angle: rad; segments: dict of (T, 3, 3) rotations ("R_*") and (T, 3) points; grf, cop:
+            (T, 3); free_moment: (T,) (a vertical vector: unchanged).
+    Returns:
+        (segments, grf, cop, free_moment) rotated (None stays None).
+    """
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    Rz = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    seg = None
+    if segments is not None:
+        seg = {}
+        for k, v in segments.items():
+            v = jnp.asarray(v)
+            seg[k] = jnp.einsum("ij,...jk->...ik", Rz, v) if k.startswith("R_") else v @ Rz.T
+    rot = lambda x: None if x is None else jnp.asarray(x) @ Rz.T
+    return seg, rot(grf), rot(cop), free_moment
+
+
+def align_walking_direction(segments: Mapping, grf=None, cop=None, free_moment=None):
+    """Rotate a trial walked in -X by 180 deg about Z so that it walks along +X (spec 1.1).
+
+    Returns:
+        (segments, grf, cop, free_moment, direction) with direction the detected +1 / -1.
+    """
+    d = walking_direction(segments["O_UB"])
+    if d > 0:
+        return dict(segments), grf, cop, free_moment, d
+    return (*rotate_about_z(np.pi, segments, grf, cop, free_moment), d)
+
+
+# ----------------------------------------------------------------------------- gait cycle
+
+
+def gait_events(t, fz, threshold=20.0):
+    """Foot strikes and toe-offs from the vertical ground force (spec 8.4), by threshold crossing.
+
+    Args:
+        t: (T,) s; fz: (T,) N, F_G . Z of one plate; threshold: N.
+    Returns:
+        (strikes, toe_offs): numpy arrays of crossing times (linear interpolation), s.
+        Edge utility on concrete data (not for jit).
+    """
+    t = np.asarray(t, float)
+    fz = np.asarray(fz, float)
+    if t.shape != fz.shape or t.ndim != 1:
+        raise ValueError(f"t and fz must be 1-D of equal length, got {t.shape} and {fz.shape}")
+    on = np.nan_to_num(fz, nan=0.0) > threshold
+    strikes, offs = [], []
+    for k in np.flatnonzero(on[1:] != on[:-1]):
+        f0, f1 = np.nan_to_num(fz[k]), np.nan_to_num(fz[k + 1])
+        a = (threshold - f0) / (f1 - f0) if f1 != f0 else 0.0
+        tc = t[k] + a * (t[k + 1] - t[k])
+        (strikes if on[k + 1] else offs).append(tc)
+    return np.array(strikes), np.array(offs)
+
+
+def normalize_cycle(t, y, t_start, t_end, n: int = 101):
+    """Resample y(t) over one gait cycle [t_start, t_end] to 0..100 % (n points), linear interp.
+
+    Args:
+        t: (T,) s, increasing; y: (T,) or (T, k); t_start, t_end: s.
+    Returns:
+        (percent (n,), y (n,) or (n, k)).
+    """
+    t = jnp.asarray(t)
+    y = jnp.asarray(y)
+    if t.ndim != 1 or y.shape[0] != t.shape[0]:
+        raise ValueError(
+            f"y must have the length of t ({t.shape}) on its first axis, got {y.shape}"
+        )
+    if n < 2:
+        raise ValueError(f"n must be >= 2, got {n}")
+    tc = concrete(t_start), concrete(t_end)
+    if tc[0] is not None and tc[1] is not None and not float(tc[1]) > float(tc[0]):
+        raise ValueError(f"t_end must be > t_start, got {float(tc[0])} .. {float(tc[1])}")
+    pct = jnp.linspace(0.0, 100.0, n)
+    tq = t_start + (t_end - t_start) * pct / 100.0
+    if y.ndim == 1:
+        return pct, jnp.interp(tq, t, y)
+    return pct, jax.vmap(lambda col: jnp.interp(tq, t, col), in_axes=1, out_axes=1)(
+        y.reshape(y.shape[0], -1)
+    ).reshape((n,) + y.shape[1:])
