@@ -178,6 +178,9 @@ def _jitted(name: str):
         fns = {
             "smooth": jax.jit(smooth, static_argnames=("order",)),
             "inverse_dynamics": jax.jit(gc.inverse_dynamics),
+            "inverse_dynamics_kw": jax.jit(
+                gc.inverse_dynamics, static_argnames=("side", "design_axis", "length_joints")
+            ),
         }
         _JIT_CACHE[name] = fns[name]
     return _JIT_CACHE[name]
@@ -519,48 +522,69 @@ def winter_joint_angles(mk: dict) -> np.ndarray:
     return np.degrees(np.stack([hip, knee, ankle], axis=1))
 
 
-@study("gait_winter", WinterConfig)
-def run_winter(cfg: WinterConfig, out: Path) -> dict:
-    """Winter Table A.1 markers -> smoothed sagittal hip, knee, ankle angles (angles.csv)."""
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def _winter_load():
+    """Step 1: Winter's raw and filtered marker files and the uniform sample times (s)."""
     from jaxkin.io import read_winter_filtered, read_winter_table_a1
-    from jaxkin.smoothing import smooth
 
     raw = read_winter_table_a1()
     raw.require_complete()
-    names = raw.names
     # the file's TIME column is rounded to 1 ms; the trial is uniformly sampled at 69.9 Hz
     t = np.arange(raw.n_frames) / raw.rate_hz
+    return raw, read_winter_filtered(), t
+
+
+def _winter_angles(cfg: WinterConfig, raw, filt, t):
+    """Step 2: smoothed angles (ours), raw angles and the filtered file's angles, (T, 3) deg each."""
+    import jax
+
+    from jaxkin.smoothing import smooth
+
     sm = jax.jit(smooth, static_argnames=("order",))
     if cfg.smooth == "markers":
+        names = raw.names
         Y = np.concatenate([raw[n] for n in names], axis=1)
         Ys = np.asarray(sm(t, Y, cfg.fc_hz, order=cfg.order)[0])
         mk = {n: Ys[:, 2 * i : 2 * i + 2] for i, n in enumerate(names)}
         ang = winter_joint_angles(mk)
     else:
         ang = np.asarray(sm(t, winter_joint_angles(raw.markers), cfg.fc_hz, order=cfg.order)[0])
-    ang_raw = winter_joint_angles(raw.markers)
-    filt = read_winter_filtered()
-    ang_f = winter_joint_angles(filt.markers)
-    frame = np.arange(1, raw.n_frames + 1)
-    write_csv(
-        out / "angles.csv",
-        {"frame": frame, "hip_deg": ang[:, 0], "knee_deg": ang[:, 1], "ankle_deg": ang[:, 2]},
-        fmt="%.6g",
-    )
+    return ang, winter_joint_angles(raw.markers), winter_joint_angles(filt.markers)
+
+
+def _winter_summary(cfg: WinterConfig, n_frames: int, ang, ang_raw, ang_f) -> dict:
+    """Step 3: ranges and extremes over the stride, RMS differences over the interior frames."""
     # comparison: interior frames (spec 4.5: ends degrade), i.e. without 5 frames at each end
-    inner = slice(5, raw.n_frames - 5)
+    inner = slice(5, n_frames - 5)
     rms_f = np.sqrt(np.mean((ang[inner] - ang_f[inner]) ** 2, axis=0))
     rms_raw = np.sqrt(np.mean((ang[inner] - ang_raw[inner]) ** 2, axis=0))
+    stride = slice(WINTER_EVENTS["HCR"][0] - 1, WINTER_EVENTS["HCR"][1])
+    summary = {
+        "n_frames": int(n_frames),
+        "fc_hz": cfg.fc_hz,
+        "hip_range_deg": float(np.ptp(ang[stride, 0])),
+        "knee_range_deg": float(np.ptp(ang[stride, 1])),
+        "ankle_range_deg": float(np.ptp(ang[stride, 2])),
+        "knee_max_deg": float(ang[stride, 1].max()),
+        "hip_max_deg": float(ang[stride, 0].max()),
+        "hip_min_deg": float(ang[stride, 0].min()),
+        "ankle_max_deg": float(ang[stride, 2].max()),
+        "ankle_min_deg": float(ang[stride, 2].min()),
+    }
+    for k, j in enumerate(ISB_JOINTS):
+        summary[f"rms_vs_filtered_{j}_deg"] = float(rms_f[k])
+        summary[f"rms_vs_raw_{j}_deg"] = float(rms_raw[k])
+    return summary
+
+
+def _winter_figure(cfg: WinterConfig, out: Path, frame, ang, ang_raw, ang_f):
+    """Step 4: angles.png, raw / filtered file / ours with the gait events."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(3, 1, figsize=(7, 7.5), sharex=True)
-    for k, (ax, j) in enumerate(zip(axes, ("hip", "knee", "ankle"))):
+    for k, (ax, j) in enumerate(zip(axes, ISB_JOINTS)):
         ax.plot(frame, ang_raw[:, k], ".", color="0.6", ms=3, label="raw markers (Table A.1)")
         ax.plot(frame, ang_f[:, k], "k-", lw=2, label="filtered marker file (wn35b, unverified)")
         ax.plot(
@@ -582,22 +606,10 @@ def run_winter(cfg: WinterConfig, out: Path) -> dict:
     )
     axes[-1].set_xlabel("frame (69.9 Hz)")
     figure(out / "angles.png", fig)
-    stride = slice(WINTER_EVENTS["HCR"][0] - 1, WINTER_EVENTS["HCR"][1])
-    summary = {
-        "n_frames": int(raw.n_frames),
-        "fc_hz": cfg.fc_hz,
-        "hip_range_deg": float(np.ptp(ang[stride, 0])),
-        "knee_range_deg": float(np.ptp(ang[stride, 1])),
-        "ankle_range_deg": float(np.ptp(ang[stride, 2])),
-        "knee_max_deg": float(ang[stride, 1].max()),
-        "hip_max_deg": float(ang[stride, 0].max()),
-        "hip_min_deg": float(ang[stride, 0].min()),
-        "ankle_max_deg": float(ang[stride, 2].max()),
-        "ankle_min_deg": float(ang[stride, 2].min()),
-    }
-    for k, j in enumerate(("hip", "knee", "ankle")):
-        summary[f"rms_vs_filtered_{j}_deg"] = float(rms_f[k])
-        summary[f"rms_vs_raw_{j}_deg"] = float(rms_raw[k])
+
+
+def _winter_notes(cfg: WinterConfig, out: Path, summary: dict):
+    """Step 5: notes.md (method, comparison table)."""
     lines = [
         "Winter (2009) Appendix A, Table A.1 raw sagittal markers (cm -> m), 106 frames at 69.9 Hz, "
         f"smoothed with the natural quintic spline at {cfg.fc_hz:g} Hz ({cfg.smooth} smoothed), then "
@@ -615,8 +627,11 @@ def run_winter(cfg: WinterConfig, out: Path) -> dict:
         "| joint | vs filtered file | vs raw | range over the stride (HCR 28 -> 97) |",
         "|---|---|---|---|",
     ]
-    for k, j in enumerate(("hip", "knee", "ankle")):
-        lines.append(f"| {j} | {rms_f[k]:.2f} | {rms_raw[k]:.2f} | {np.ptp(ang[stride, k]):.1f} |")
+    for j in ISB_JOINTS:
+        lines.append(
+            f"| {j} | {summary[f'rms_vs_filtered_{j}_deg']:.2f} | {summary[f'rms_vs_raw_{j}_deg']:.2f} "
+            f"| {summary[f'{j}_range_deg']:.1f} |"
+        )
     lines += [
         "",
         "Differences from the filtered file of up to about a degree are the size expected from "
@@ -624,6 +639,25 @@ def run_winter(cfg: WinterConfig, out: Path) -> dict:
         "between the files) over 0.1-0.4 m segment lines.",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
+
+
+@study("gait_winter", WinterConfig)
+def run_winter(cfg: WinterConfig, out: Path) -> dict:
+    """Winter Table A.1 markers -> smoothed sagittal hip, knee, ankle angles (angles.csv)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    raw, filt, t = _winter_load()
+    ang, ang_raw, ang_f = _winter_angles(cfg, raw, filt, t)
+    frame = np.arange(1, raw.n_frames + 1)
+    write_csv(
+        out / "angles.csv",
+        {"frame": frame, "hip_deg": ang[:, 0], "knee_deg": ang[:, 1], "ankle_deg": ang[:, 2]},
+        fmt="%.6g",
+    )
+    summary = _winter_summary(cfg, raw.n_frames, ang, ang_raw, ang_f)
+    _winter_figure(cfg, out, frame, ang, ang_raw, ang_f)
+    _winter_notes(cfg, out, summary)
     return summary
 
 
@@ -723,45 +757,27 @@ def _smooth_step(x):
     return 0.5 - 0.5 * jnp.cos(np.pi * x)
 
 
-def synthetic_trial(
-    design,
-    cycle_s: float = 1.0,
-    rate_hz: float = 120.0,
-    t_start_cycles: float = 0.0,
-    t_end_cycles: float = 1.0,
-    sway_m: float = 0.02,
-    bounce_m: float = 0.012,
-    speed_variation: float = 0.1,
-    free_moment_Nm: float = 2.0,
-):
-    """A synthetic 3-D walking trial for the chain (see the section comment above).
-
-    Args:
-        design: gait_chain.Design (geometry and masses of both legs; no added mass expected).
-        cycle_s: stride time (s); rate_hz: camera rate (Hz); t_start_cycles / t_end_cycles: the
-            record in cycles (0 = left foot strike); sway_m: lateral sway amplitude (m);
-        free_moment_Nm: amplitude of the free moment during each stance (N m).
-    Returns:
-        dict of numpy arrays: t (T,), phase (T,), q_left / qd_left / qdd_left and the right ones
-        (T, 15), grf / cop / free_moment per foot ("left", "right"), segments_left /
-        segments_right (segment poses and joint centres from the chain's FK), foot_slip_m, and the
-        functions q_fn(phase) -> (q_left, q_right) for further sampling.
-    """
-    import jax
-    import jax.numpy as jnp
-
+def _gs_foot_points(design):
+    """Foot pitch beta (rad) in standing and the heel / metatarsal sole points in {FT} (m)."""
     import jaxkin as jk
-    from jaxkin.mechanisms import gait_chain as gc
 
-    K = GS_HARMONICS
-    coefs = {k: _keypoint_curve(v, K) for k, v in GS_KEYPOINTS.items()}
-    sgnL, sgnR = gc.anatomical_sign("left"), gc.anatomical_sign("right")
     # foot frame: x from the ankle to the metatarsal head, pitched down by beta in standing
     Lft = float(np.linalg.norm(np.asarray(design.p_toe[0])))
     beta = float(np.arcsin((GS_FOOT["ankle_height"] - GS_FOOT["toe_height"]) / Lft))
     Rb = np.asarray(jk.spatial.roty(beta))
     heel_local = Rb.T @ np.array([-GS_FOOT["heel_back"], 0.0, -GS_FOOT["ankle_height"]])
     toe_local = Rb.T @ np.array([Lft * np.cos(beta), 0.0, -GS_FOOT["ankle_height"]])
+    return beta, heel_local, toe_local
+
+
+def _gs_rotations(beta):
+    """q_rot(phase) -> (q_left, q_right) (15,) without root translation, from the key points."""
+    import jax.numpy as jnp
+
+    from jaxkin.mechanisms import gait_chain as gc
+
+    coefs = {k: _keypoint_curve(v, GS_HARMONICS) for k, v in GS_KEYPOINTS.items()}
+    sgnL, sgnR = gc.anatomical_sign("left"), gc.anatomical_sign("right")
 
     def leg_angles(ph, sgn):
         anat = jnp.stack(
@@ -792,23 +808,33 @@ def synthetic_trial(
         qR = jnp.concatenate([jnp.zeros(3), ub, leg_angles(ph - 0.5, sgnR)])
         return qL, qR
 
-    mL, mR = gc.build(design, "left"), gc.build(design, "right")
+    return q_rot
 
-    def sole_points(ph):
-        qL, qR = q_rot(ph)
-        pts = []
-        for model, q in ((mL, qL), (mR, qR)):
-            R, p = jk.forward_kinematics(model, q)
-            for loc in (heel_local, toe_local):
-                pts.append(p[gc.BODY_FT] + R[gc.BODY_FT] @ jnp.asarray(loc))
-        return jnp.stack(pts)  # (4, 3) relative to the root
 
-    # root trajectory (prescribed, smooth): height lowest in double support (5 %, 55 %) and highest
-    # in mid-stance; forward speed v (1 + eps cos) slowest in mid-stance; v and the mean height are
-    # chosen so that the left foot is on the floor and on average still in single support
-    fk_left = jax.vmap(lambda p: sole_points(p)[:2])
+def _gs_root_motion(models, q_rot, heel_local, toe_local, sway_m, bounce_m, speed_variation):
+    """q_fn(phase) -> (q_left, q_right) with the root trajectory, and the stride (m).
+
+    Root height lowest in double support (5 %, 55 %) and highest in mid-stance; forward speed
+    v (1 + eps cos) slowest in mid-stance; v and the mean height are chosen so that the left foot
+    is on the floor and on average still in single support.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+    from jaxkin.mechanisms import gait_chain as gc
+
+    mL, _ = models
+
+    def left_sole_points(ph):
+        q = q_rot(ph)[0]
+        R, p = jk.forward_kinematics(mL, q)
+        return jnp.stack(
+            [p[gc.BODY_FT] + R[gc.BODY_FT] @ jnp.asarray(loc) for loc in (heel_local, toe_local)]
+        )  # (2, 3) left heel / toe relative to the root
+
     ph_f = np.linspace(0.15, 0.45, 31)
-    P = np.asarray(fk_left(jnp.asarray(ph_f)))  # (N, 2 points, 3) left heel / toe rel. to root
+    P = np.asarray(jax.jit(jax.vmap(left_sole_points))(jnp.asarray(ph_f)))
     ankle_x = 0.5 * (P[:, 0, 0] + P[:, 1, 0])
     stride = -float(np.polyfit(ph_f, ankle_x, 1)[0])  # root travel per cycle (m)
     z0 = -float(np.min(P[np.argmin(np.abs(ph_f - 0.30)), :, 2]))  # foot flat at 30 %
@@ -821,32 +847,46 @@ def synthetic_trial(
         root = jnp.stack([sway_m * jnp.sin(2 * np.pi * ph), x, z])
         return qL.at[:3].set(root), qR.at[:3].set(root)
 
-    tree = gc.build_tree(design)
+    return q_fn, stride
 
-    def q_tree(ph):
-        qL, qR = q_fn(ph)
-        return jnp.concatenate([qL, qR[6:]])
 
-    def com(ph):
-        return jk.center_of_mass(tree, q_tree(ph))[1]
+def _gs_kinematics(q_fn, ph, cycle_s):
+    """q, qd, qdd (T, 15) of both legs at the phases ph, exact (forward-mode autodiff in phase)."""
+    import jax
 
-    mtot = float(jnp.sum(tree.mass))
-    t = (
-        np.arange(
-            int(round(t_start_cycles * cycle_s * rate_hz)),
-            int(round(t_end_cycles * cycle_s * rate_hz)) + 1,
-        )
-        / rate_hz
-    )
-    ph = jnp.asarray(t / cycle_s)
     dq = jax.jacfwd(q_fn)
     ddq = jax.jacfwd(dq)
-    qL, qR = jax.vmap(q_fn)(ph)
-    qdL, qdR = (x / cycle_s for x in jax.vmap(dq)(ph))
-    qddL, qddR = (x / cycle_s**2 for x in jax.vmap(ddq)(ph))
-    a_com = jax.vmap(jax.jacfwd(jax.jacfwd(com)))(ph) / cycle_s**2
-    F_tot = mtot * (a_com + jnp.array([0.0, 0.0, float(design.gravity)]))
-    frac = np.asarray(ph) % 1.0
+
+    @jax.jit
+    def all_rates(ph):
+        return jax.vmap(q_fn)(ph), jax.vmap(dq)(ph), jax.vmap(ddq)(ph)
+
+    (qL, qR), (qdL, qdR), (qddL, qddR) = all_rates(ph)
+    qdL, qdR = (x / cycle_s for x in (qdL, qdR))
+    qddL, qddR = (x / cycle_s**2 for x in (qddL, qddR))
+    return (qL, qdL, qddL), (qR, qdR, qddR)
+
+
+def _gs_total_force(design, tree, q_fn, ph, cycle_s):
+    """Total ground force M (a_COM - g) (T, 3) N of the two-leg tree along the trial."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+
+    def com(p):
+        qL, qR = q_fn(p)
+        return jk.center_of_mass(tree, jnp.concatenate([qL, qR[6:]]))[1]
+
+    mtot = float(jnp.sum(tree.mass))
+    a_com = jax.jit(jax.vmap(jax.jacfwd(jax.jacfwd(com))))(ph) / cycle_s**2
+    return mtot, mtot * (a_com + jnp.array([0.0, 0.0, float(design.gravity)]))
+
+
+def _gs_left_weight(frac):
+    """Share of the total force on the left foot: smooth double-support steps, 0 in left swing."""
+    import jax.numpy as jnp
+
     wL = jnp.where(
         frac < GS_DOUBLE_SUPPORT,
         _smooth_step(frac / GS_DOUBLE_SUPPORT),
@@ -856,7 +896,109 @@ def synthetic_trial(
             1.0 - _smooth_step((frac - (GS_STANCE_END - GS_DOUBLE_SUPPORT)) / GS_DOUBLE_SUPPORT),
         ),
     )
-    wL = jnp.where(frac < GS_STANCE_END, wL, 0.0)
+    return jnp.where(frac < GS_STANCE_END, wL, 0.0)
+
+
+def _gs_side(design, model, side, kin, wgt, F_tot, t, ph, shift, feet, free_moment_Nm):
+    """The per-side entries of the trial dict: q, qd, qdd, wrench, segment poses, foot sliding."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+    from jaxkin.mechanisms import gait_chain as gc
+
+    heel_local, toe_local = feet
+    q, qd, qdd = kin
+    R, p = jax.jit(jax.vmap(jk.forward_kinematics, in_axes=(None, 0)))(model, q)
+    Rf, pf = R[:, gc.BODY_FT], p[:, gc.BODY_FT]
+    heel = pf + jnp.einsum("tij,j->ti", Rf, jnp.asarray(heel_local))
+    toe = pf + jnp.einsum("tij,j->ti", Rf, jnp.asarray(toe_local))
+    sp = ((np.asarray(ph) - shift) % 1.0) / GS_STANCE_END  # stance progress 0..1
+    s = jnp.asarray(np.clip(sp, 0, 1))
+    cop = heel + s[:, None] * (toe - heel)
+    cop = cop.at[:, 2].set(0.0)
+    in_stance = sp < 1.0
+    grf = np.asarray(wgt)[:, None] * np.asarray(F_tot)
+    tz = np.where(in_stance, free_moment_Nm * np.sin(2 * np.pi * np.clip(sp, 0, 1)), 0.0) * (
+        1 if side == "left" else -1
+    )
+    si = gc.SIDES.index(side)
+    seg = {
+        "R_UB": R[:, gc.BODY_UB],
+        "R_TH": R[:, gc.BODY_TH],
+        "R_SH": R[:, gc.BODY_SH],
+        "R_FT": Rf,
+        "O_UB": p[:, gc.BODY_UB],
+        "HJC": p[:, gc.BODY_TH],
+        "KJC": p[:, gc.BODY_SH],
+        "AJC": pf,
+        "TOE": pf + jnp.einsum("tij,j->ti", Rf, design.p_toe[si]),
+    }
+    out = {}
+    out[f"q_{side}"], out[f"qd_{side}"], out[f"qdd_{side}"] = (np.asarray(x) for x in (q, qd, qdd))
+    out[f"grf_{side}"], out[f"cop_{side}"], out[f"free_moment_{side}"] = (
+        grf,
+        np.asarray(cop),
+        tz,
+    )
+    out[f"segments_{side}"] = {k: np.asarray(v) for k, v in seg.items()}
+    # sliding of the lowest sole point during single support: its horizontal speed (m/s)
+    ss = in_stance & (np.asarray(wgt) > 0.999)
+    pts = np.stack([np.asarray(heel), np.asarray(toe)])
+    vel = np.gradient(pts[..., :2], t, axis=1)
+    low = np.argmin(pts[..., 2], axis=0)
+    speed = np.linalg.norm(vel[low, np.arange(len(t))], axis=1)
+    out[f"contact_speed_rms_{side}_mps"] = (
+        float(np.sqrt(np.mean(speed[ss] ** 2))) if ss.any() else 0.0
+    )
+    return out
+
+
+def synthetic_trial(
+    design,
+    cycle_s: float = 1.0,
+    rate_hz: float = 120.0,
+    t_start_cycles: float = 0.0,
+    t_end_cycles: float = 1.0,
+    sway_m: float = 0.02,
+    bounce_m: float = 0.012,
+    speed_variation: float = 0.1,
+    free_moment_Nm: float = 2.0,
+):
+    """A synthetic 3-D walking trial for the chain (see the section comment above).
+
+    Args:
+        design: gait_chain.Design (geometry and masses of both legs; no added mass expected).
+        cycle_s: stride time (s); rate_hz: camera rate (Hz); t_start_cycles / t_end_cycles: the
+            record in cycles (0 = left foot strike); sway_m: lateral sway amplitude (m);
+        free_moment_Nm: amplitude of the free moment during each stance (N m).
+    Returns:
+        dict of numpy arrays: t (T,), phase (T,), q_left / qd_left / qdd_left and the right ones
+        (T, 15), grf / cop / free_moment per foot ("left", "right"), segments_left /
+        segments_right (segment poses and joint centres from the chain's FK), foot_slip_m, and the
+        functions q_fn(phase) -> (q_left, q_right) for further sampling.
+    """
+    import jax.numpy as jnp
+
+    from jaxkin.mechanisms import gait_chain as gc
+
+    beta, heel_local, toe_local = _gs_foot_points(design)
+    q_rot = _gs_rotations(beta)
+    models = gc.build(design, "left"), gc.build(design, "right")
+    q_fn, stride = _gs_root_motion(
+        models, q_rot, heel_local, toe_local, sway_m, bounce_m, speed_variation
+    )
+    t = (
+        np.arange(
+            int(round(t_start_cycles * cycle_s * rate_hz)),
+            int(round(t_end_cycles * cycle_s * rate_hz)) + 1,
+        )
+        / rate_hz
+    )
+    ph = jnp.asarray(t / cycle_s)
+    kin = _gs_kinematics(q_fn, ph, cycle_s)
+    mtot, F_tot = _gs_total_force(design, gc.build_tree(design), q_fn, ph, cycle_s)
+    wL = _gs_left_weight(np.asarray(ph) % 1.0)
     out = {
         "t": t,
         "phase": np.asarray(ph),
@@ -865,53 +1007,21 @@ def synthetic_trial(
         "stride_m": stride,
         "beta_rad": beta,
     }
-    for side, q, qd, qdd, wgt, shift in (
-        ("left", qL, qdL, qddL, wL, 0.0),
-        ("right", qR, qdR, qddR, 1.0 - wL, 0.5),
-    ):
-        model = mL if side == "left" else mR
-        R, p = jax.vmap(jk.forward_kinematics, in_axes=(None, 0))(model, q)
-        Rf, pf = R[:, gc.BODY_FT], p[:, gc.BODY_FT]
-        heel = pf + jnp.einsum("tij,j->ti", Rf, jnp.asarray(heel_local))
-        toe = pf + jnp.einsum("tij,j->ti", Rf, jnp.asarray(toe_local))
-        sp = ((np.asarray(ph) - shift) % 1.0) / GS_STANCE_END  # stance progress 0..1
-        s = jnp.asarray(np.clip(sp, 0, 1))
-        cop = heel + s[:, None] * (toe - heel)
-        cop = cop.at[:, 2].set(0.0)
-        in_stance = sp < 1.0
-        grf = np.asarray(wgt)[:, None] * np.asarray(F_tot)
-        tz = np.where(in_stance, free_moment_Nm * np.sin(2 * np.pi * np.clip(sp, 0, 1)), 0.0) * (
-            1 if side == "left" else -1
-        )
-        si = gc.SIDES.index(side)
-        seg = {
-            "R_UB": R[:, gc.BODY_UB],
-            "R_TH": R[:, gc.BODY_TH],
-            "R_SH": R[:, gc.BODY_SH],
-            "R_FT": Rf,
-            "O_UB": p[:, gc.BODY_UB],
-            "HJC": p[:, gc.BODY_TH],
-            "KJC": p[:, gc.BODY_SH],
-            "AJC": pf,
-            "TOE": pf + jnp.einsum("tij,j->ti", Rf, design.p_toe[si]),
-        }
-        out[f"q_{side}"], out[f"qd_{side}"], out[f"qdd_{side}"] = (
-            np.asarray(x) for x in (q, qd, qdd)
-        )
-        out[f"grf_{side}"], out[f"cop_{side}"], out[f"free_moment_{side}"] = (
-            grf,
-            np.asarray(cop),
-            tz,
-        )
-        out[f"segments_{side}"] = {k: np.asarray(v) for k, v in seg.items()}
-        # sliding of the lowest sole point during single support: its horizontal speed (m/s)
-        ss = in_stance & (np.asarray(wgt) > 0.999)
-        pts = np.stack([np.asarray(heel), np.asarray(toe)])
-        vel = np.gradient(pts[..., :2], t, axis=1)
-        low = np.argmin(pts[..., 2], axis=0)
-        speed = np.linalg.norm(vel[low, np.arange(len(t))], axis=1)
-        out[f"contact_speed_rms_{side}_mps"] = (
-            float(np.sqrt(np.mean(speed[ss] ** 2))) if ss.any() else 0.0
+    for k, (side, wgt, shift) in enumerate((("left", wL, 0.0), ("right", 1.0 - wL, 0.5))):
+        out.update(
+            _gs_side(
+                design,
+                models[k],
+                side,
+                kin[k],
+                wgt,
+                F_tot,
+                t,
+                ph,
+                shift,
+                (heel_local, toe_local),
+                free_moment_Nm,
+            )
         )
     out["q_fn"] = q_fn
     return out
@@ -991,10 +1101,9 @@ def _gs_trial(cfg):
 
 
 def _moments(design, trial, side="left", **kw):
-    from jaxkin.mechanisms import gait_chain as gc
-
+    """Raw tau (T, 15) of one leg of a trial (jitted: one compilation per Design structure)."""
     return np.asarray(
-        gc.inverse_dynamics(
+        _jitted("inverse_dynamics_kw")(
             design,
             trial[f"q_{side}"],
             trial[f"qd_{side}"],
@@ -1026,8 +1135,6 @@ def _time_varying_lengths(design, trial, amp):
     import jax
     import jax.numpy as jnp
 
-    from jaxkin.mechanisms import gait_chain as gc
-
     (sK, sdK, sddK), (sA, sdA, sddA), (sT, _, _) = _length_series(trial, amp)
     T = len(trial["t"])
     # b1: a Design per frame, p_K(t) = s_K(t) p_K etc. (rates of change ignored)
@@ -1052,7 +1159,7 @@ def _time_varying_lengths(design, trial, amp):
     qd17 = ins(trial["qd_left"], sdK, sdA)
     qdd17 = ins(trial["qdd_left"], sddK, sddA)
     tau17 = np.asarray(
-        gc.inverse_dynamics(
+        _jitted("inverse_dynamics_kw")(
             design,
             q17,
             qd17,
@@ -1093,19 +1200,10 @@ def _gs_plot(out, name, title, pct, curves, ylabel="moment (N m)"):
     figure(out / f"{name}.png", fig)
 
 
-@study("gait_studies", StudiesConfig)
-def run_studies(cfg: StudiesConfig, out: Path) -> dict:
-    """All parameter studies of spec 11 on the synthetic walking trial."""
-    import jax
-
-    jax.config.update("jax_enable_x64", True)
+def _gs_compute(cfg: StudiesConfig, B, trial) -> dict:
+    """Step 2: raw tau (T, 15) of every study of spec 11 on the baseline kinematics and wrench."""
     from jaxkin.mechanisms import gait_chain as gc
 
-    B, trial = _gs_trial(cfg)
-    pct = 100.0 * (trial["phase"] - trial["phase"][0]) / (trial["phase"][-1] - trial["phase"][0])
-    stance, swing = _phase_masks(trial)
-    curves = {}  # name -> (T, 3) sagittal moments (extensor positive)
-    raw = {}
     tasks = [
         ("B", lambda: _moments(B, trial)),
         ("inertia_off", lambda: _moments(B.replace(inertia_scale=0.0), trial)),
@@ -1145,16 +1243,17 @@ def run_studies(cfg: StudiesConfig, out: Path) -> dict:
     tasks.append(("right_B", lambda: _moments(B, trial, side="right")))
     tasks.append(("right_asym_concentrated", lambda: _moments(A, trial, side="right")))
     tasks.append(("right_asym_distributed", lambda: _moments(Ad, trial, side="right")))
-    for name, fn in progress(tasks, desc="gait_studies"):
-        raw[name] = fn()
-        curves[name] = _sagittal(raw[name])
+    return {name: fn() for name, fn in progress(tasks, desc="gait_studies")}
 
-    summary = {
-        "n_samples": len(trial["t"]),
-        "stride_m": trial["stride_m"],
-        "contact_speed_rms_left_mps": trial["contact_speed_rms_left_mps"],
-        "grf_peak_vertical_bw": float(trial["grf_left"][:, 2].max() / (trial["mass_total"] * 9.81)),
-    }
+
+def _gs_peaks(trial, curves) -> tuple[dict, dict]:
+    """Step 3a: stance / swing peaks of every curve and their differences from the baseline.
+
+    Returns:
+        (summary entries, peaks.csv columns).
+    """
+    stance, swing = _phase_masks(trial)
+    summary = {}
     rows = {"name": [], "joint": [], "phase": [], "peak": [], "peak_diff": [], "max_abs_diff": []}
     for name, y in curves.items():
         base = curves["right_B"] if name.startswith("right_") else curves["B"]
@@ -1174,6 +1273,13 @@ def run_studies(cfg: StudiesConfig, out: Path) -> dict:
                 rows["peak"].append(pk)
                 rows["peak_diff"].append(pk - pkB)
                 rows["max_abs_diff"].append(mad)
+    return summary, rows
+
+
+def _gs_identities(cfg: StudiesConfig, B, trial, raw) -> dict:
+    """Step 3b: the exact identities of spec 11.2 / 7.3 and the generator's force balance."""
+    _, swing = _phase_masks(trial)
+    summary = {}
     # spec 11.2 identities: exactly equally spaced; kappa = 0 without contact: tau_7..15 = 0
     if {0.0, 1.0, 2.0} <= set(cfg.kappas):
         r0, r1, r2 = raw["mass_k0"], raw["mass_k1"], raw["mass_k2"]
@@ -1186,6 +1292,12 @@ def run_studies(cfg: StudiesConfig, out: Path) -> dict:
     # the tree check of the generator: both feet's forces balance M (a_COM - g) exactly
     tau_tree = _tree_root_force(B, trial)
     summary["tree_root_force_residual_max_N"] = float(np.max(np.abs(tau_tree)))
+    return summary
+
+
+def _gs_tables(out: Path, trial, pct, curves, rows):
+    """Step 4: moments.csv (every curve), trial.csv (the left leg's inputs), peaks.csv."""
+    import csv
 
     cols = {"percent": pct}
     for name, y in curves.items():
@@ -1205,15 +1317,15 @@ def run_studies(cfg: StudiesConfig, out: Path) -> dict:
             "free_moment_left": trial["free_moment_left"],
         },
     )
-    import csv
-
     with open(out / "peaks.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(list(rows))
         for r in zip(*rows.values()):
             w.writerow([x if isinstance(x, str) else f"{x:.6g}" for x in r])
 
-    # figures, one per study (the source shows the moment curves of each study)
+
+def _gs_figures(out: Path, cfg: StudiesConfig, pct, curves):
+    """Step 5: one figure per study (the source shows the moment curves of each study)."""
     base = {"B (baseline)": (curves["B"], "k-")}
     _gs_plot(
         out,
@@ -1286,9 +1398,31 @@ def run_studies(cfg: StudiesConfig, out: Path) -> dict:
         },
     )
 
+
+@study("gait_studies", StudiesConfig)
+def run_studies(cfg: StudiesConfig, out: Path) -> dict:
+    """All parameter studies of spec 11 on the synthetic walking trial."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    B, trial = _gs_trial(cfg)  # step 1: the trial
+    pct = 100.0 * (trial["phase"] - trial["phase"][0]) / (trial["phase"][-1] - trial["phase"][0])
+    raw = _gs_compute(cfg, B, trial)
+    curves = {name: _sagittal(tau) for name, tau in raw.items()}  # extensor positive, (T, 3)
+    summary = {
+        "n_samples": len(trial["t"]),
+        "stride_m": trial["stride_m"],
+        "contact_speed_rms_left_mps": trial["contact_speed_rms_left_mps"],
+        "grf_peak_vertical_bw": float(trial["grf_left"][:, 2].max() / (trial["mass_total"] * 9.81)),
+    }
+    peaks, rows = _gs_peaks(trial, curves)
+    summary.update(peaks)
+    summary.update(_gs_identities(cfg, B, trial, raw))
+    _gs_tables(out, trial, pct, curves, rows)
+    _gs_figures(out, cfg, pct, curves)
     if cfg.pipeline:
         summary.update(_pipeline_check(cfg, B, out))
-    _gs_notes(out, cfg, trial, summary)
+    _gs_notes(out, cfg, trial, summary)  # step 6: notes
     return summary
 
 
@@ -1306,7 +1440,7 @@ def _tree_root_force(design, trial):
     tz = np.stack([trial["free_moment_left"], trial["free_moment_right"]], axis=1)
     # out of contact the COP is irrelevant (zero wrench): keep it finite
     cop = np.where(np.isfinite(cop), cop, 0.0)
-    tau = jax.vmap(gc.inverse_dynamics_tree_sample, in_axes=(None, 0, 0, 0, 0, 0, 0))(
+    tau = jax.jit(jax.vmap(gc.inverse_dynamics_tree_sample, in_axes=(None, 0, 0, 0, 0, 0, 0)))(
         design, jnp.asarray(qt), qdt, qddt, grf, cop, tz
     )
     # only the force components are balanced by construction; below the 20 N threshold the
@@ -1323,10 +1457,10 @@ def _pipeline_check(cfg, design, out):
     long = synthetic_trial(design, cfg.cycle_s, cfg.rate_hz, t_start_cycles=-0.3, t_end_cycles=1.3)
     q = np.asarray(gc.joint_angles(long["segments_left"]))
     qs, qd, qdd = (
-        np.asarray(x) for x in gc.smooth(long["t"], q, fc_hz=cfg.pipeline_fc_hz, order=5)
+        np.asarray(x) for x in _jitted("smooth")(long["t"], q, cfg.pipeline_fc_hz, order=5)
     )
     tau_p = np.asarray(
-        gc.inverse_dynamics(
+        _jitted("inverse_dynamics")(
             design, qs, qd, qdd, long["grf_left"], long["cop_left"], long["free_moment_left"]
         )
     )
@@ -1442,20 +1576,18 @@ def _sensitivity_params(design):
     return out
 
 
-@study("gait_sensitivity", StudiesConfig)
-def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
-    """d(hip, knee, ankle sagittal moment)(t) / d(every segment parameter) by jax.jacfwd, ranked."""
+def _sens_compute(B, trial):
+    """Step 2: the sagittal moments y0 (T, 3), their Jacobian (a Design of (T, 3, *leaf)) and
+    ``sagittal(design)`` (jitted; reused for the finite variations)."""
     import jax
     import jax.numpy as jnp
 
-    jax.config.update("jax_enable_x64", True)
     from jaxkin.mechanisms import gait_chain as gc
 
-    B, trial = _gs_trial(cfg)
     sgn = jnp.array([s for _, s in GS_SAGITTAL])
     idx = np.array([i for i, _ in GS_SAGITTAL])
 
-    def sagittal(d):
+    def sagittal_moments(d):
         tau = gc.inverse_dynamics(
             d,
             trial["q_left"],
@@ -1467,11 +1599,16 @@ def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
         )
         return tau[:, idx] * sgn
 
+    sagittal = jax.jit(sagittal_moments)
     y0 = np.asarray(sagittal(B))
-    J = jax.jacfwd(sagittal)(B)  # a Design of (T, 3, *leaf shape) derivatives
-    params = _sensitivity_params(B)
+    J = jax.jit(jax.jacfwd(sagittal_moments))(B)
+    return y0, J, sagittal
+
+
+def _sens_rows(cfg: StudiesConfig, B, J) -> list:
+    """Step 3: (label, kind, value, step, RMS (3), max (3)) per parameter, largest effect first."""
     rows = []
-    for label, field, ix, kind in params:
+    for label, field, ix, kind in _sensitivity_params(B):
         d = np.asarray(getattr(J, field))[(slice(None), slice(None)) + ix]  # (T, 3)
         val = float(np.asarray(getattr(B, field))[ix])
         step = {"rel": cfg.perturbation_rel * val, "len": cfg.perturbation_m, "abs": 1.0}[kind]
@@ -1480,6 +1617,11 @@ def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
             (label, kind, val, step, *np.sqrt(np.mean(dy**2, axis=0)), *np.max(np.abs(dy), axis=0))
         )
     rows.sort(key=lambda r: -max(r[4:7]))
+    return rows
+
+
+def _sens_table(out: Path, rows):
+    """Step 4: sensitivity.csv."""
     import csv
 
     with open(out / "sensitivity.csv", "w", newline="") as f:
@@ -1500,6 +1642,14 @@ def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
         )
         for r in rows:
             w.writerow([r[0], r[1]] + [f"{x:.6g}" for x in r[2:]])
+
+
+def _sens_summary(B, rows, y0, J, sagittal) -> tuple[dict, dict]:
+    """Step 5: per-parameter RMS effects, the HAT check and the linear predictions of spec 11.
+
+    Returns:
+        (summary, {study: max error of the linear prediction (N m)}).
+    """
     summary = {"n_parameters": len(rows)}
     for r in rows:
         key = r[0].replace("[", "_").replace("]", "").replace(".", "_").replace(" (per kg)", "")
@@ -1519,7 +1669,11 @@ def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
         lin[name] = float(np.max(np.abs(actual - pred)))
         summary[f"linear_prediction_max_err_{name.replace('.', '')}_Nm"] = lin[name]
         summary[f"actual_max_change_{name.replace('.', '')}_Nm"] = float(np.max(np.abs(actual)))
-    # figure: the top 15 by RMS effect
+    return summary, lin
+
+
+def _sens_figure(out: Path, rows):
+    """Step 6: sensitivity_ranked.png, the top 15 by RMS effect."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -1542,6 +1696,10 @@ def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
     ax.legend()
     ax.set_title("Joint-moment sensitivity to segment parameters (jax.jacfwd)")
     figure(out / "sensitivity_ranked.png", fig)
+
+
+def _sens_notes(out: Path, cfg: StudiesConfig, rows, summary, lin):
+    """Step 7: notes.md (method, the top 25, the checks)."""
     lines = [
         "Sensitivity of the sagittal hip, knee and ankle moments (extensor positive) over the synthetic",
         "gait cycle of `gait_studies` to every parameter of the Design, by forward-mode autodiff",
@@ -1568,4 +1726,19 @@ def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
         + ". Mass scale and inertia on/off are exactly linear; the length scale is not.",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
+
+
+@study("gait_sensitivity", StudiesConfig)
+def run_sensitivity(cfg: StudiesConfig, out: Path) -> dict:
+    """d(hip, knee, ankle sagittal moment)(t) / d(every segment parameter) by jax.jacfwd, ranked."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    B, trial = _gs_trial(cfg)  # step 1: the trial
+    y0, J, sagittal = _sens_compute(B, trial)
+    rows = _sens_rows(cfg, B, J)
+    _sens_table(out, rows)
+    summary, lin = _sens_summary(B, rows, y0, J, sagittal)
+    _sens_figure(out, rows)
+    _sens_notes(out, cfg, rows, summary, lin)
     return summary
