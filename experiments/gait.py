@@ -172,6 +172,7 @@ def _jitted(name: str):
     if name not in _JIT_CACHE:
         import jax
 
+        import jaxkin as jk
         from jaxkin.mechanisms import gait_chain as gc
         from jaxkin.smoothing import smooth
 
@@ -181,6 +182,7 @@ def _jitted(name: str):
             "inverse_dynamics_kw": jax.jit(
                 gc.inverse_dynamics, static_argnames=("side", "design_axis", "length_joints")
             ),
+            "forward_kinematics": jax.jit(jax.vmap(jk.forward_kinematics, in_axes=(None, 0))),
         }
         _JIT_CACHE[name] = fns[name]
     return _JIT_CACHE[name]
@@ -901,15 +903,13 @@ def _gs_left_weight(frac):
 
 def _gs_side(design, model, side, kin, wgt, F_tot, t, ph, shift, feet, free_moment_Nm):
     """The per-side entries of the trial dict: q, qd, qdd, wrench, segment poses, foot sliding."""
-    import jax
     import jax.numpy as jnp
 
-    import jaxkin as jk
     from jaxkin.mechanisms import gait_chain as gc
 
     heel_local, toe_local = feet
     q, qd, qdd = kin
-    R, p = jax.jit(jax.vmap(jk.forward_kinematics, in_axes=(None, 0)))(model, q)
+    R, p = _jitted("forward_kinematics")(model, q)  # one compilation for both legs
     Rf, pf = R[:, gc.BODY_FT], p[:, gc.BODY_FT]
     heel = pf + jnp.einsum("tij,j->ti", Rf, jnp.asarray(heel_local))
     toe = pf + jnp.einsum("tij,j->ti", Rf, jnp.asarray(toe_local))

@@ -88,10 +88,18 @@ def _f_ext(nb, foot, grf, cop, tz):
     return f
 
 
+# One jitted function per API and static arguments, shared by every test of this module: the
+# chain is small, its compilation is what costs. The fast tests batch N_FAST states so that
+# _id_batch compiles once per side.
+N_FAST = 200
 _id_batch = jax.jit(
     jax.vmap(gc.inverse_dynamics_sample, in_axes=(None, 0, 0, 0, 0, 0, 0, None, None, None)),
     static_argnums=(7, 9),
 )
+_id_sample = jax.jit(gc.inverse_dynamics_sample, static_argnames=("side", "length_joints"))
+_id_series = jax.jit(gc.inverse_dynamics, static_argnames=("side", "design_axis", "length_joints"))
+_tree_batch = jax.jit(jax.vmap(gc.inverse_dynamics_tree_sample, in_axes=(None, 0, 0, 0, 0, 0, 0)))
+_fk_batch = jax.jit(jax.vmap(jk.forward_kinematics, in_axes=(None, 0)))
 
 
 # ----------------------------------------------------------------------------- segment parameters
@@ -285,7 +293,7 @@ def test_eq2_equals_product_of_elementary_rotations(rng):
 def _segments_from_q(d, q, side="left"):
     """Segment poses of the chain's FK (spec 2), the synthetic 'capture' of a state series."""
     model = gc.build(d, side)
-    R, p = jax.vmap(jk.forward_kinematics, in_axes=(None, 0))(model, jnp.asarray(q))
+    R, p = _fk_batch(model, jnp.asarray(q))
     return {
         "R_UB": R[:, gc.BODY_UB],
         "R_TH": R[:, gc.BODY_TH],
@@ -389,12 +397,13 @@ def test_static_equilibrium_root_residual_zero(rng):
     d = _geometry_design(added_mass=4.0, added_mass_frac=0.6)
     model = gc.build(d)
     z = np.zeros(15)
+    center_of_mass = jax.jit(jk.center_of_mass)
     for _ in range(10):
         q = rng.uniform(-1, 1, 15)
-        mt, com = jk.center_of_mass(model, jnp.asarray(q))
+        mt, com = center_of_mass(model, jnp.asarray(q))
         grf = np.array([0.0, 0.0, float(mt) * 9.81])
         cop = np.array([com[0], com[1], 0.0])
-        tau = np.asarray(gc.inverse_dynamics_sample(d, q, z, z, grf, cop, 0.0))
+        tau = np.asarray(_id_sample(d, q, z, z, grf, cop, 0.0))
         np.testing.assert_allclose(tau[:6], 0.0, atol=TOL_TAU)
 
 
@@ -407,9 +416,7 @@ def test_quiet_standing_ankle_plantarflexor():
     ajc = np.asarray(p[gc.BODY_FT])
     Fz = 400.0
     cop = np.array([ajc[0] + 0.05, ajc[1], 0.0])
-    tau = np.asarray(
-        gc.inverse_dynamics_sample(d, q, np.zeros(15), np.zeros(15), [0, 0, Fz], cop, 0.0)
-    )
+    tau = np.asarray(_id_sample(d, q, np.zeros(15), np.zeros(15), [0, 0, Fz], cop, 0.0))
     m_foot = float(gc.segment_parameters(d)[0][3])
     c_foot_x = float(gc.segment_parameters(d)[1][3][0])
     assert tau[12] > 0
@@ -421,7 +428,7 @@ def test_quiet_standing_ankle_plantarflexor():
 
 def test_mirror_property(rng):
     d = _geometry_design()
-    q, qd, qdd, grf, cop, tz = _random_states(rng, 200)
+    q, qd, qdd, grf, cop, tz = _random_states(rng, N_FAST)
     tauL = np.asarray(_id_batch(d, q, qd, qdd, grf, cop, tz, "left", None, False))
     S = gc.MIRROR_SIGN
     qm, gm, cm, tm = gc.mirror_state(q, grf, cop, tz)
@@ -449,7 +456,7 @@ def test_joint_axis_identities(rng):
     model = gc.build(d)
     # jitted: eager op-by-op dispatch of the 15-body chain dominated this test
     wrenches = jax.jit(jk.joint_wrenches)
-    inv_dyn = jax.jit(gc.inverse_dynamics_sample)
+    inv_dyn = _id_sample
     fk = jax.jit(jk.forward_kinematics)
     vel = jax.jit(jk.body_velocities)
     loads_fn = jax.jit(gc.joint_loads_sample)
@@ -489,7 +496,7 @@ def test_joint_axis_identities(rng):
 
 def test_linearity_in_mass(rng):
     d = _geometry_design()
-    q, qd, qdd, grf, cop, tz = _random_states(rng, 50)
+    q, qd, qdd, grf, cop, tz = _random_states(rng, N_FAST)
     taus = [
         np.asarray(
             _id_batch(d.replace(mass_scale=k), q, qd, qdd, grf, cop, tz, "left", None, False)
@@ -568,8 +575,8 @@ def test_walking_in_minus_x(rng):
     np.testing.assert_allclose(qm[:, 6:], q[:, 6:], atol=TOL_ANGLE)
     np.testing.assert_allclose(np.abs(qm[:, 5] - q[:, 5]), np.pi, atol=TOL_ANGLE)  # turned by pi
     z = np.zeros_like(q)
-    tau = np.asarray(gc.inverse_dynamics(d, q, z, z, grf, cop, tz))
-    taum = np.asarray(gc.inverse_dynamics(d, qm, z, z, grf_m, cop_m, tz_m))
+    tau = np.asarray(_id_series(d, q, z, z, grf, cop, tz))
+    taum = np.asarray(_id_series(d, qm, z, z, grf_m, cop_m, tz_m))
     np.testing.assert_allclose(taum[:, 6:], tau[:, 6:], atol=TOL_TAU)
     # aligning (spec 1.1) restores the +X trial exactly
     seg_a, grf_a, cop_a, tz_a, direction = gc.align_walking_direction(seg_m, grf_m, cop_m, tz_m)
@@ -581,14 +588,14 @@ def test_walking_in_minus_x(rng):
 
 def test_no_contact_means_no_external_load(rng):
     d = _geometry_design()
-    q, qd, qdd, grf, cop, tz = _random_states(rng, 40)
-    swing = np.arange(40) % 2 == 0
+    q, qd, qdd, grf, cop, tz = _random_states(rng, 30)
+    swing = np.arange(30) % 2 == 0
     grf[swing, 2] = rng.uniform(-5, 19.9, swing.sum())  # plate noise below the 20 N threshold
     cop[swing] = np.nan  # plates report no COP out of contact
     tau = np.asarray(gc.inverse_dynamics(d, q, qd, qdd, grf, cop, tz))
     assert np.all(np.isfinite(tau))
     model = gc.build(d)
-    free = np.asarray(jax.vmap(jk.rnea, in_axes=(None, 0, 0, 0))(model, q, qd, qdd))
+    free = np.asarray(jax.jit(jax.vmap(jk.rnea, in_axes=(None, 0, 0, 0)))(model, q, qd, qdd))
     np.testing.assert_allclose(tau[swing], free[swing], atol=TOL_TAU)
     assert np.abs(tau[~swing] - free[~swing]).max() > 10.0
     # in contact the COP must be known
@@ -620,33 +627,30 @@ def test_nan_markers_raise(rng):
 def test_two_leg_tree_matches_chains(rng):
     d = _geometry_design(added_mass=4.0, added_mass_frac=0.6)
     hat_only = d.replace(mass_frac=np.array([d.mass_frac[0], 0, 0, 0]), added_mass=0.0)
-    for _ in range(10):
-        qL, qd, qdd, grf, cop, tz = _random_states(rng, 2)
-        root = slice(0, 6)
-        qR = qL[1].copy()
-        qR[root] = qL[0, root]
-        qdR, qddR = qd[1].copy(), qdd[1].copy()
-        qdR[root], qddR[root] = qd[0, root], qdd[0, root]
-        cat = lambda a, b: np.concatenate([a[:6], a[6:], b[6:]])
-        tau_t = np.asarray(
-            gc.inverse_dynamics_tree_sample(
-                d, cat(qL[0], qR), cat(qd[0], qdR), cat(qdd[0], qddR), grf, cop, tz
-            )
+    # N_FAST pairs of states, batched: the left leg and the root from one, the right leg from the other
+    qL, qd, qdd, grfL, copL, tzL = _random_states(rng, N_FAST)
+    qR, qdR, qddR, grfR, copR, tzR = _random_states(rng, N_FAST)
+    root = slice(0, 6)
+    qR[:, root], qdR[:, root], qddR[:, root] = qL[:, root], qd[:, root], qdd[:, root]
+    cat = lambda a, b: np.concatenate([a[:, :6], a[:, 6:], b[:, 6:]], axis=1)
+    tau_t = np.asarray(
+        _tree_batch(
+            d,
+            cat(qL, qR),
+            cat(qd, qdR),
+            cat(qdd, qddR),
+            np.stack([grfL, grfR], axis=1),
+            np.stack([copL, copR], axis=1),
+            np.stack([tzL, tzR], axis=1),
         )
-        tL = np.asarray(
-            gc.inverse_dynamics_sample(d, qL[0], qd[0], qdd[0], grf[0], cop[0], tz[0], "left")
-        )
-        tR = np.asarray(
-            gc.inverse_dynamics_sample(d, qR, qdR, qddR, grf[1], cop[1], tz[1], "right")
-        )
-        np.testing.assert_allclose(tau_t[6:15], tL[6:], atol=TOL_TAU)
-        np.testing.assert_allclose(tau_t[15:], tR[6:], atol=TOL_TAU)
-        tU = np.asarray(
-            gc.inverse_dynamics_sample(
-                hat_only, qL[0], qd[0], qdd[0], [0, 0, 0.0], [0, 0, 0.0], 0.0
-            )
-        )
-        np.testing.assert_allclose(tau_t[:6], tL[:6] + tR[:6] - tU[:6], atol=TOL_TAU)
+    )
+    tL = np.asarray(_id_batch(d, qL, qd, qdd, grfL, copL, tzL, "left", None, False))
+    tR = np.asarray(_id_batch(d, qR, qdR, qddR, grfR, copR, tzR, "right", None, False))
+    np.testing.assert_allclose(tau_t[:, 6:15], tL[:, 6:], atol=TOL_TAU)
+    np.testing.assert_allclose(tau_t[:, 15:], tR[:, 6:], atol=TOL_TAU)
+    z = np.zeros_like(grfL)
+    tU = np.asarray(_id_batch(hat_only, qL, qd, qdd, z, z, z[:, 0], "left", None, False))
+    np.testing.assert_allclose(tau_t[:, :6], tL[:, :6] + tR[:, :6] - tU[:, :6], atol=TOL_TAU)
 
 
 # ----------------------------------------------------------------------------- gait cycle
@@ -675,16 +679,23 @@ def test_gait_events_and_cycle_normalisation():
 def test_jit_vmap_one_trace_and_float32(rng):
     d = _geometry_design(added_mass=4.0)
     q, qd, qdd, grf, cop, tz = _random_states(rng, 8)
-    fn = lambda d_, a, b, c, g, p, t: gc.inverse_dynamics_sample(d_, a, b, c, g, p, t)
+    # vmap = loop against the jitted per-sample function (compiled once for the module) ...
+    fn = lambda d_, a, b, c, g, p, t: _id_sample(d_, a, b, c, g, p, t)
     out64 = check_jit_vmap(fn, (d, q, qd, qdd, grf, cop, tz), (None, 0, 0, 0, 0, 0, 0))
+    # ... and jit = eager for it on one sample (eager dispatch of the chain costs seconds a call)
+    np.testing.assert_allclose(
+        gc.inverse_dynamics_sample(d, q[0], qd[0], qdd[0], grf[0], cop[0], tz[0]),
+        out64[0],
+        atol=TOL_TAU,
+    )
     # batched API: jit = eager
     eager = gc.inverse_dynamics(d, q, qd, qdd, grf, cop, tz)
-    jitted = jax.jit(gc.inverse_dynamics)(d, q, qd, qdd, grf, cop, tz)
+    jitted = _id_series(d, q, qd, qdd, grf, cop, tz)
     np.testing.assert_allclose(jitted, eager, atol=TOL_TAU)
     np.testing.assert_allclose(eager, out64, atol=TOL_TAU)
     # float32 end to end
     f32 = lambda x: jnp.asarray(x, jnp.float32)
-    out32 = jax.jit(gc.inverse_dynamics)(
+    out32 = _id_series(
         d.astype(jnp.float32), f32(q), f32(qd), f32(qdd), f32(grf), f32(cop), f32(tz)
     )
     assert out32.dtype == jnp.float32
@@ -694,12 +705,13 @@ def test_jit_vmap_one_trace_and_float32(rng):
     seg = _segments_from_q(d, q)
     counter = TraceCounter(gc.joint_angles)
     ja = jax.jit(counter)
-    np.testing.assert_allclose(ja(seg), gc.joint_angles(seg), atol=TOL_ANGLE)
+    q_eager = np.asarray(gc.joint_angles(seg))
+    np.testing.assert_allclose(ja(seg), q_eager, atol=TOL_ANGLE)
     ja(seg)
     assert counter.count == 1
     q32 = jax.jit(gc.joint_angles)(jax.tree_util.tree_map(f32, seg))
     assert q32.dtype == jnp.float32
-    np.testing.assert_allclose(np.asarray(q32), np.asarray(gc.joint_angles(seg)), atol=1e-4)
+    np.testing.assert_allclose(np.asarray(q32), q_eager, atol=1e-4)
     keys = gc.SEGMENT_KEYS
     check_jit_vmap(
         lambda *a: gc.joint_angles_sample(dict(zip(keys, a)))[0],
@@ -717,7 +729,9 @@ def test_gradients_wrt_design_match_finite_differences(rng):
         tau = gc.inverse_dynamics_sample(dd, q, qd, qdd, grf, cop, tz)
         return tau[6] + 0.5 * tau[9] - 0.3 * tau[12]
 
-    g = jax.grad(hip_knee)(d)
+    hk = jax.jit(hip_knee)
+
+    g = jax.jit(jax.grad(hip_knee))(d)
     leaves = jax.tree_util.tree_leaves(g)
     assert all(np.all(np.isfinite(np.asarray(x))) for x in leaves)
     h = 1e-6
@@ -730,9 +744,7 @@ def test_gradients_wrt_design_match_finite_differences(rng):
         base = np.asarray(getattr(d, field), float)
         e = np.zeros_like(base)
         e[idx] = h
-        fd = (
-            hip_knee(d.replace(**{field: base + e})) - hip_knee(d.replace(**{field: base - e}))
-        ) / (2 * h)
+        fd = (hk(d.replace(**{field: base + e})) - hk(d.replace(**{field: base - e}))) / (2 * h)
         ad = np.asarray(getattr(g, field))[idx]
         np.testing.assert_allclose(ad, fd, rtol=TOL_FD_REL, atol=1e-6, err_msg=field)
 
@@ -784,7 +796,7 @@ def test_bad_inputs_raise_naming_the_parameter(rng):
 
 def test_cop_reference_foot_fixed(rng):
     d = _geometry_design()
-    T = 10
+    T = 30
     q = rng.uniform(-0.5, 0.5, (T, 15))
     qd, qdd = rng.uniform(-1, 1, (2, T, 15))
     seg = _segments_from_q(d, q)
@@ -793,12 +805,10 @@ def test_cop_reference_foot_fixed(rng):
     r = gc.cop_in_foot(seg, cop)
     dff = dataclasses.replace(d, cop_reference="foot_fixed")
     # the chain places the ankle where it was measured: both references agree
-    tw = gc.inverse_dynamics(d, q, qd, qdd, grf, cop, 0.0)
-    tf = gc.inverse_dynamics(dff, q, qd, qdd, grf, cop, 0.0, cop_local=r)
+    tw = _id_series(d, q, qd, qdd, grf, cop, 0.0)
+    tf = _id_series(dff, q, qd, qdd, grf, cop, 0.0, cop_local=r)
     np.testing.assert_allclose(tf, tw, atol=TOL_TAU)
     # with longer segments the foot-fixed COP moves with the foot, the world COP does not
-    tw2 = gc.inverse_dynamics(d.replace(length_scale=1.05), q, qd, qdd, grf, cop, 0.0)
-    tf2 = gc.inverse_dynamics(
-        dff.replace(length_scale=1.05), q, qd, qdd, grf, cop, 0.0, cop_local=r
-    )
+    tw2 = _id_series(d.replace(length_scale=1.05), q, qd, qdd, grf, cop, 0.0)
+    tf2 = _id_series(dff.replace(length_scale=1.05), q, qd, qdd, grf, cop, 0.0, cop_local=r)
     assert np.abs(np.asarray(tf2) - np.asarray(tw2))[:, 6:].max() > 1.0
