@@ -99,7 +99,6 @@ _id_batch = jax.jit(
 _id_sample = jax.jit(gc.inverse_dynamics_sample, static_argnames=("side", "length_joints"))
 _id_series = jax.jit(gc.inverse_dynamics, static_argnames=("side", "design_axis", "length_joints"))
 _tree_batch = jax.jit(jax.vmap(gc.inverse_dynamics_tree_sample, in_axes=(None, 0, 0, 0, 0, 0, 0)))
-_fk_batch = jax.jit(jax.vmap(jk.forward_kinematics, in_axes=(None, 0)))
 
 
 # ----------------------------------------------------------------------------- segment parameters
@@ -293,7 +292,9 @@ def test_eq2_equals_product_of_elementary_rotations(rng):
 def _segments_from_q(d, q, side="left"):
     """Segment poses of the chain's FK (spec 2), the synthetic 'capture' of a state series."""
     model = gc.build(d, side)
-    R, p = _fk_batch(model, jnp.asarray(q))
+    # eager on purpose: the tests call it with many frame counts, and a jitted FK would compile
+    # once per count (seconds each); eager dispatch reuses its per-op kernels
+    R, p = jax.vmap(jk.forward_kinematics, in_axes=(None, 0))(model, jnp.asarray(q))
     return {
         "R_UB": R[:, gc.BODY_UB],
         "R_TH": R[:, gc.BODY_TH],
