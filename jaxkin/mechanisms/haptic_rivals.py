@@ -31,7 +31,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import spatial
-from jaxkin.mechanisms.pantograph_haptic import check_length, check_pose, unit_vector
+from jaxkin.mechanisms.pantograph_haptic import (
+    check_length,
+    check_pose,
+    leg_angles_as_arrays,
+    unit_vector,
+)
 from jaxkin.numerics import safe_sqrt
 
 __all__ = [
@@ -76,14 +81,7 @@ class Design:
         for name in ("L1", "L2", "R0", "R1"):
             check_length(name, getattr(self, name), positive=True)
         check_length("B", self.B, positive=False)
-        for name in ("delta", "eps"):
-            v = getattr(self, name)
-            if isinstance(v, (tuple, list, np.ndarray)):
-                if np.shape(v) != (3,):
-                    raise ValueError(
-                        f"design parameter {name!r} must have shape (3,), got {np.shape(v)}"
-                    )
-                object.__setattr__(self, name, np.asarray(v, dtype=float))
+        leg_angles_as_arrays(self)
 
     @classmethod
     def paper(cls, variant: str = "uci") -> Design:

@@ -64,6 +64,7 @@ __all__ = [
     "euler_xyz",
     "euler_rates_matrix",
     "check_length",
+    "leg_angles_as_arrays",
     "check_pose",
     "unit_vector",
 ]
@@ -86,6 +87,20 @@ def check_length(name, value, positive=True):
         if not np.isfinite(v) or (v <= 0 if positive else v < 0):
             what = "positive" if positive else "non-negative"
             raise ValueError(f"design parameter {name!r} must be {what} (metres), got {value!r}")
+
+
+def leg_angles_as_arrays(design, names=("delta", "eps")):
+    """Check the per-leg angle fields ``names`` of a frozen design (shape (3,), radians) and store
+    concrete tuples/lists as float arrays; traced values pass unchecked. Raises ValueError naming
+    the field."""
+    for name in names:
+        v = getattr(design, name)
+        if isinstance(v, (tuple, list, np.ndarray)):
+            if np.shape(v) != (3,):
+                raise ValueError(
+                    f"design parameter {name!r} must have shape (3,), got {np.shape(v)}"
+                )
+            object.__setattr__(design, name, np.asarray(v, dtype=float))
 
 
 @jax.tree_util.register_dataclass
@@ -121,14 +136,7 @@ class Design:
         for name in ("L1", "L2", "L3", "R0", "R1", "p_d", "t_bracket"):
             check_length(name, getattr(self, name), positive=True)
         check_length("SL1", self.SL1, positive=False)
-        for name in ("delta", "eps"):
-            v = getattr(self, name)
-            if isinstance(v, (tuple, list, np.ndarray)):
-                if np.shape(v) != (3,):
-                    raise ValueError(
-                        f"design parameter {name!r} must have shape (3,), got {np.shape(v)}"
-                    )
-                object.__setattr__(self, name, np.asarray(v, dtype=float))
+        leg_angles_as_arrays(self)
 
     @classmethod
     def paper(cls) -> Design:
