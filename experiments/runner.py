@@ -235,8 +235,19 @@ def write_csv(path: Path, columns: dict[str, Iterable], fmt: str = "%.10g") -> P
     if len(n) != 1:
         raise ValueError(f"columns of {path.name} differ in length: {[a.shape for a in arrays]}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = np.column_stack([a.astype(float) for a in arrays])
-    np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
+    if all(a.dtype.kind in "biuf" for a in arrays):
+        data = np.column_stack([a.astype(float) for a in arrays])
+        np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
+        return path
+
+    # text columns (labels) beside numbers: one formatted row at a time
+    def cell(v):
+        if isinstance(v, str | np.str_):
+            return '"' + str(v).replace('"', '""') + '"'
+        return fmt % float(v)
+
+    lines = [",".join(names)] + [",".join(cell(a[i]) for a in arrays) for i in range(n.pop())]
+    path.write_text("\n".join(lines) + "\n")
     return path
 
 
