@@ -182,27 +182,91 @@ def run_impulses(cfg: ImpulsesConfig, out: Path) -> dict:
 
 @dataclasses.dataclass(frozen=True)
 class SimulationConfig:
+    """The full landings (spec section 7.2).
+
+    Attributes:
+        drop_height, depth, rise_time, omega, zmp_mode, stand_fraction, steps: as
+            ``zmp.landing.simulate`` (rise_time 1.2 s and stand_fraction 0.95 are the landing's
+            [choice] defaults; the spec's 0.8 s and "rise by d3" are variants of the sensitivity).
+        n_frames: stick figures per panel.
+        sensitivity: run the one-at-a-time variations of the resolution's parameters (one
+            compiled call, both postures, free joints).
+        refine_factor: rerun phases 2-3 with this many times the steps (0: skip) to show which
+            reported values depend on the step size.
+    """
+
     drop_height: float = 1.0
     depth: float = 0.35
-    rise_time: float = 0.8
+    rise_time: float = 1.2
     omega: float = 4.0
     zmp_mode: str = "com_servo"
+    stand_fraction: float = 0.95
     steps: tuple[int, int, int, int] = (450, 50, 200, 800)
     n_frames: int = 12
+    sensitivity: bool = True
+    refine_factor: int = 4
 
     def validate(self):
         from zmp.landing import ZMP_MODES
 
         if self.zmp_mode not in ZMP_MODES:
             raise ValueError(f"zmp_mode must be one of {ZMP_MODES}, got {self.zmp_mode!r}")
-        if any(s < 1 for s in self.steps):
-            raise ValueError(f"steps must be positive, got {self.steps}")
+        if len(self.steps) != 4 or any(s < 1 for s in self.steps):
+            raise ValueError(f"steps must be 4 positive integers, got {self.steps}")
         for k in ("drop_height", "depth", "rise_time", "omega"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k} must be > 0, got {getattr(self, k)}")
+        if not 0 < self.stand_fraction <= 1:
+            raise ValueError(f"stand_fraction must be in (0, 1], got {self.stand_fraction}")
+        if self.refine_factor < 0:
+            raise ValueError(f"refine_factor must be >= 0, got {self.refine_factor}")
 
 
-def _simulate_both(cfg, d):
+# the resolution's traced parameters and the one-at-a-time variations of the sensitivity table
+_RES_KEYS = (
+    "omega",
+    "damping",
+    "task_damping",
+    "task_kp",
+    "task_kd",
+    "depth",
+    "rise_time",
+    "stand_fraction",
+)
+_VARIANTS = (
+    ("default", {}),
+    ("omega 2 rad/s", {"omega": 2.0}),
+    ("omega 8 rad/s", {"omega": 8.0}),
+    ("damping 0.03", {"damping": 0.03}),
+    ("damping 0.3", {"damping": 0.3}),
+    ("task_damping 0.02", {"task_damping": 0.02}),
+    ("task_damping 0.2", {"task_damping": 0.2}),
+    ("no task feedback", {"task_kp": 0.0, "task_kd": 0.0}),
+    ("task feedback x4", {"task_kp": 400.0, "task_kd": 40.0}),
+    ("depth 0.25 m", {"depth": 0.25}),
+    ("depth 0.5 m", {"depth": 0.5}),
+    ("rise 0.8 s (spec)", {"rise_time": 0.8}),
+    ("rise 1.6 s", {"rise_time": 1.6}),
+    ("no standing cap (spec)", {"stand_fraction": 1.0}),
+    ("spec phase 4 (0.8 s, no cap)", {"rise_time": 0.8, "stand_fraction": 1.0}),
+)
+
+
+def _res_params(cfg):
+    """The traced resolution parameters: the study's config, else ``zmp.landing``'s defaults."""
+    return dict(
+        omega=cfg.omega,
+        damping=1e-3,
+        task_damping=0.05,
+        task_kp=100.0,
+        task_kd=20.0,
+        depth=cfg.depth,
+        rise_time=cfg.rise_time,
+        stand_fraction=cfg.stand_fraction,
+    )
+
+
+def _simulate_both(cfg, d, steps=None):
     """Both postures x both joint conditions in one compiled call (vmap over postures)."""
     import jax
     import jax.numpy as jnp
@@ -210,19 +274,13 @@ def _simulate_both(cfg, d):
     from jaxkin.mechanisms import landing_body as lb
     from zmp import landing
 
+    steps = tuple(cfg.steps) if steps is None else tuple(steps)
     A = jnp.stack([lb.posture_angles(n) for n in POSTURE_NAMES])
+    p = _res_params(cfg)
     f = jax.jit(
         jax.vmap(
             lambda a, lk: landing.simulate(
-                d,
-                a,
-                cfg.drop_height,
-                locked=lk,
-                depth=cfg.depth,
-                rise_time=cfg.rise_time,
-                omega=cfg.omega,
-                zmp_mode=cfg.zmp_mode,
-                steps=tuple(cfg.steps),
+                d, a, cfg.drop_height, locked=lk, zmp_mode=cfg.zmp_mode, steps=steps, **p
             ),
             in_axes=(0, None),
         )
@@ -235,35 +293,167 @@ def _simulate_both(cfg, d):
     return out
 
 
-@study("landing_simulation", SimulationConfig)
-def run_simulation(cfg: SimulationConfig, out: Path) -> dict:
-    _setup()
+def _landing_stats(r):
+    """Scalar measures of one landing (numpy :class:`zmp.landing.LandingResult`)."""
+    phi, ph, tau = r.phi_x, r.phase, np.abs(r.tau)
+    m3, m4 = ph == 3, ph == 4
+
+    def mn(m):
+        v = phi[m]
+        return float(np.min(v)) if np.all(np.isfinite(v)) else float("nan")
+
+    return dict(
+        finite=bool(r.finite),
+        final=float(phi[-1]),
+        min3=mn(m3),
+        min4=mn(m4),
+        range3=float(np.max(phi[m3]) - np.min(phi[m3]))
+        if np.all(np.isfinite(phi[m3]))
+        else float("nan"),
+        tau3=np.max(tau[m3], axis=0),
+        tau4=np.max(tau[m4], axis=0),
+        tau=np.max(tau[ph >= 2], axis=0),
+        T3=float(r.durations[2]),
+    )
+
+
+def _sensitivity(cfg, d):
+    """One-at-a-time variations (``_VARIANTS``) of both postures with free joints, one call.
+
+    Returns:
+        list of (label, {posture: stats}).
+    """
+    import jax
+    import jax.numpy as jnp
+
+    from jaxkin.mechanisms import landing_body as lb
+    from zmp import landing
+
+    base = _res_params(cfg)
+    rows = [dict(base, **v) for _, v in _VARIANTS]
+    P = {k: jnp.asarray([r[k] for r in rows]) for k in _RES_KEYS}
+    A = jnp.stack([lb.posture_angles(n) for n in POSTURE_NAMES])
+
+    def one(a, p):
+        return landing.simulate(
+            d, a, cfg.drop_height, zmp_mode=cfg.zmp_mode, steps=tuple(cfg.steps), **p
+        )
+
+    f = jax.jit(jax.vmap(jax.vmap(one, in_axes=(0, None)), in_axes=(None, 0)))
+    R = jax.device_get(f(A, P))
+    out = []
+    for i, (label, _) in enumerate(_VARIANTS):
+        st = {}
+        for k, name in enumerate(POSTURE_NAMES):
+            st[name] = _landing_stats(jax.tree_util.tree_map(lambda x: np.asarray(x)[i, k], R))
+        out.append((label, st))
+    return out
+
+
+def _landing_figure(path, r, d, name, cond, n_frames, limits):
+    """Source Fig. 7-8 style: stick figures (phases 2-3, phase 4), Phi_x over the landing, the
+    impulse history of phases 2-3, the joint torques beside the strength reference, the GRF."""
     import jax
     import matplotlib.pyplot as plt
 
     from jaxkin.mechanisms import landing_body as lb
 
+    points = jax.vmap(lambda q: lb.joint_points(d, q))
+    fig, axes = plt.subplots(2, 3, figsize=(16, 8.5))
+    cmap = plt.get_cmap("viridis")
+    for ax, phases, title in (
+        (axes[0, 0], (2, 3), "phases 2-3 (toe contact, cushioning)"),
+        (axes[0, 1], (4,), "phase 4 (recovery)"),
+    ):
+        idx = np.flatnonzero(np.isin(r.phase, phases))
+        sel = idx[np.linspace(0, len(idx) - 1, n_frames).astype(int)]
+        pts = np.asarray(points(r.q[sel]))
+        for k, P in enumerate(pts):
+            ax.plot(P[:, 0], P[:, 1], "-o", ms=2, color=cmap(k / max(1, len(pts) - 1)))
+        ax.axhline(0, color="k", lw=0.8)
+        ax.set_aspect("equal")
+        ax.set_title(f"{name}, {cond} joints: {title}")
+    ok = r.phase >= 2
+    ax = axes[0, 2]
+    ax.plot(r.t[ok], r.phi_x[ok], lw=1)
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.axhline(1, color="g", lw=0.6)
+    ax.axhline(0, color="r", lw=0.8)
+    for p in (3, 4):
+        ax.axvline(r.t[np.flatnonzero(r.phase == p)[0]], color="0.6", lw=0.6, ls=":")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("Phi_x (symlog; 1 most stable, < 0 off the foot)")
+    ax = axes[1, 0]
+    ih = (r.phase == 2) | (r.phase == 3)
+    ax.plot(r.t[ih], r.impulse_history[ih])
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("impulse history (N s), phases 2-3")
+    ax = axes[1, 1]
+    for j, jn in enumerate(JOINTS):
+        (line,) = ax.plot(r.t[ok], r.tau[ok, j], lw=1, label=jn)
+        for sgn in (1, -1):
+            ax.axhline(sgn * limits[j], color=line.get_color(), lw=0.6, ls="--")
+    ax.set_yscale("symlog", linthresh=100.0)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("joint torque (N m; dashed: strength reference)")
+    ax.legend()
+    ax = axes[1, 2]
+    bw = float(np.sum(d.mass)) * float(d.gravity)
+    ax.plot(r.t[ok], r.grf[ok, 1] / bw, lw=1)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("vertical ground reaction (body weights)")
+    figure(path, fig)
+
+
+@study("landing_simulation", SimulationConfig)
+def run_simulation(cfg: SimulationConfig, out: Path) -> dict:
+    _setup()
+    from jaxkin.mechanisms import landing_body as lb
+    from zmp import landing
+
     d = lb.Design.paper()
+    limits = np.asarray(landing.DEFAULT_TORQUE_LIMITS)
     res = _simulate_both(cfg, d)
-    points = jax.jit(jax.vmap(lambda q: lb.joint_points(d, q)))
-    summary = {}
+    summary = {f"torque_limit_Nm.{jn}": float(limits[j]) for j, jn in enumerate(JOINTS)}
+    stats = {}
     for (name, cond), r in res.items():
         pre = f"{name}." if cond == "free" else f"{name}.locked."
+        st = stats[name, cond] = _landing_stats(r)
         m34 = r.phase >= 3
         phi = r.phi_x
+        summary[pre + "finite"] = st["finite"]
         summary[pre + "min_stability_index_phase34"] = float(np.nanmin(phi[m34]))
-        summary[pre + "final_stability_index"] = float(phi[-1])
+        summary[pre + "min_stability_index_phase3"] = st["min3"]
+        summary[pre + "min_stability_index_phase4"] = st["min4"]
+        summary[pre + "stability_index_range_phase3"] = st["range3"]
+        summary[pre + "final_stability_index"] = st["final"]
         summary[pre + "fraction_phase34_tipping"] = float(np.mean(phi[m34] < 0))
         summary[pre + "toe_impulse_Ns"] = float(np.linalg.norm(r.toe.impulse))
         summary[pre + "heel_impulse_Ns"] = float(np.linalg.norm(r.heel.impulse[:2]))
         summary[pre + "heel_impulse_moment_Nms"] = float(r.heel.impulse[2])
         for j, jn in enumerate(JOINTS):
-            summary[pre + f"peak_{jn}_torque_Nm"] = float(np.max(np.abs(r.tau[r.phase >= 2, j])))
+            summary[pre + f"peak_torque_Nm.{jn}"] = float(st["tau"][j])
+            summary[pre + f"peak_torque_Nm_phase4.{jn}"] = float(st["tau4"][j])
+            summary[pre + f"peak_torque_to_limit.{jn}"] = float(st["tau"][j] / limits[j])
             summary[pre + f"heel_{jn}_impulse_Ns"] = float(r.heel.joint_magnitude[j])
+            summary[pre + f"heel_{jn}_rate_jump_radps"] = float(
+                r.heel.qd_plus[3 + j] - r.heel.qd_minus[3 + j]
+            )
         summary[pre + "toe_phase_duration_s"] = float(r.durations[1])
         summary[pre + "cushion_duration_s"] = float(r.durations[2])
+        summary[pre + "recovery_duration_s"] = float(r.durations[3])
         summary[pre + "task_error_m"] = float(r.task_error)
         summary[pre + "toe_slip_speed_mps"] = float(r.toe_slip_speed)
+        i2, i3 = (int(np.flatnonzero(r.phase == p)[0]) for p in (2, 3))
+        summary[pre + "top_speed_after_heel_mps"] = float(np.linalg.norm(r.qd[i3, :2]))
+        summary[pre + "max_joint_rate_phase2_radps"] = float(np.max(np.abs(r.qd[r.phase == 2, 3:])))
+        summary[pre + "max_joint_rate_after_heel_radps"] = float(np.max(np.abs(r.heel.qd_plus[3:])))
+        m3 = r.phase == 3
+        summary[pre + "x_zmp_offset_start_phase3_m"] = float(r.x_zmp[i3] - r.x_msp[i3])
+        summary[pre + "min_vertical_grf_bw_phase3"] = float(
+            np.min(r.grf[m3, 1]) / (float(np.sum(d.mass)) * float(d.gravity))
+        )
+        summary[pre + "knee_max_extension_deg"] = float(np.rad2deg(np.max(r.q[r.phase >= 2, 4])))
         tag = f"{name}_{cond}"
         write_csv(
             out / f"history_{tag}.csv",
@@ -280,78 +470,214 @@ def run_simulation(cfg: SimulationConfig, out: Path) -> dict:
                 "impulse_history_Ns": r.impulse_history,
             },
         )
-        # stick figures (source Fig. 7-8 a)
-        idx = np.flatnonzero(r.phase >= 2)
-        sel = idx[np.linspace(0, len(idx) - 1, cfg.n_frames).astype(int)]
-        pts = np.asarray(points(r.q[sel]))
-        fig, axes = plt.subplots(1, 3, figsize=(15, 4))
-        cmap = plt.get_cmap("viridis")
-        for k, P in enumerate(pts):
-            axes[0].plot(P[:, 0], P[:, 1], "-o", ms=2, color=cmap(k / max(1, len(pts) - 1)))
-        axes[0].axhline(0, color="k", lw=0.8)
-        axes[0].set_aspect("equal")
-        axes[0].set_title(f"{name}, {cond} joints: phases 2-4")
-        ok = r.phase >= 2
-        axes[1].plot(r.t[ok], np.clip(r.phi_x[ok], -2, 1.05))
-        axes[1].axhline(0, color="r", lw=0.8)
-        axes[1].set_xlabel("t (s)")
-        axes[1].set_ylabel("Phi_x (clipped to [-2, 1.05])")
-        ih = (r.phase == 2) | (r.phase == 3)
-        axes[2].plot(r.t[ih], r.impulse_history[ih])
-        axes[2].set_xlabel("t (s)")
-        axes[2].set_ylabel("impulse history (N s)")
-        figure(out / f"landing_{tag}.png", fig)
+        _landing_figure(out / f"landing_{tag}.png", r, d, name, cond, cfg.n_frames, limits)
+    s_rng, b_rng = (summary[f"{n}.stability_index_range_phase3"] for n in POSTURE_NAMES)
+    summary["straight_varies_more_early"] = bool(s_rng > b_rng)
 
+    refined = None
+    if cfg.refine_factor:
+        f = cfg.refine_factor
+        st = cfg.steps
+        refined = _simulate_both(cfg, d, (st[0], f * st[1], f * st[2], st[3]))
+        for name in POSTURE_NAMES:
+            rs = _landing_stats(refined[name, "free"])
+            pre = f"{name}.refined."
+            summary[pre + "min_stability_index_phase3"] = rs["min3"]
+            summary[pre + "final_stability_index"] = rs["final"]
+            for j, jn in enumerate(JOINTS):
+                summary[pre + f"peak_torque_Nm.{jn}"] = float(rs["tau"][j])
+            stats[name, "refined"] = rs
+
+    sens = _sensitivity(cfg, d) if cfg.sensitivity else []
+    for label, st in sens:
+        key = label.split(" (")[0].replace(" ", "_")
+        for name in POSTURE_NAMES:
+            summary[f"sensitivity.{key}.{name}.final_stability_index"] = st[name]["final"]
+            summary[f"sensitivity.{key}.{name}.min_stability_index_phase3"] = st[name]["min3"]
+            summary[f"sensitivity.{key}.{name}.max_peak_torque_Nm"] = float(np.max(st[name]["tau"]))
+    if sens:
+        write_csv(
+            out / "sensitivity.csv",
+            {
+                "variant": [lab for lab, _ in sens for _ in POSTURE_NAMES],
+                "posture": [n for _ in sens for n in POSTURE_NAMES],
+                "finite": [st[n]["finite"] for _, st in sens for n in POSTURE_NAMES],
+                "cushion_s": [st[n]["T3"] for _, st in sens for n in POSTURE_NAMES],
+                "min_phi_phase3": [st[n]["min3"] for _, st in sens for n in POSTURE_NAMES],
+                "min_phi_phase4": [st[n]["min4"] for _, st in sens for n in POSTURE_NAMES],
+                "final_phi": [st[n]["final"] for _, st in sens for n in POSTURE_NAMES],
+                **{
+                    f"peak_{jn}_Nm": [st[n]["tau"][j] for _, st in sens for n in POSTURE_NAMES]
+                    for j, jn in enumerate(JOINTS)
+                },
+            },
+        )
+    (out / "notes.md").write_text(
+        "\n".join(_simulation_notes(cfg, d, res, summary, stats, sens, limits)) + "\n"
+    )
+    return summary
+
+
+def _fmt_tau(t):
+    return " / ".join(f"{v:.0f}" for v in t)
+
+
+def _simulation_notes(cfg, d, res, summary, stats, sens, limits):
+    """The study's notes: the table, the findings (with this run's numbers), the locked case."""
+    S = summary
     notes = [
         f"Full landings (phases 1-4) from {cfg.drop_height:g} m, zmp_mode={cfg.zmp_mode}, "
-        f"omega={cfg.omega:g} rad/s, phase-3 depth {cfg.depth:g} m, rise {cfg.rise_time:g} s "
-        "(`zmp.landing.simulate`, both postures vmapped, both joint conditions).",
+        f"omega={cfg.omega:g} rad/s, phase-3 depth {cfg.depth:g} m, rise {cfg.rise_time:g} s to "
+        f"at most {cfg.stand_fraction:g} of the reach, steps per phase {tuple(cfg.steps)} "
+        "(`zmp.landing.simulate`, both postures vmapped, both joint conditions). Strength "
+        "reference: `zmp.landing.DEFAULT_TORQUE_LIMITS` = " + _fmt_tau(limits) + " N m (hip / knee "
+        "/ ankle, both legs lumped; a [choice] of about twice one leg's maximum voluntary "
+        "torque, the limits of the posture optimisation).",
         "",
-        "| posture | joints | min Phi_x (3-4) | final Phi_x | heel impulse (N s) | peak hip / knee / ankle torque (N m) |",
-        "|---|---|---|---|---|---|",
+        "| posture | joints | min Phi_x phase 3 | min Phi_x phase 4 | final Phi_x | heel impulse (N s) "
+        "| peak hip / knee / ankle torque (N m) | phase 4 only (N m) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name in POSTURE_NAMES:
         for cond in ("free", "locked"):
+            st = stats[name, cond]
             pre = f"{name}." if cond == "free" else f"{name}.locked."
             notes.append(
-                f"| {name} | {cond} | {summary[pre + 'min_stability_index_phase34']:.3g} | "
-                f"{summary[pre + 'final_stability_index']:.3g} | {summary[pre + 'heel_impulse_Ns']:.3g} | "
-                + " / ".join(f"{summary[pre + f'peak_{j}_torque_Nm']:.0f}" for j in JOINTS)
-                + " |"
+                f"| {name} | {cond} | {st['min3']:.3g} | {st['min4']:.3g} | {st['final']:.4f} | "
+                f"{S[pre + 'heel_impulse_Ns']:.3g} | {_fmt_tau(st['tau'])} | {_fmt_tau(st['tau4'])} |"
             )
-    # numbers of the discussion, from the run: top-point speed after heel strike, the ZMP's
-    # excursion early in phase 3, the phase-2 support length and stability index
-    v_heel, min3, sup2, min2 = {}, {}, [], []
-    for (name, cond), r in res.items():
-        i3 = int(np.flatnonzero(r.phase == 3)[0])
-        v_heel[name, cond] = float(np.linalg.norm(r.qd[i3, :2]))
-        min3[name, cond] = float(np.nanmin(r.phi_x[r.phase == 3]))
-        sup2.append(float(np.min(2 * r.x_bsr[r.phase == 2])))
-        min2.append(float(np.nanmin(r.phi_x[r.phase == 2])))
-    free = [(n, "free") for n in POSTURE_NAMES]
-    tipping3 = [n for n, c in free if min3[n, c] < 0]
+    s_, b_ = (stats[n, "free"] for n in POSTURE_NAMES)
     notes += [
         "",
-        "Where Phi_x < 0 the prescribed motion would tip the body (the ZMP leaves the foot); it "
-        "is reported, never clipped in the data (the plot clips for readability). The phase-3 "
-        "task (a quintic that absorbs the post-heel-strike velocity over 2 d3 / |v0z|) is "
-        "violent for the free-joint landings: the top point still moves at "
-        + " and ".join(f"{v_heel[k]:.2g} m/s ({k[0]})" for k in free)
-        + " after heel strike (locked: "
-        + " and ".join(f"{v_heel[n, 'locked']:.2g} m/s ({n})" for n in POSTURE_NAMES)
-        + "); the smallest Phi_x in phase 3 is "
-        + " and ".join(f"{min3[k]:.3g} ({k[0]})" for k in free)
+        "## Findings (free joints)",
+        "",
+        f"- **Both postures settle**: final Phi_x {s_['final']:.4f} (straight) and "
+        f"{b_['final']:.4f} (bent). Two phase-4 choices of the spec were the cause of the earlier "
+        "failure (the issue's run: straight 0.418, bent 0.972"
         + (
-            f" with free joints, so the ZMP leaves the foot early in phase 3 ({', '.join(tipping3)})"
-            if tipping3
-            else " with free joints (the ZMP stays on the foot)"
+            "; the spec's phase 4 in this run's sensitivity table: "
+            + " and ".join(f"{sens[-1][1][n]['final']:.4f} ({n})" for n in POSTURE_NAMES)
+            if sens
+            else ""
         )
-        + ", as the spec anticipates. Phase 2's support is the small toe region growing as the "
-        f"foot rolls (at least {100 * min(sup2):.2g} cm long), so Phi_x there falls to "
-        f"{min(min2):.3g}. The source's figures are not quoted numerically in the spec.",
+        + "):",
+        "  - *the standing height*: phase 4 rose by d3 back to the heel-strike height. For the "
+        "straight posture that height is at 99.9 % of the reach (l_ub + l_th + l_ca above the "
+        "ankle), and the trunk ends phase 3 folded forward, so the rise drives the chain through "
+        "the stretched-knee singularity (Phi_x fell to about -1e3, the torques spiked). [choice] "
+        f"The rise now ends at most at {cfg.stand_fraction:g} of the reach (`stand_fraction`).",
+        "  - *the phase-4 length*: the critically damped COM servo (omega = 4 rad/s) keeps "
+        "(1 + omega T) exp(-omega T) of its error after T: 17 % after the spec's 0.8 s, 5 % "
+        "after 1.2 s. The bent posture ends phase 3 with the COM far behind the foot "
+        "(the top point's path carries it back), so 0.8 s left Phi_x at 0.97. [choice] "
+        "`rise_time` = 1.2 s.",
+        f"- **The straight posture varies more early (the source's ordering)**: the range of "
+        f"Phi_x over phase 3 is {s_['range3']:.3g} (straight) against {b_['range3']:.3g} (bent) "
+        f"(`straight_varies_more_early` = {S['straight_varies_more_early']}).",
+        f"- **Phase 3 tips both postures, and the torques exceed a body's strength there**: "
+        f"min Phi_x {s_['min3']:.3g} (straight) and {b_['min3']:.3g} (bent), peak torques "
+        f"{_fmt_tau(s_['tau3'])} and {_fmt_tau(b_['tau3'])} N m against the reference "
+        f"{_fmt_tau(limits)} (phase 4 stays within it: {_fmt_tau(s_['tau4'])} and "
+        f"{_fmt_tau(b_['tau4'])}). The cause is the state handed from phase 2 to phase 3: the "
+        "free-joint heel impact stops the foot and leaves the joints spinning (rate jumps "
+        + "; ".join(
+            f"{n}: " + " / ".join(f"{S[f'{n}.heel_{jn}_rate_jump_radps']:+.3g}" for jn in JOINTS)
+            for n in POSTURE_NAMES
+        )
+        + " rad/s at hip / knee / ankle), which is what a chain of free hinges does when its "
+        "end is stopped. The top point then moves at "
+        + " and ".join(f"{S[f'{n}.top_speed_after_heel_mps']:.2g} m/s ({n})" for n in POSTURE_NAMES)
+        + f", so T3 = 2 d3 / |v0z| is {s_['T3']:.3g} s (straight) and {b_['T3']:.3g} s (bent, "
+        f"a peak deceleration of 1.5 |v0| / T3 = "
+        f"{1.5 * S['bent.top_speed_after_heel_mps'] / b_['T3']:.3g} m/s^2). The centripetal "
+        "and Coriolis terms of those joint rates, not the planned deceleration, put the ZMP "
+        "off the foot: at the first instant of phase 3 the planned task acceleration is zero "
+        "(the quintic starts at rest in acceleration), yet the ZMP is "
+        + " and ".join(
+            f"{S[f'{n}.x_zmp_offset_start_phase3_m']:+.3g} m ({n})" for n in POSTURE_NAMES
+        )
+        + " from the foot's centre (the foot is "
+        f"{float(d.length[3]):g} m long). The vertical ground reaction of the plan even turns "
+        "negative (the foot would have to be held down): its minimum in phase 3 is "
+        + " and ".join(f"{S[f'{n}.min_vertical_grf_bw_phase3']:.3g}" for n in POSTURE_NAMES)
+        + " body weights, and the ZMP's denominator passes through zero there, which is where "
+        "Phi_x reaches -1e3 and below. No [choice] parameter of the "
+        "resolution removes it (table below): it is the free-joint impact model's answer for "
+        "these postures, and the posture optimisation is where it is penalised.",
+        f"- **The straight knee hyperextends**: the straight posture starts phase 3 with the knee "
+        f"{-np.rad2deg(res['straight', 'free'].q[np.flatnonzero(res['straight', 'free'].phase == 3)[0], 4]):.3g} "
+        "deg from straight, and the null-space motion carries it through the stretched "
+        f"singularity to {S['straight.knee_max_extension_deg']:.3g} deg of hyperextension (the "
+        "planar model has no joint range). The torque and ZMP spikes sit at those crossings.",
     ]
-    (out / "notes.md").write_text("\n".join(notes) + "\n")
-    return summary
+    if cfg.refine_factor:
+        f = cfg.refine_factor
+        rs, rb = stats["straight", "refined"], stats["bent", "refined"]
+        notes.append(
+            f"- **Step size**: with {f}x the steps in phases 2-3, bent gives min Phi_x "
+            f"{rb['min3']:.3g} (from {b_['min3']:.3g}) and peak torques {_fmt_tau(rb['tau'])} "
+            f"(from {_fmt_tau(b_['tau'])}): converged. The straight posture's phase-3 spikes are "
+            f"not: {rs['min3']:.3g} and {_fmt_tau(rs['tau'])} N m (from {s_['min3']:.3g} and "
+            f"{_fmt_tau(s_['tau'])}), since each singularity crossing is shorter than a step; "
+            "read its phase-3 extremes as lower bounds. The final Phi_x is the same "
+            f"({rs['final']:.4f}, {rb['final']:.4f})."
+        )
+    if sens:
+        notes += [
+            "",
+            "## Sensitivity (free joints, one parameter at a time, this run)",
+            "",
+            "| variant | straight: T3 (s), min Phi_x 3, min Phi_x 4, final, peak torques (N m) "
+            "| bent: T3, min 3, min 4, final, peak torques |",
+            "|---|---|---|",
+        ]
+        for label, st in sens:
+            cells = []
+            for n in POSTURE_NAMES:
+                x = st[n]
+                if not x["finite"]:
+                    cells.append("diverged (non-finite histories)")
+                else:
+                    cells.append(
+                        f"{x['T3']:.3g}, {x['min3']:.3g}, {x['min4']:.3g}, {x['final']:.4f}, "
+                        f"{_fmt_tau(x['tau'])}"
+                    )
+            notes.append(f"| {label} | " + " | ".join(cells) + " |")
+        notes += [
+            "",
+            "The straight posture's phase 2 starts at the stretched singularity, so the state "
+            "it hands to the heel impact (and with it T3) moves with every parameter of the "
+            "resolution, and some variants diverge: `LandingResult.finite` flags them.",
+        ]
+    # the locked condition, with this run's numbers
+    lk = {n: res[n, "locked"] for n in POSTURE_NAMES}
+    rigid = {n: float(lk[n].toe.qd_plus[2]) for n in POSTURE_NAMES}
+    notes += [
+        "",
+        "## Locked joints: why the planned continuation cannot be followed",
+        "",
+        "`locked` is an impact model: the joints are rigid for the instant of each impact, so "
+        "the toe impact stops the whole body's normal velocity at once and leaves it one rigid "
+        "body turning about the toe at "
+        + " and ".join(f"{rigid[n]:+.3g} rad/s ({n})" for n in POSTURE_NAMES)
+        + " with zero joint rates. Phases 2-4 are a plan made for the collapsing free-joint "
+        "body (the top point keeps its post-impact velocity while the foot rolls). Applied to "
+        "the rigid body, that plan demands joint rates of "
+        + " and ".join(
+            f"{S[f'{n}.locked.max_joint_rate_phase2_radps']:.3g} rad/s ({n})" for n in POSTURE_NAMES
+        )
+        + " within phase 2 and torques up to "
+        + " and ".join(f"{np.max(stats[n, 'locked']['tau']):.3g} N m ({n})" for n in POSTURE_NAMES)
+        + " (final Phi_x "
+        + " and ".join(f"{stats[n, 'locked']['final']:.3g}" for n in POSTURE_NAMES)
+        + "), tens to hundreds of times a body's strength: no body follows it. A body that "
+        "stays rigid (the physical reading of `locked` beyond the impact) turns about the toe "
+        "until the heel strikes; the locked flat-foot impact then stops it completely, the "
+        "landing ends at heel strike and there is no cushioning to resolve. The locked histories "
+        "are kept in the CSVs and figures for inspection only; the locked condition's results "
+        "are its impulses (study `landing_impulses`, and the toe/heel impulses above).",
+    ]
+    return notes
 
 
 # ----------------------------------------------------------------------------- 3. optimisation
@@ -472,6 +798,39 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
         J, Jn = np.asarray(J), np.asarray(Jn)
         k = int(np.nanargmin(J))
         pre = "" if cond == "free" else "locked."
+        # feasible landings: finite, Phi_x >= phi_threshold through phases 3-4, every peak
+        # torque within the limits
+        limits = np.asarray(landing.DEFAULT_TORQUE_LIMITS)
+
+        def feasible(mm, JJ):
+            return (
+                np.isfinite(JJ)
+                & np.asarray(mm["finite"])
+                & (np.asarray(mm["min_phi_34"]) >= cfg.phi_threshold)
+                & np.all(np.asarray(mm["peak_tau"]) <= limits, axis=1)
+            )
+
+        feas = feasible(m, J)
+        J0, m0 = evaluate(A0, lk)
+        summary[pre + "feasible_fraction"] = float(np.mean(feas))
+        summary[pre + "n_feasible"] = int(np.sum(feas))
+        summary[pre + "start_feasible_fraction"] = float(np.mean(feasible(m0, np.asarray(J0))))
+        for i, nm in enumerate(POSTURE_NAMES):
+            summary[pre + f"{nm}.feasible"] = bool(feasible(mn, Jn)[i])
+        # how far from feasible: the largest torque-to-limit ratio and the smallest Phi_x
+        ratio = np.max(np.asarray(m["peak_tau"]) / limits, axis=1)
+        summary[pre + "min_peak_torque_to_limit"] = float(np.nanmin(ratio))
+        summary[pre + "max_min_stability_index_phase34"] = float(np.nanmax(m["min_phi_34"]))
+        if feas.any():
+            kf = int(np.flatnonzero(feas)[np.argmin(J[feas])])
+            summary[pre + "best_feasible.objective"] = float(J[kf])
+            for i, nm in enumerate(("lean", "hip", "knee", "foot")):
+                summary[pre + f"best_feasible.{nm}_deg"] = float(np.rad2deg(A[kf, i]))
+            summary[pre + "best_feasible.min_stability_index_phase34"] = float(m["min_phi_34"][kf])
+            for j, jn in enumerate(JOINTS):
+                summary[pre + f"best_feasible.peak_torque_Nm.{jn}"] = float(m["peak_tau"][kf, j])
+        else:
+            summary[pre + "best_feasible.objective"] = None
         summary[pre + "best.objective"] = float(J[k])
         for i, nm in enumerate(("lean", "hip", "knee", "foot")):
             summary[pre + f"best.{nm}_deg"] = float(np.rad2deg(A[k, i]))
@@ -498,6 +857,8 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
                 },
                 "impulse_sum_Ns": imp,
                 "min_phi_34": stab,
+                **{f"peak_{jn}_Nm": np.asarray(m["peak_tau"][:, j]) for j, jn in enumerate(JOINTS)},
+                "feasible": feas.astype(int),
             },
         )
     summary["n_starts"] = cfg.n_starts
@@ -552,6 +913,36 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
         )
         + f", a ratio of {split['locked'][0] / split['free'][0]:.3g} in the impulses.",
     ]
+    lim = " / ".join(f"{v:.0f}" for v in landing.DEFAULT_TORQUE_LIMITS)
+    notes += [
+        "",
+        f"Feasible landings (finite, Phi_x >= {cfg.phi_threshold:g} through phases 3-4, every "
+        f"peak torque of phases 2-4 within {lim} N m):",
+        "",
+        "| joints | starts feasible before / after | best feasible objective | straight feasible "
+        "| bent feasible | closest: smallest peak torque / limit, largest min Phi_x |",
+        "|---|---|---|---|---|---|",
+    ]
+    for cond in ("free", "locked"):
+        pre = "" if cond == "free" else "locked."
+        bf = summary[pre + "best_feasible.objective"]
+        notes.append(
+            f"| {cond} | {summary[pre + 'start_feasible_fraction']:.1%} / "
+            f"{summary[pre + 'feasible_fraction']:.1%} | "
+            + ("none feasible" if bf is None else f"{bf:.4g}")
+            + f" | {summary[pre + 'straight.feasible']} | {summary[pre + 'bent.feasible']} | "
+            f"{summary[pre + 'min_peak_torque_to_limit']:.3g}, "
+            f"{summary[pre + 'max_min_stability_index_phase34']:.3g} |"
+        )
+    if summary["best_feasible.objective"] is None:
+        notes += [
+            "",
+            "No start ends at a feasible landing with free joints: the free-joint heel impact "
+            "leaves the joints spinning and the first milliseconds of phase 3 put the ZMP off "
+            "the foot (see `landing_simulation`'s notes); the penalties steer the search but the "
+            "constraint cannot be met inside these joint ranges with this landing plan. This is "
+            "reported, not tuned away.",
+        ]
     (out / "notes.md").write_text("\n".join(notes) + "\n")
     return summary
 
