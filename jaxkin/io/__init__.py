@@ -9,13 +9,16 @@ Malformed files raise ``ValueError`` naming the file and what is wrong; a missin
 ``FileNotFoundError``.
 """
 
-from jaxkin.io.c3d import C3DData, read_c3d
+from jaxkin.io.c3d import PLATE_TYPES, C3DData, PlateSignal, force_plates, read_c3d
 from jaxkin.io.isb import ISB_SEGMENTS, ISBBenchmark, read_isb_benchmark
 from jaxkin.io.markers import MarkerData, MissingChannelError
 from jaxkin.io.winter import WINTER_MARKERS, read_winter_filtered, read_winter_table_a1
 
 __all__ = [
     "C3DData",
+    "PLATE_TYPES",
+    "PlateSignal",
+    "force_plates",
     "ISBBenchmark",
     "ISB_SEGMENTS",
     "MarkerData",

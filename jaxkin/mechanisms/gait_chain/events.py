@@ -22,6 +22,7 @@ __all__ = [
     "align_walking_direction",
     "gait_events",
     "normalize_cycle",
+    "zeni_events",
 ]
 
 
@@ -119,3 +120,44 @@ def normalize_cycle(t, y, t_start, t_end, n: int = 101):
     return pct, jax.vmap(lambda col: jnp.interp(tq, t, col), in_axes=1, out_axes=1)(
         y.reshape(y.shape[0], -1)
     ).reshape((n,) + y.shape[1:])
+
+
+def zeni_events(t, heel_x, toe_x, sacrum_x):
+    """Foot strikes and foot offs from markers (Zeni et al. 2008, the coordinate-based method).
+
+    Along the walking direction (+X), a foot strike is a local maximum of the heel's position
+    relative to the sacrum, a foot off a local minimum of the toe's position relative to it.
+    Extrema at the first or last valid sample are not events (the motion may continue beyond).
+
+    Args:
+        t: (T,) s; heel_x, toe_x, sacrum_x: (T,) m, X coordinates (NaN where a marker is missing;
+            such samples break the search into separate runs).
+    Returns:
+        (strikes, offs): numpy arrays of times (s), at the extremal samples refined by a
+        parabola through the three samples around each. Edge utility on concrete data.
+
+    References:
+        J.A. Zeni, J.G. Richards, J.S. Higginson, "Two simple methods for determining gait
+        events during treadmill and overground walking using kinematic data", Gait Posture 27
+        (2008) 710-714.
+    """
+    t = np.asarray(t, float)
+    arrs = [np.asarray(a, float) for a in (heel_x, toe_x, sacrum_x)]
+    if t.ndim != 1 or any(a.shape != t.shape for a in arrs):
+        raise ValueError("t, heel_x, toe_x and sacrum_x must be 1-D of equal length")
+    heel, toe, sac = arrs
+
+    def extrema(y, sign):
+        out = []
+        for k in range(1, len(y) - 1):
+            a, b, c = y[k - 1], y[k], y[k + 1]
+            if not (np.isfinite(a) and np.isfinite(b) and np.isfinite(c)):
+                continue
+            if sign * b > sign * a and sign * b >= sign * c:
+                den = a - 2 * b + c
+                off = 0.5 * (a - c) / den if den != 0 else 0.0
+                off = float(np.clip(off, -0.5, 0.5))
+                out.append(t[k] + off * (t[k + 1] - t[k]))
+        return np.array(out)
+
+    return extrema(heel - sac, 1.0), extrema(toe - sac, -1.0)

@@ -12,12 +12,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+import jax
 import jax.numpy as jnp
 
 from jaxkin.mechanisms.gait_chain.design import Design, check_shape
 from jaxkin.mechanisms.gait_chain.frames import check_segments, orthonormalize
 
-__all__ = ["plate_to_ground", "ground_to_plate", "ground_wrench", "cop_in_foot"]
+__all__ = [
+    "plate_to_ground",
+    "plate_series_to_ground",
+    "ground_to_plate",
+    "ground_wrench",
+    "cop_in_foot",
+]
 
 
 def plate_to_ground(
@@ -51,6 +58,29 @@ def plate_to_ground(
     grf = -(R @ F_p)
     Tvec = -T * R[:, 2]  # free-moment vector on the foot
     return grf, cop, Tvec[2], contact
+
+
+def plate_series_to_ground(
+    F_p, M_p, plate_origin=(0.0, 0.0, 0.0), R_plate=None, surface=0.0, threshold=20.0
+):
+    """:func:`plate_to_ground` over a time series (vmapped over the first axis).
+
+    Args:
+        F_p, M_p: (T, 3) plate force (N) and moment about O_p (N m), plate axes; plate_origin,
+            R_plate, surface, threshold: as :func:`plate_to_ground` (shared by all samples).
+    Returns:
+        (grf (T, 3), cop (T, 3), free_moment (T,), contact (T,) bool), {G}; cop = 0 and
+        free_moment = 0 where the plate is not loaded (|F_z| <= threshold).
+    """
+    F_p = jnp.asarray(F_p)
+    if F_p.ndim != 2 or F_p.shape[1] != 3:
+        raise ValueError(f"F_p must have shape (T, 3), got {F_p.shape}")
+    M_p = jnp.asarray(M_p, F_p.dtype)
+    if M_p.shape != F_p.shape:
+        raise ValueError(f"M_p must have the shape of F_p {F_p.shape}, got {M_p.shape}")
+    return jax.vmap(plate_to_ground, in_axes=(0, 0, None, None, None, None))(
+        F_p, M_p, plate_origin, R_plate, surface, threshold
+    )
 
 
 def ground_to_plate(grf, cop, free_moment, plate_origin=(0.0, 0.0, 0.0), R_plate=None, surface=0.0):
