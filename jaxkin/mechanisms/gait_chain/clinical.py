@@ -364,11 +364,7 @@ def gait_from_c3d(
     # subject
     legs = tuple(leg_length_from_markers(mw[f"{s}ASI"], mw[f"{s}KNE"], mw[f"{s}ANK"]) for s in "LR")
     given = dict(subject or {})
-    medial = {}
-    for P, side in (("L", "left"), ("R", "right")):
-        for base, lat, key in (("KNM", "KNE", "knee_width_m"), ("ANM", "ANK", "ankle_width_m")):
-            if mw[P + base] is not None:
-                medial[P + base] = mw[P + base]
+    medial = {P + b: mw[P + b] for P in "LR" for b in ("KNM", "ANM") if mw[P + b] is not None}
     subj = subject_measures(given, legs, data.marker_diameter())
     # medial markers: joint centre at the midpoint (the medial-marker variant of the model);
     # the width, when the subject does not give it, is the marker distance less one diameter
