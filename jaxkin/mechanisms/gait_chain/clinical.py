@@ -400,7 +400,7 @@ def gait_from_c3d(
         F = _frame_mean(p.force, T)
         M = _frame_mean(p.moment, T)
         grf, cop, Tz, con = (
-            np.asarray(x) for x in plate_series_to_ground(F, M, p.origin, p.R, p.surface, threshold)
+            np.asarray(x) for x in _jit("plates")(F, M, p.origin, p.R, p.surface, threshold)
         )
         per_plate.append((grf, cop, Tz, con))
         inside = p.contains(cop[con]).mean() if con.any() else float("nan")
@@ -597,6 +597,7 @@ def _jit(name: str):
 
         _JIT["kinematics"] = jax.jit(_kinematics, static_argnames=("hjc",))
         _JIT["dynamics"] = jax.jit(_dynamics, static_argnames=("order", "side"))
+        _JIT["plates"] = jax.jit(plate_series_to_ground)
     return _JIT[name]
 
 
