@@ -36,7 +36,12 @@ Modules (one per concern; this package re-exports their public names):
   smoothing of q.
 - :mod:`.dynamics`: the chain and the two-leg tree, inverse dynamics, joint loads, signs, mirror.
 - :mod:`.plates`: force plate -> ground force, COP and free moment; the ground wrench.
-- :mod:`.events`: walking direction, gait events, cycle normalisation.
+- :mod:`.events`: walking direction, gait events (plates; markers by Zeni et al. 2008), cycle
+  normalisation.
+- :mod:`.markers`: the conventional gait model (Plug-in Gait markers): pelvis frame, hip joint
+  centre (Davis 1991 / Harrington 2007), chord construction of the knee and ankle centres,
+  subject measures.
+- :mod:`.clinical`: :func:`gait_from_c3d`, a C3D file to both legs' angles, moments and powers.
 
 References:
     S.J. Song, "An Inverse Dynamic Analysis of Lower Limbs During Gait", 2004.
@@ -61,6 +66,7 @@ from jaxkin.mechanisms.gait_chain.anthropometry import (
     WINTER,
     read_de_leva,
 )
+from jaxkin.mechanisms.gait_chain.clinical import GaitResult, SideResult, gait_from_c3d
 from jaxkin.mechanisms.gait_chain.design import (
     COP_REFERENCES,
     N_DOF,
@@ -99,6 +105,7 @@ from jaxkin.mechanisms.gait_chain.events import (
     normalize_cycle,
     rotate_about_z,
     walking_direction,
+    zeni_events,
 )
 from jaxkin.mechanisms.gait_chain.frames import (
     JOINT_CENTRE_KEYS,
@@ -116,10 +123,23 @@ from jaxkin.mechanisms.gait_chain.frames import (
     smooth,
     static_geometry,
 )
+from jaxkin.mechanisms.gait_chain.markers import (
+    Subject,
+    ankle_joint_centre,
+    chord_joint_centre,
+    hip_joint_centre_davis,
+    hip_joint_centre_harrington,
+    knee_joint_centre,
+    pelvis_axes,
+    pelvis_origin,
+    read_subject_toml,
+    subject_measures,
+)
 from jaxkin.mechanisms.gait_chain.plates import (
     cop_in_foot,
     ground_to_plate,
     ground_wrench,
+    plate_series_to_ground,
     plate_to_ground,
 )
 
@@ -171,6 +191,21 @@ __all__ = [
     "normalize_cycle",
     "cop_in_foot",
     "smooth",
+    "plate_series_to_ground",
+    "zeni_events",
+    "Subject",
+    "pelvis_origin",
+    "pelvis_axes",
+    "hip_joint_centre_davis",
+    "hip_joint_centre_harrington",
+    "chord_joint_centre",
+    "knee_joint_centre",
+    "ankle_joint_centre",
+    "read_subject_toml",
+    "subject_measures",
+    "GaitResult",
+    "SideResult",
+    "gait_from_c3d",
     # constants of the modules, also reachable as gait_chain.X
     "ADDED_MASS_VARIANTS",
     "FOOT_LENGTH_DEFAULT",
