@@ -8,6 +8,8 @@ Studies in this module:
   and without matched filtering of the ground wrench.
 - ``gait_winter``: Winter's Table A.1 raw markers -> smoothed sagittal hip, knee, ankle angles.
 - (the parameter studies of spec 11 follow in their own section.)
+- ``gait_c3d`` (a standard C3D file with Plug-in Gait markers and force plates, both legs) is in
+  :mod:`experiments.gait_c3d`.
 
 The ISB benchmark is planar (x forward, y up). It is run as the sagittal special case of the
 15-joint chain (spec 16): benchmark (x, y) -> world (X, Z), Y lateral; the upper body is a

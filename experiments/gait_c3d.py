@@ -228,8 +228,27 @@ def read_pig(path: Path) -> dict:
                 if q == "moment":
                     v = PIG_MOMENT_SIGN * v * 1e-3  # N mm/kg -> N m/kg
                 out[(side, jn, q)] = v
+    for side, P in (("left", "L"), ("right", "R")):
+        nm = f"{pre}{P}AnkleForce"
+        if nm in mk:
+            out[(side, "ankle", "force")] = np.asarray(mk[nm], float)  # N/kg
     events = d.events()
     return {"series": out, "events": events}
+
+
+def implied_reference_mass(res, ref: dict) -> float:
+    """The body mass the reference normalised by: median |our GRF| / |its ankle force (N/kg)|
+    over loaded stance (F_z > 300 N; the foot's weight and inertia make it ~1-2 % low)."""
+    ratios = []
+    for side in ("left", "right"):
+        F = ref["series"].get((side, "ankle", "force"))
+        if F is None:
+            continue
+        S = res.side(side)
+        on = np.isfinite(S.cop[:, 0]) & (S.grf[:, 2] > 300.0) & np.all(np.isfinite(F), axis=1)
+        if on.any():
+            ratios += list(np.linalg.norm(S.grf[on], axis=1) / np.linalg.norm(F[on], axis=1))
+    return float(np.median(ratios)) if ratios else float("nan")
 
 
 def compare(res, ref: dict) -> list[dict]:
@@ -404,6 +423,8 @@ def run_gait_c3d(cfg: GaitC3DConfig, out: Path) -> dict:
     res = run_file(cfg, main, _subject(cfg))
     cyc = write_outputs(out, res)
     summary = file_summary(res, "")
+    summary["mass_single_support_kg"] = res.mass_candidates.get("single_support_kg")
+    summary["mass_impulse_kg"] = res.mass_candidates.get("impulse_kg")
     ref = None
     rows = []
     file_events = list(res.file_events)
@@ -417,6 +438,7 @@ def run_gait_c3d(cfg: GaitC3DConfig, out: Path) -> dict:
             {k: np.asarray([r[k] for r in rows], dtype=str if k in ("side", "joint",
              "quantity", "plane") else float) for k in (rows[0] if rows else {})},
         )  # fmt: skip
+        summary["reference_implied_mass_kg"] = implied_reference_mass(res, ref)
         for r in rows:
             key = f"cmp_{r['side']}_{r['joint']}_{r['quantity']}_{r['plane']}"
             summary[key + "_r"] = r["r"]
@@ -441,7 +463,7 @@ def run_gait_c3d(cfg: GaitC3DConfig, out: Path) -> dict:
         s2 = file_summary(r2, f"{path.stem}_")
         summary.update(s2)
         extra[path.name] = (r2, s2)
-    _notes(out, cfg, main, res, rows, ev_rows, file_events, extra)
+    _notes(out, cfg, main, res, rows, ev_rows, file_events, extra, summary)
     (out / "subject.json").write_text(
         json.dumps({"subject": dataclasses.asdict(res.subject), "mass_kg": res.mass_kg,
                     "mass_estimated": res.mass_estimated}, indent=2, default=str) + "\n"
@@ -466,7 +488,7 @@ def _table_md(rows: list, quantities=QUANTITIES) -> list[str]:
     return lines
 
 
-def _notes(out, cfg, main, res, rows, ev_rows, file_events, extra) -> None:
+def _notes(out, cfg, main, res, rows, ev_rows, file_events, extra, summary) -> None:
     L = [f"# gait_c3d: {main.name}", ""]
     L += [
         "Pipeline: `jaxkin.mechanisms.gait_chain.clinical.gait_from_c3d` -- conventional gait",
@@ -514,6 +536,17 @@ def _notes(out, cfg, main, res, rows, ev_rows, file_events, extra) -> None:
             "",
         ]
         L += _table_md(rows)
+        m_ref = summary.get("reference_implied_mass_kg", float("nan"))
+        L += [
+            "",
+            f"Body mass: ours {res.mass_kg:.1f} kg (estimated: impulse-momentum "
+            f"{res.mass_candidates.get('impulse_kg', float('nan')):.1f} kg, single-support mean "
+            f"{res.mass_candidates.get('single_support_kg', float('nan')):.1f} kg); the reference's "
+            f"own normalisation implies {m_ref:.1f} kg (median |our ground force| / |its ankle "
+            "force in N/kg| in loaded stance). Every per-kg value of ours is scaled by their ratio "
+            f"({m_ref / res.mass_kg:.3f}) relative to the reference; we keep our estimate (the file "
+            "does not store the mass) and report the gap instead of adopting theirs.",
+        ]
         L += ["", _CAUSES]
     for name, (r2, s2) in extra.items():
         L += ["", f"## {name} (end to end)", ""]
@@ -537,12 +570,13 @@ _CAUSES = """Causes of the differences that remain (none is tuned away):
 - Static-trial offsets. Plug-in Gait calibrates on a static trial: the thigh rotation offset (KAD),
   tibial torsion, and the foot's plantarflexion and rotation offsets (the foot axis made parallel to
   the floor in standing). The sample has no static trial and does not store these offsets, so our
-  foot runs from the ankle centre to the toe marker as is: a near-constant offset in the ankle's
-  sagittal angle (the 'mean diff' column) and in the knee and ankle transverse angles; the RMS
-  after removing the offset is the shape difference.
+  foot runs from the ankle centre to the toe marker as is. In sample 03 this shows as the near-
+  constant -13 deg offset of the ankle's sagittal angle (the 'mean diff' column; the RMS after
+  removing it is ~0.5 deg); the knee's transverse angle agrees within 1 deg, so this PiG run
+  applied no thigh or tibia rotation offsets.
 - Subject measures. The file stores neither mass nor height, leg lengths, knee and ankle widths
   or the marker size; ours come from the markers and documented proportions (listed above), and
-  the mass from the single-support force. A different mass scales every N m/kg and W/kg value;
+  the mass from the plates (above). A different mass scales every N m/kg and W/kg value;
   different widths move the knee and ankle centres.
 - Segment parameters. Plug-in Gait uses Dempster's segment masses and its own COM and gyration
   radii; the chain here uses Winter's table (spec 5). The swing-phase moments and the hip in
@@ -552,5 +586,14 @@ _CAUSES = """Causes of the differences that remain (none is tuned away):
   (frame means of the analog samples), so impact transients differ.
 - Conventions. Plug-in Gait's ankle uses its own foot axes (long axis = z) and its frontal and
   transverse moment axes differ slightly from our distal-frame components; the transverse planes
-  are small and the most affected.
+  are small and the most affected. Seen in the table: our ankle frontal angle is ~0 by
+  construction (the foot frame takes its medio-lateral axis from the shank's, spec 1.2), PiG's
+  is a 2-5 deg curve from its static foot offsets; the knee's transverse moment is strongly
+  anti-correlated with PiG's and the hip's uncorrelated, i.e. PiG's transverse sign or axis
+  differs from ours there (we do not flip a sign per plane to make the numbers agree; the one
+  sign applied to PiG's moments is the documented convention for all planes).
+- Events. Our foot strikes on the plates come 15-34 ms (about one frame at 50 Hz) before the file's
+  (20 N threshold on frame-mean forces; PiG's own threshold and event editing are not stored);
+  the foot offs agree within a few ms. Cycles start at our events, so the normalised curves are
+  shifted by that much against PiG's.
 """

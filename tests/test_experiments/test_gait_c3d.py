@@ -184,3 +184,19 @@ def test_gait_c3d_smoke(tmp_path):
     assert s["n_file_events"] == 9 and s["mass_estimated"]
     cyc = list(csv.DictReader(open(out / "cycles.csv")))
     assert {r["side"] for r in cyc} == {"left", "right"} and len(cyc) % 101 == 0
+
+
+def test_gait_c3d_config_errors(tmp_path):
+    from experiments.runner import load
+
+    with pytest.raises(ValueError, match="unknown key.*knee"):
+        load("gait_c3d", overrides={"subject": {"knee": 0.1}})
+    with pytest.raises(ValueError, match="left_ankle_width_m must be a positive"):
+        load("gait_c3d", overrides={"subject": {"left_ankle_width_m": -0.07}})
+    with pytest.raises(ValueError, match="'filter' must be one of"):
+        load("gait_c3d", overrides={"filter": "butter"})
+    f = tmp_path / "subj.toml"
+    f.write_text("mass_kg = 70.0\nheight = 1.8\n")
+    _, cfg, _, _ = load("gait_c3d", overrides={"subject_file": str(f)})
+    with pytest.raises(ValueError, match="unknown key.*'height'"):
+        gait_c3d._subject(cfg)

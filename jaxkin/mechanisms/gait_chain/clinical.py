@@ -92,6 +92,8 @@ MARKER_ALIASES = {
 FOOT_ASSIGN_MAX_M = 0.25
 # a marker-based event closer than this to a plate event of the same kind is the same event
 EVENT_MERGE_S = 0.15
+# the impulse-momentum mass estimate needs at least this long a run with both feet's forces known
+MASS_IMPULSE_MIN_S = 0.3
 G = 9.81
 
 
@@ -131,8 +133,10 @@ class GaitResult:
     Attributes:
         frame: (T,) frame numbers as in the file; time_s: (T,) s; rate_hz.
         left, right: :class:`SideResult`.
-        subject: the completed :class:`~.markers.Subject`; mass_kg and mass_estimated (from the
-            single-support vertical force when the subject gives none).
+        subject: the completed :class:`~.markers.Subject`; mass_kg and mass_estimated. Without a
+            subject mass it is estimated from the plates: by impulse-momentum over the longest run
+            of frames where both feet's forces are known (>= 0.3 s), else by the mean vertical
+            force in single support; both are in ``mass_candidates`` (kg, NaN if unavailable).
         gaps: marker -> list of (first, last) file frames where it is missing (the required and
             optional markers of the model); window: (first, last) frames analysed.
         file_events: the file's EVENT group as (context, label, time_s).
@@ -156,6 +160,7 @@ class GaitResult:
     plates: list
     notes: list
     moment_frame: str
+    mass_candidates: dict = dataclasses.field(default_factory=dict)
 
     def side(self, side: str) -> SideResult:
         if side not in ("left", "right"):
@@ -473,20 +478,47 @@ def gait_from_c3d(
         state[s] = _stance_state(events[s], t)
     if heel_name.endswith("ANK"):
         notes.append("no heel marker: the Zeni foot strikes use the ankle marker")
-    # body mass
+    # body mass: (1) impulse-momentum over the longest run of frames in which both feet's
+    # forces are known (plate or swing): m = int F_z dt / (g T + v_z(t1) - v_z(t0)), with the
+    # mid-ASIS vertical velocity standing in for the COM's; (2) the mean total vertical force
+    # over single support on a plate / g (biased low by the mid-stance valley of F_z)
     mass_est = subj.mass_kg is None
+    fz_tot = side_force["left"][0][:, 2] + side_force["right"][0][:, 2]
+    ss = np.zeros(T, bool)
+    for s, o in (("left", "right"), ("right", "left")):
+        ss |= side_force[s][3] & (state[o] == 0) & ~side_force[o][3] & present[o]
+    mass_ss = float(np.mean(fz_tot[ss]) / G) if ss.any() else float("nan")
+    known_both = np.ones(T, bool)
+    for s in ("left", "right"):
+        known_both &= (side_force[s][3] | (state[s] == 0)) & present[s]
+    runs = [(a, b) for a, b in gaps(known_both) if b - a >= 2]
+    mass_imp = float("nan")
+    if runs:
+        a, b = max(runs, key=lambda ab: ab[1] - ab[0])
+        oz = np.full(T, np.nan)
+        oz[W] = np.asarray(O)[:, 2]
+        vz = np.gradient(oz, 1.0 / rate)
+        dv = np.nanmean(vz[b - 1 : b + 2]) - np.nanmean(vz[a - 1 : a + 2])
+        dur = (b - a) / rate
+        if dur >= MASS_IMPULSE_MIN_S and np.isfinite(dv):
+            # trapezoid over frames a..b
+            imp = float(np.sum(0.5 * (fz_tot[a:b] + fz_tot[a + 1 : b + 1])) / rate)
+            mass_imp = imp / (G * dur + dv)
+    mass_info = {"single_support_kg": mass_ss, "impulse_kg": mass_imp}
     if mass_est:
-        ss = np.zeros(T, bool)
-        fz_tot = side_force["left"][0][:, 2] + side_force["right"][0][:, 2]
-        for s, o in (("left", "right"), ("right", "left")):
-            ss |= side_force[s][3] & (state[o] == 0) & ~side_force[o][3]
-        if not ss.any():
+        if np.isfinite(mass_imp):
+            mass = mass_imp
+            how = f"impulse-momentum over {(b - a) / rate:.2f} s with both feet's forces known"
+        elif np.isfinite(mass_ss):
+            mass = mass_ss
+            how = f"mean vertical force over {int(ss.sum())} single-support frames"
+        else:
             raise ValueError(
                 "subject mass_kg not given and no single-support frame on a plate to estimate it from"
             )
-        mass = float(np.mean(fz_tot[ss]) / G)
         notes.append(
-            f"body mass estimated from {int(ss.sum())} single-support frames: {mass:.1f} kg"
+            f"body mass ESTIMATED: {mass:.1f} kg ({how}); single-support mean gives "
+            f"{mass_ss:.1f} kg, impulse-momentum {mass_imp:.1f} kg"
         )
     else:
         mass = float(subj.mass_kg)
@@ -542,7 +574,7 @@ def gait_from_c3d(
         frame=frame, time_s=t, rate_hz=rate, left=results["left"], right=results["right"],
         subject=subj, mass_kg=mass, mass_estimated=mass_est, gaps=gap_report,
         window=(int(frame[lo]), int(frame[hi])), file_events=data.events(), plates=pl_info,
-        notes=notes, moment_frame=moment_frame,
+        notes=notes, moment_frame=moment_frame, mass_candidates=mass_info,
     )  # fmt: skip
 
 
