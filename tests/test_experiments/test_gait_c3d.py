@@ -200,3 +200,19 @@ def test_gait_c3d_config_errors(tmp_path):
     _, cfg, _, _ = load("gait_c3d", overrides={"subject_file": str(f)})
     with pytest.raises(ValueError, match="unknown key.*'height'"):
         gait_c3d._subject(cfg)
+
+
+def test_marker_diameter_from_file_plate_type_and_harrington(s03):
+    data = read_c3d(external_dir(*SAMPLE03))
+    with_md = dataclasses.replace(data, parameters={"PROCESSING": {"MARKERDIAMETER": 25.0}})
+    assert with_md.marker_diameter() == pytest.approx(0.025)
+    res = gait_from_c3d(with_md, moment_unit=SAMPLE03_MOMENT_UNIT, hjc="harrington")
+    assert res.subject.marker_diameter_m == pytest.approx(0.025)
+    assert res.subject.estimated["marker_diameter_m"] == "from the C3D file"
+    # another HJC regression and marker size move the hip angles by a few degrees at most
+    ok = np.isfinite(res.left.angle_deg[:, 0, 0]) & np.isfinite(s03.left.angle_deg[:, 0, 0])
+    d = np.abs(res.left.angle_deg[ok, 0] - s03.left.angle_deg[ok, 0])
+    assert 0.0 < d.max() < 5.0
+    fp = dict(data.force_platform, TYPE=np.array([3, 2]))
+    with pytest.raises(ValueError, match="TYPE 3 not supported"):
+        force_plates(dataclasses.replace(data, force_platform=fp))
