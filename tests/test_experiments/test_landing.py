@@ -29,8 +29,22 @@ def test_landing_simulation_smoke(tmp_path):
         for k in ("min_stability_index_phase34", "final_stability_index", "heel_impulse_Ns"):
             assert s[f"{p}.{k}"] is not None and np.isfinite(s[f"{p}.{k}"])
         for j in ("hip", "knee", "ankle"):
-            assert s[f"{p}.peak_{j}_torque_Nm"] > 0
+            assert s[f"{p}.peak_torque_Nm.{j}"] > 0
+            assert s[f"{p}.peak_torque_to_limit.{j}"] == pytest.approx(
+                s[f"{p}.peak_torque_Nm.{j}"] / s[f"torque_limit_Nm.{j}"]
+            )
         assert s[f"{p}.min_stability_index_phase34"] <= s[f"{p}.final_stability_index"]
+        # the source's Fig. 7c/8c: both postures settle at the end of phase 4 (free joints)
+        assert s[f"{p}.finite"] and s[f"{p}.final_stability_index"] >= 0.99
+        # the sensitivity table ran and contains the default
+        assert s[f"sensitivity.default.{p}.final_stability_index"] == pytest.approx(
+            s[f"{p}.final_stability_index"], rel=1e-9
+        )
+    # the source's ordering: the straight posture varies more early on
+    assert s["straight_varies_more_early"]
+    assert (tmp_path / "landing_simulation" / "landing_bent_free.png").exists()
+    notes = (tmp_path / "landing_simulation" / "notes.md").read_text()
+    assert "cannot be followed" in notes and "Sensitivity" in notes
 
 
 @pytest.mark.slow
@@ -40,6 +54,15 @@ def test_landing_optimization_smoke(tmp_path):
         assert np.isfinite(s[k])
     assert s["best.objective"] > 0 and s["locked.best.objective"] > s["best.objective"]
     assert 10.0 <= s["best.foot_deg"] <= 50.0
+    # feasibility of the final starts: a fraction, and a best feasible objective when any is
+    for pre in ("", "locked."):
+        assert 0.0 <= s[pre + "feasible_fraction"] <= 1.0
+        assert s[pre + "n_feasible"] == round(s[pre + "feasible_fraction"] * s["n_starts"])
+        bf = s[pre + "best_feasible.objective"]
+        assert (bf is None) == (s[pre + "n_feasible"] == 0)
+        if bf is not None:
+            assert bf >= s[pre + "best.objective"]
+            assert s[pre + "best_feasible.min_stability_index_phase34"] >= 0.2
     assert (tmp_path / "landing_optimization" / "pareto.png").exists()
 
 

@@ -20,6 +20,10 @@ TOL_FLIGHT = 1e-9
 TOL_COP = 1e-7
 # central differences of the whole landing, h = 1e-5 rad: truncation ~h^2 * |f'''| + round-off
 TOL_GRAD_REL = 1e-4
+# the same at h = 1e-8 on the straight posture's rough objective (measured agreement 2e-4)
+TOL_GRAD_REL_ROUGH = 1e-3
+# the default landing settles: the ZMP within 10 % of the half-foot of the support's centre
+PHI_SETTLED = 0.99
 # float32 landing vs float64: ~1e-7 relative per step over ~200 steps of an impulsive motion
 TOL_F32_IMPULSE_REL = 1e-3
 
@@ -95,21 +99,51 @@ def test_impacts_and_identities(sims, name, cond):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("name", ["straight", "bent"])
+def test_default_landing_settles_and_stays_finite(sims, name):
+    """Source Fig. 7c/8c: Phi_x converges to 1 at the end of phase 4 for both postures."""
+    r = sims[name, "free"]
+    assert bool(r.finite)
+    for field in (r.q, r.qd, r.qdd, r.tau, r.grf[r.phase >= 2], r.phi_x[r.phase >= 2]):
+        assert np.all(np.isfinite(field))
+    assert r.phi_x[-1] >= PHI_SETTLED
+    # it ends at rest at the standing point: top point within 1 mm of it, speeds below 1 cm/s
+    top_end = np.asarray(r.q[-1, :2])
+    assert np.all(np.abs(np.asarray(r.qd[-1, :2])) < 1e-2)
+    L = np.asarray(D.length)
+    ankle = np.asarray(lb.heel_position(D, r.q[-1]))
+    assert top_end[1] - ankle[1] <= 0.95 * (L[0] + L[1] + L[2]) + 1e-3
+
+
+@pytest.mark.slow
 def test_gradient_matches_finite_differences_and_vmap_equals_loop():
-    """One compiled objective, its vmap (one trace) and its gradient."""
+    """One compiled objective, its vmap (one trace) and its gradient, at both named postures
+    (the full default landing) and near the bent one."""
     obj = lambda a: landing.objective(D, a, steps=STEPS)
-    a = lb.posture_angles("bent") + jnp.array([0.01, 0.02, -0.03, 0.01])
     counter = TraceCounter(obj)
     vo = jax.jit(jax.vmap(counter))
+    vg = jax.jit(jax.value_and_grad(obj))  # one compiled function for the gradient and the loop
+    bent = lb.posture_angles("bent")
+    cases = (
+        (bent + jnp.array([0.01, 0.02, -0.03, 0.01]), 1e-5, TOL_GRAD_REL),
+        (bent, 1e-5, TOL_GRAD_REL),
+        # the straight landing's knee crosses the stretched singularity in phase 3: its objective
+        # is rough on scales of 1e-6 rad and more (differences at h = 1e-5 are off by 100x), so
+        # the check uses h = 1e-8 (round-off ~1e-16 * 3e6 / 1e-8 against a gradient of ~1e11)
+        (lb.posture_angles("straight"), 1e-8, TOL_GRAD_REL_ROUGH),
+    )
+    for a, h, tol in cases:
+        E = h * jnp.eye(4)
+        f_plus, f_minus = np.asarray(vo(a + E)), np.asarray(vo(a - E))
+        fd = (f_plus - f_minus) / (2 * h)
+        g = np.asarray(vg(a)[1])
+        assert np.all(np.isfinite(g))
+        np.testing.assert_allclose(g, fd, rtol=tol, atol=tol * np.abs(fd).max())
+    assert counter.count == 1
     h = 1e-5
     E = h * jnp.eye(4)
-    f_plus, f_minus = np.asarray(vo(a + E)), np.asarray(vo(a - E))
-    assert counter.count == 1
-    fd = (f_plus - f_minus) / (2 * h)
-    vg = jax.jit(jax.value_and_grad(obj))  # one compiled function for the gradient and the loop
-    g = np.asarray(vg(a)[1])
-    assert np.all(np.isfinite(g))
-    np.testing.assert_allclose(g, fd, rtol=TOL_GRAD_REL, atol=TOL_GRAD_REL * np.abs(fd).max())
+    a = cases[0][0]
+    f_plus = np.asarray(vo(a + E))
     # vmap = loop
     for k in (0, 3):
         assert_close(f_plus[k], vg(a + E[k])[0], atol=1e-9 * max(1.0, abs(f_plus[k])))
@@ -138,6 +172,10 @@ def test_bad_options_raise_naming_them():
         landing.simulate(D, "bent", steps=(10, 10))
     with pytest.raises(ValueError, match="drop_height"):
         landing.simulate(D, "bent", drop_height=-1.0)
+    with pytest.raises(ValueError, match="stand_fraction"):
+        landing.simulate(D, "bent", stand_fraction=1.5)
+    with pytest.raises(ValueError, match="stand_over_msp"):
+        landing.simulate(D, "bent", stand_over_msp=-0.5)
     with pytest.raises(ValueError, match="name_or_angles"):
         landing.simulate(D, "crouched")
     with pytest.raises(ValueError, match="locked"):
