@@ -1,0 +1,236 @@
+"""jk.export.to_osim: OpenSim's own inverse dynamics on the exported model equals jk.rnea.
+
+OpenSim (Simbody) is an independent implementation of rigid-body inverse dynamics: the exported
+document is loaded with ``opensim.Model``, states are set through the coordinate names ``q<i>``
+and ``opensim.InverseDynamicsSolver`` gives the generalised forces, mapped back to the jaxkin
+order through each coordinate's U index (OpenSim orders them by its multibody tree).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import jaxkin as jk
+from jaxkin.mechanisms import gait_chain as gc
+from jaxkin.testing import random_tree
+
+osim = pytest.importorskip("opensim")
+
+# issue 14: OpenSim's inverse dynamics equals ours to 1e-8, absolute, scaled by max(1, |tau|)
+TOL_OSIM = 1e-8
+# body poses from OpenSim's kinematics against jk.forward_kinematics (m and rotation entries)
+TOL_POSE = 1e-12
+N_STATES = 20
+
+
+def _load(xml):
+    """opensim.Model of an .osim string (through a temporary file) and its initial state."""
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "model.osim")
+        with open(path, "w") as fh:
+            fh.write(xml)
+        om = osim.Model(path)
+    state = om.initSystem()
+    return om, state
+
+
+def _u_index(om, state, nb):
+    """OpenSim U index of each jaxkin coordinate q<i>: set its speed alone to 1, read U."""
+    cs = om.getCoordinateSet()
+    out = []
+    for i in range(nb):
+        for j in range(nb):
+            cs.get(f"q{j}").setSpeedValue(state, 0.0)
+        cs.get(f"q{i}").setSpeedValue(state, 1.0)
+        u = np.array([state.getU().get(k) for k in range(state.getNU())])
+        assert np.count_nonzero(u) == 1, (i, u)
+        out.append(int(np.flatnonzero(u)[0]))
+    assert sorted(out) == list(range(nb))
+    return np.array(out)
+
+
+def _set_state(om, state, q, qd):
+    cs = om.getCoordinateSet()
+    for i in range(len(q)):
+        c = cs.get(f"q{i}")
+        c.setValue(state, float(q[i]), False)
+        c.setSpeedValue(state, float(qd[i]))
+    om.realizeVelocity(state)
+
+
+def _osim_inverse(om, state, uidx, q, qd, qdd):
+    """OpenSim's generalised forces (N m or N) in the jaxkin joint order."""
+    _set_state(om, state, q, qd)
+    udot = osim.Vector(len(q), 0.0)
+    for i in range(len(q)):
+        udot.set(int(uidx[i]), float(qdd[i]))
+    tau = osim.InverseDynamicsSolver(om).solve(state, udot)
+    return np.array([tau.get(k) for k in range(tau.size())])[uidx]
+
+
+def _compare(model, rng, n=N_STATES):
+    """Largest |tau_osim - tau_jaxkin| / max(1, |tau|) over random states and gravity alone."""
+    om, state = _load(jk.export.to_osim(model))
+    assert om.getNumCoordinates() == model.nb
+    uidx = _u_index(om, state, model.nb)
+    rnea = jax.jit(jk.rnea)  # one compilation per model, states looped
+    err, scale_max = 0.0, 0.0
+    z = np.zeros(model.nb)
+    for k in range(n):
+        q = rng.uniform(-1.5, 1.5, model.nb)
+        qd = rng.uniform(-2.0, 2.0, model.nb)
+        qdd = rng.uniform(-5.0, 5.0, model.nb)
+        # every fourth state: gravity alone (qd = qdd = 0)
+        if k % 4 == 0:
+            qd, qdd = z, z
+        ours = np.asarray(rnea(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd)))
+        ref = _osim_inverse(om, state, uidx, q, qd, qdd)
+        scale = max(1.0, np.abs(ours).max())
+        err = max(err, np.abs(ours - ref).max() / scale)
+        scale_max = max(scale_max, np.abs(ours).max())
+    assert scale_max > 1.0  # the torques are not trivially small
+    return err
+
+
+def _geometry_design(**kw):
+    """Off-axis gait geometry (as tests/test_mechanisms/test_gait_chain.py), so that no
+    equality holds by symmetry."""
+    return gc.design_from_geometry(
+        body_mass=50.7,
+        height=1.48,
+        p_hip=(0.012, 0.071, -0.018),
+        p_knee=(0.008, 0.006, -0.36),
+        p_ankle=(-0.004, -0.005, -0.365),
+        p_toe=(0.118, 0.01, -0.002),
+        s_ub=(0.01, 0.0, 0.42),
+        **kw,
+    )
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_gait_chain_inverse_dynamics_equals_opensim(side, rng):
+    d = _geometry_design(added_mass=4.0, added_mass_frac=0.6, added_mass_side="left")
+    model = gc.build(d, side)
+    assert model.nb == 15
+    assert any(model.massless)  # the free root's massless intermediate bodies are exported
+    err = _compare(model, rng)
+    assert err < TOL_OSIM, err
+
+
+def test_gait_two_leg_tree_equals_opensim(rng):
+    model = gc.build_tree(_geometry_design(added_mass=2.0, added_mass_frac=0.5))
+    assert model.nb == 24
+    err = _compare(model, rng, n=8)
+    assert err < TOL_OSIM, err
+
+
+# one random topology (a branching tree, bodies not numbered depth-first, both joint kinds);
+# exploit_structure=False keeps the static structure equal across seeds: one compilation
+RANDOM_PARENTS = (-1, 0, 0, 1, -1, 3, 2, 4, 1)
+RANDOM_KINDS = (
+    "revolute",
+    "prismatic",
+    "revolute",
+    "revolute",
+    "prismatic",
+    "revolute",
+    "prismatic",
+    "revolute",
+    "revolute",
+)
+
+
+def test_random_trees_inverse_dynamics_equal_opensim(rng):
+    errs = []
+    for seed, gravity in [(0, (0.0, 0.0, -9.81)), (1, (1.0, -3.0, -9.0)), (2, (0.0, -9.81, 0.0))]:
+        model = random_tree(
+            seed,
+            len(RANDOM_PARENTS),
+            parents=RANDOM_PARENTS,
+            kinds=RANDOM_KINDS,
+            gravity=gravity,
+            exploit_structure=False,
+        )
+        errs.append(_compare(model, rng, n=12))
+    assert max(errs) < TOL_OSIM, errs
+
+
+def test_gravity_is_written_and_used(rng):
+    """Gravity alone, with gravity switched off: OpenSim's torques vanish as ours do."""
+    model = random_tree(4, 5, p_prismatic=0.4)
+    om, state = _load(jk.export.to_osim(model))
+    g = om.getGravity()
+    np.testing.assert_array_equal([g.get(k) for k in range(3)], np.asarray(model.gravity))
+    uidx = _u_index(om, state, model.nb)
+    q, z = rng.uniform(-1, 1, model.nb), np.zeros(model.nb)
+    tau_g = _osim_inverse(om, state, uidx, q, z, z)
+    assert np.abs(tau_g).max() > 1.0
+    m0 = model.replace(gravity=jnp.zeros(3))
+    om0, state0 = _load(jk.export.to_osim(m0))
+    tau0 = _osim_inverse(om0, state0, _u_index(om0, state0, model.nb), q, z, z)
+    assert np.abs(tau0).max() < TOL_OSIM
+
+
+def test_body_frames_and_coordinates_match(rng):
+    """Names, coordinate types and each body's pose in ground agree with forward kinematics."""
+    model = random_tree(5, 8, p_prismatic=0.4, depth_first=False)
+    om, state = _load(jk.export.to_osim(model))
+    cs = om.getCoordinateSet()
+    for i, kind in enumerate(model.kinds):
+        mt = cs.get(f"q{i}").getMotionType()
+        want = osim.Coordinate.Rotational if kind == "revolute" else osim.Coordinate.Translational
+        assert mt == want, (i, kind, mt)
+    q = rng.uniform(-1.5, 1.5, model.nb)
+    _set_state(om, state, q, np.zeros(model.nb))
+    R, p = jk.forward_kinematics(model, jnp.asarray(q))
+    for i in range(model.nb):
+        X = om.getBodySet().get(f"b{i}").getTransformInGround(state)
+        pos = np.array([X.p().get(k) for k in range(3)])
+        rot = np.array([[X.R().get(r, c) for c in range(3)] for r in range(3)])
+        np.testing.assert_allclose(pos, np.asarray(p[i]), atol=TOL_POSE, rtol=0)
+        np.testing.assert_allclose(rot, np.asarray(R[i]), atol=TOL_POSE, rtol=0)
+
+
+def test_massless_bodies_and_rotor(rng):
+    """Massless links between coordinates, a massless leaf, and a pure rotor (zero mass, nonzero
+    inertia: written with MASS_FLOOR since OpenSim would zero its inertia)."""
+    joints = [
+        jk.Joint("revolute", (0, 0, 1)),
+        jk.Joint("revolute", (1, 0, 0), parent=0),
+        jk.Joint("prismatic", (0, 0.6, 0.8), parent=1, origin=(0.1, 0.2, 0.0)),
+        jk.Joint("revolute", (0, 1, 0), parent=2, origin=(0, 0, -0.4)),
+        jk.Joint("revolute", (0.0, 0.8, -0.6), parent=2, origin=(0.2, 0, 0.1)),
+    ]
+    bodies = [
+        jk.Body(0.0),
+        jk.Body(0.0),
+        jk.Body(2.0, com=(0.0, 0.1, -0.2), inertia=np.diag([0.02, 0.03, 0.04])),
+        jk.Body(0.0, inertia=np.diag([0.01, 0.02, 0.025])),
+        jk.Body(0.0),
+    ]
+    model = jk.Model.from_tree(joints, bodies)
+    xml = jk.export.to_osim(model)
+    assert xml.count("nonzero rotational inertia") == 1
+    err = _compare(model, rng)
+    assert err < TOL_OSIM, err
+
+
+def test_bad_input_raises():
+    model = random_tree(6, 3)
+    with pytest.raises(ValueError, match="model.mass must be finite"):
+        jk.export.to_osim(model.replace(mass=model.mass.at[1].set(jnp.nan)))
+    with pytest.raises(ValueError, match="model.rotation\\[0\\] must be a rotation matrix"):
+        jk.export.to_osim(model.replace(rotation=model.rotation.at[0].set(2.0 * jnp.eye(3))))
+    batched = jax.tree_util.tree_map(lambda x: jnp.stack([x, x]), model)
+    with pytest.raises(ValueError, match="one unbatched model"):
+        jk.export.to_osim(batched)
+    with pytest.raises(ValueError, match="concrete values"):
+        jax.jit(lambda m: jnp.zeros(len(jk.export.to_osim(m))))(model)
+    with pytest.raises(ValueError, match="name must be"):
+        jk.export.to_osim(model, name="my model")
