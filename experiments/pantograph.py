@@ -27,6 +27,7 @@ from jaxkin import indices, optimize
 from jaxkin import workspace as ws
 from jaxkin.mechanisms import haptic_rivals as hr
 from jaxkin.mechanisms import pantograph_haptic as ph
+from jaxkin.numerics import safe_sqrt
 
 DEG = math.pi / 180.0
 DEVICES = ("proposed", "uci", "kaist")
@@ -827,36 +828,97 @@ def _design_notes(out, cfg, table, trend_lines, L_sel, summary):
 
 @dataclasses.dataclass(frozen=True)
 class OptimizeConfig:
-    n_starts: int = 16  # random starts (plus the source's design)
-    n_steps: int = 300
-    learning_rate: float = 0.03
-    n_region: int = 96  # region samples (positions x small rotations)
+    n_starts: int = 1024  # starts at the source's workspace (the source's design is start 0)
+    outer: int = 6  # augmented-Lagrangian multiplier updates
+    inner: int = 20  # adam steps per multiplier update
+    learning_rate: float = 0.05  # adam, cosine-decayed within every inner loop
+    mu0: float = 20.0  # initial penalty parameter
+    n_region: int = 24  # region samples (positions x small rotations) of the objective
     region_half_mm: float = 20.0  # half-edge of the working cube around the reference pose
     region_tilt_deg: float = 10.0  # orientation range in the working region
     w_gpi_force: float = 0.25
     w_gpi_torque: float = 0.25
     w_gci_pos: float = 0.25
     w_gci_ori: float = 0.25
-    penalty: float = 50.0  # weight of the smooth workspace penalty
     bounds_mm: tuple[float, float] = (40.0, 250.0)  # every length
-    h_mm: float = 10.0  # COW spacing for the reported workspaces
+    # smooth surrogates: cylindrical grid on the 60 deg wedge (D3 symmetry) for the COW volume,
+    # (phi, theta, sigma) grid at the reference pose for the tilt capability
+    cow_dr_mm: float = 30.0
+    cow_dz_mm: float = 30.0
+    cow_r_max_mm: float = 300.0
+    cow_z_mm: tuple[float, float] = (0.0, 480.0)
+    cow_n_phi: int = 2
+    tilt_n_phi: int = 4  # azimuths in [0, 60] deg
+    tilt_n_theta: int = 5  # tilts in (0, theta_c] (theta_c: the source's exact capability)
+    tilt_sigma_deg: tuple[float, ...] = (-30.0, -15.0, 0.0, 15.0, 30.0)
+    margin_temperature: float = 0.01  # soft-min of the F1-F4 margins
+    tau: float = 0.02  # sigmoid width of the smooth indicator (margin units)
+    tol: float = 2e-3  # feasibility / convergence tolerance of the augmented Lagrangian
+    gtol: float = 5e-2
+    # Pareto front: the COW-volume bound as a fraction of the source's, n_pareto starts each
+    pareto_levels: tuple[float, ...] = (0.25, 0.5, 0.75, 1.25, 1.5)
+    n_pareto: int = 32
+    n_report: int = 8  # distinct optima re-evaluated exactly
+    h_mm: float = 10.0  # fine COW grid of the exact re-evaluation
+    tilt_phi_step_deg: float = 10.0  # exact orientation workspace (spec 9.3)
+    tilt_theta_step_deg: float = 1.0
+    tilt_sigma_step_deg: float = 4.0
+    de_popsize: int = 15  # differential_evolution population (per variable)
+    de_time_factor: float = 1.0  # DE wall-time budget / the gradient method's wall time
+    de_maxiter: int = 100000  # DE generations cap (the wall-time budget normally stops it)
     seed: int = 0
 
     def validate(self):
-        for k in ("n_starts", "n_steps", "n_region"):
+        for k in (
+            "n_starts",
+            "outer",
+            "inner",
+            "n_region",
+            "cow_n_phi",
+            "tilt_n_phi",
+            "tilt_n_theta",
+            "n_report",
+            "de_popsize",
+            "de_maxiter",
+        ):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key {k!r} must be >= 1")
+        if self.n_pareto < 0:
+            raise ValueError("config key 'n_pareto' must be >= 0")
         if not 0 < self.bounds_mm[0] < self.bounds_mm[1]:
             raise ValueError("config key 'bounds_mm' must be (lo, hi) with 0 < lo < hi")
+        if not self.cow_z_mm[0] < self.cow_z_mm[1]:
+            raise ValueError("config key 'cow_z_mm' must be (lo, hi) with lo < hi")
         if min(self.w_gpi_force, self.w_gpi_torque, self.w_gci_pos, self.w_gci_ori) < 0:
             raise ValueError("config keys 'w_*' must be non-negative")
-        for k in ("learning_rate", "region_half_mm", "h_mm"):
+        if any(not lv > 0 for lv in self.pareto_levels):
+            raise ValueError("config key 'pareto_levels' must be positive fractions")
+        for k in (
+            "learning_rate",
+            "mu0",
+            "region_half_mm",
+            "h_mm",
+            "cow_dr_mm",
+            "cow_dz_mm",
+            "cow_r_max_mm",
+            "margin_temperature",
+            "tau",
+            "tol",
+            "gtol",
+            "tilt_phi_step_deg",
+            "tilt_theta_step_deg",
+            "tilt_sigma_step_deg",
+            "de_time_factor",
+        ):
             if not getattr(self, k) > 0:
                 raise ValueError(f"config key {k!r} must be positive")
+        if not self.tilt_sigma_deg:
+            raise ValueError("config key 'tilt_sigma_deg' must list at least one torsion")
 
 
 LENGTHS = ("L1", "L2", "L3", "R0", "R1")  # the design variables of pantograph_optimize
 REGION_INDICES = ("gpi_force_min", "gpi_torque_min", "gci_pos", "gci_ori")
+CONSTRAINTS = ("cow_volume", "tilt", "region")  # c <= 0 each, scaled by the source's value
 
 
 def _region(cfg):
@@ -869,225 +931,564 @@ def _region(cfg):
     return jnp.asarray(off), jnp.asarray(Rs)
 
 
-def _design_from(z, lo, hi):
-    """The design of the unconstrained variables z (5,): every length boxed to (lo, hi) m."""
-    L = optimize.box(z, lo, hi)
+def _cow_grid(cfg):
+    """Surrogate COW grid: cell centres (n, 3) m on the wedge 0 <= phi <= 60 deg and their
+    volumes (n,) m^3 times 6 (the COW at R = I has the device's D3 symmetry: three legs 120 deg
+    apart and the mirror y -> -y, checked in the tests), so sum(weights) is the full cylinder."""
+    dr, dz = cfg.cow_dr_mm * 1e-3, cfg.cow_dz_mm * 1e-3
+    r = np.arange(dr / 2, cfg.cow_r_max_mm * 1e-3, dr)
+    z = np.arange(cfg.cow_z_mm[0] * 1e-3 + dz / 2, cfg.cow_z_mm[1] * 1e-3, dz)
+    dphi = (np.pi / 3) / cfg.cow_n_phi
+    phi = dphi * (np.arange(cfg.cow_n_phi) + 0.5)
+    Rr, Pp, Zz = np.meshgrid(r, phi, z, indexing="ij")
+    pts = np.stack([Rr * np.cos(Pp), Rr * np.sin(Pp), Zz], axis=-1).reshape(-1, 3)
+    w = 6.0 * (Rr * dr * dphi * dz).ravel()  # cylindrical volume element r dr dphi dz
+    return jnp.asarray(pts), jnp.asarray(w)
+
+
+def _tilt_grid(cfg, theta_c):
+    """Surrogate tilt grid: rotations (n_phi, n_theta, n_sigma, 3, 3) R(phi, theta, sigma) of
+    spec 9.3 with phi in [0, 60] deg (D3 symmetry of the projected orientation workspace on the
+    base axis) and theta in (0, theta_c]."""
+    phi = np.linspace(0.0, np.pi / 3, cfg.tilt_n_phi)
+    th = theta_c * np.arange(1, cfg.tilt_n_theta + 1) / cfg.tilt_n_theta
+    sg = np.asarray(cfg.tilt_sigma_deg, float) * DEG
+    P, T, S = np.meshgrid(phi, th, sg, indexing="ij")
+    Rs = jax.vmap(ws.tilt_torsion_matrix)(*(jnp.asarray(x.ravel()) for x in (P, T, S)))
+    return Rs.reshape(P.shape + (3, 3))
+
+
+def _design_of(L):
+    """The source's design with the lengths L (5,) m = (L1, L2, L3, R0, R1)."""
     return ph.Design.paper().replace(**{n: L[k] for k, n in enumerate(LENGTHS)})
 
 
-def _z_from(d, lo, hi):
-    """Inverse of :func:`_design_from` for the lengths of design d."""
-    return optimize.unbox(jnp.asarray([getattr(d, n) for n in LENGTHS], float), lo, hi)
+def _lengths_of(d):
+    return jnp.asarray([getattr(d, n) for n in LENGTHS], float)
 
 
-def _region_terms(d, off, Rs):
-    """Region means of the four indices and the mean smooth constraint violation."""
-    p_ref, _, _ = ph.reference_pose(d)
-    L1, L2 = d.L1, d.L2
+class _Problem:
+    """The objective and the smooth constraints of pantograph_optimize as functions of the
+    lengths L (5,) m; ``z`` variants box them into the bounds (optimize.box)."""
 
-    def one(o, R):
-        p = p_ref + o
-        sol = ph.ik_full(d, p, R)
-        J = ph.jacobian(d, p, R)
-        pay = indices.payload_split(J)
-        iso = indices.isotropy_split(J)
-        margins = jnp.concatenate(
-            [
-                (sol.s - 0.1) / 0.1,  # F1 with a working margin
-                (sol.Lm - jnp.abs(L1 - L2) - 0.01) / 0.01,  # F2 reach, 10 mm margins
-                (L1 + L2 - sol.Lm - 0.01) / 0.01,
-                (sol.Lm**2 - (L1**2 - L2**2) - 0.01 * jnp.maximum(L1, L2)) / (0.01 * (L1 + L2)),
-                (sol.cos_alpha - 0.1) / 0.1,  # F3
-                (sol.Q[:, 2] - 0.01) / 0.01,  # F4
-            ]
+    def __init__(self, cfg, theta_c):
+        self.cfg = cfg
+        self.lo, self.hi = (b * 1e-3 for b in cfg.bounds_mm)
+        self.off, self.Rs = _region(cfg)
+        self.cow_pts, self.cow_w = _cow_grid(cfg)
+        self.tilt_Rs = _tilt_grid(cfg, theta_c)
+        self.w = jnp.array([cfg.w_gpi_force, cfg.w_gpi_torque, cfg.w_gci_pos, cfg.w_gci_ori])
+        paper = _lengths_of(ph.Design.paper())
+        vals, sur = jax.jit(self.terms)(paper)
+        self.ref_vals = vals
+        self.ref_sur = sur  # (V_s [m^3], T_s, R_s) of the source's design
+
+    def _ind(self, m):
+        return jax.nn.sigmoid(m / self.cfg.tau)
+
+    def _margin(self, d, p, R):
+        return ph.smooth_feasible(d, p, R, temperature=self.cfg.margin_temperature)
+
+    def terms(self, L):
+        """(region means of the 4 indices (4,), surrogates (V_s m^3, T_s, R_s) (3,))."""
+        d = _design_of(L)
+        p_ref, _, _ = ph.reference_pose(d)
+        eye = jnp.eye(3, dtype=p_ref.dtype)
+
+        def one(o, R):
+            p = p_ref + o
+            Jv, Jw = indices.split_jacobian(ph.jacobian(d, p, R))
+            # singular values of J_v, J_w (6, 3) from the eigenvalues of the 3 x 3 Gram matrices
+            # (the same values as indices.payload_split / isotropy_split, cheaper to compile)
+            sv = safe_sqrt(jnp.linalg.eigvalsh(Jv.T @ Jv))  # ascending
+            sw = safe_sqrt(jnp.linalg.eigvalsh(Jw.T @ Jw))
+            vals = jnp.stack([sv[0], sw[0], sv[0] / sv[-1], sw[0] / sw[-1]])
+            return vals, self._ind(self._margin(d, p, R))
+
+        vals, ind = jax.vmap(one)(self.off, self.Rs)
+        cow = jax.vmap(lambda p: self._ind(self._margin(d, p, eye)))(self.cow_pts)
+        V = jnp.sum(self.cow_w * cow)
+        # tilt: exists sigma (soft-max over the torsions) for every (phi, theta) of the grid
+        Rt = self.tilt_Rs.reshape(-1, 3, 3)
+        mt = jax.vmap(lambda R: self._margin(d, p_ref, R))(Rt).reshape(self.tilt_Rs.shape[:3])
+        reach = optimize.soft_max(mt, self.cfg.margin_temperature, axis=2, normalization="sum")
+        T = jnp.mean(self._ind(reach))
+        return jnp.mean(vals, axis=0), jnp.stack([V, T, jnp.mean(ind)])
+
+    def f_c(self, L, level=1.0):
+        """(objective f (1 for the source; larger is better), constraints c (3,) <= 0)."""
+        vals, sur = self.terms(L)
+        f = jnp.sum(self.w * vals / self.ref_vals) / jnp.sum(self.w)
+        ref = self.ref_sur * jnp.stack([level, 1.0, 1.0])
+        return f, 1.0 - sur / ref
+
+    def L_of(self, z):
+        return optimize.box(z, self.lo, self.hi)
+
+    def z_of(self, L):
+        return optimize.unbox(L, self.lo, self.hi)
+
+
+def _exact(cfg, region, L):
+    """Exact (non-smooth) re-evaluation of the lengths L (5,) m: COW volume on the fine grid
+    (h_mm, enlarged box), tilt capability at the reference pose (spec 9.3 steps), the exact
+    feasible fraction of the objective's region, and the objective itself."""
+    d = jax.tree_util.tree_map(np.asarray, _design_of(jnp.asarray(L)))
+    cow = ws.constant_orientation_workspace(_feas_prop, d, h=cfg.h_mm * 1e-3)
+    p_ref = np.asarray(ph.reference_pose(d)[0])
+    ow = ws.orientation_workspace(
+        _feas_prop,
+        p_ref,
+        d,
+        phi_step=cfg.tilt_phi_step_deg * DEG,
+        theta_step=cfg.tilt_theta_step_deg * DEG,
+        sigma_step=cfg.tilt_sigma_step_deg * DEG,
+    )
+    tilt = ow.capability()[0]
+    region = float(
+        np.mean(
+            ws.evaluate(_feas_prop, np.asarray(p_ref + region[0]), np.asarray(region[1]), d).astype(
+                float
+            )
         )
-        viol = jnp.sum(jax.nn.softplus(-4.0 * margins) ** 2) / 16.0
-        return jnp.stack([pay["force_min"], pay["torque_min"], iso["pos"], iso["ori"]]), viol
+    )
+    return {
+        "cow_volume_L": cow.volume * 1e3,
+        "tilt_capability_deg": float(np.degrees(tilt)) if np.isfinite(tilt) else math.nan,
+        "region_feasible_fraction": region,
+    }
 
-    vals, viol = jax.vmap(one)(off, Rs)
-    return jnp.mean(vals, axis=0), jnp.mean(viol)
+
+def _exact_ok(ex, ex_paper, level=1.0):
+    """The design meets the constraints exactly: COW volume >= level x the source's, tilt
+    capability >= the source's, the whole objective region feasible."""
+    return bool(
+        ex["cow_volume_L"] >= level * ex_paper["cow_volume_L"]
+        and ex["tilt_capability_deg"] >= ex_paper["tilt_capability_deg"]
+        and ex["region_feasible_fraction"] >= 1.0
+    )
 
 
-def _region_feasible(d, off, Rs):
-    """Fraction of the region poses (around d's reference pose) where d is exactly feasible."""
-    p_ref, _, _ = ph.reference_pose(d)
-    return jnp.mean(jax.vmap(lambda o, R: ph.feasible(d, p_ref + o, R))(off, Rs))
+def _distinct(Ls, order, n, tol_mm=1.0):
+    """Up to n indices of ``order`` whose lengths differ from every earlier pick by > tol_mm."""
+    picked = []
+    for k in order:
+        if all(np.max(np.abs(Ls[k] - Ls[j])) * 1e3 > tol_mm for j in picked):
+            picked.append(int(k))
+        if len(picked) >= n:
+            break
+    return picked
 
 
 @study("pantograph_optimize", OptimizeConfig)
 def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
+    import time
+
     jax.config.update("jax_enable_x64", True)
-    lo, hi = (b * 1e-3 for b in cfg.bounds_mm)
-    off, Rs = _region(cfg)
     paper = ph.Design.paper()
-    ref_vals, _ = jax.jit(_region_terms)(paper, off, Rs)
-    objective, of_design = _objective(cfg, off, Rs, ref_vals)
-    Z, history = _optimize_starts(cfg, objective, paper, lo, hi)
-    f_all, viol_all = (np.asarray(x) for x in jax.jit(jax.vmap(objective))(Z))
-    # exact feasibility of the region for every final design
-    frac = np.asarray(
-        jax.jit(jax.vmap(lambda z: _region_feasible(_design_from(z, lo, hi), off, Rs)))(Z)
-    )
-    ok = frac >= 1.0
-    score = np.where(ok & np.isfinite(f_all), f_all, -np.inf)
-    best = int(np.argmax(score))
-    d_best = _design_from(Z[best], lo, hi)
-    vals_best, _ = jax.jit(_region_terms)(d_best, off, Rs)
-    # the source's design under the same objective (the normalisation makes it 1)
-    f_paper, _ = jax.jit(of_design)(paper)
+    L_paper = np.asarray(_lengths_of(paper))
+    # the source's exact workspace first: its tilt capability sets the tilt grid
+    ex_paper = _exact(cfg, _region(cfg), L_paper)
+    theta_c = ex_paper["tilt_capability_deg"] * DEG
+    prob = _Problem(cfg, theta_c)
+    f_paper, c_paper = (np.asarray(x) for x in jax.jit(prob.f_c)(jnp.asarray(L_paper)))
+
+    t0 = time.perf_counter()
+    res, levels = _al_starts(cfg, prob, L_paper)
+    jax.block_until_ready(res.params)
+    wall_grad = time.perf_counter() - t0
+    Ls = np.asarray(jax.vmap(prob.L_of)(res.params))
+    f_all = -np.asarray(res.objective)  # fun returned -f
+    viol = np.asarray(res.max_violation)
+    conv = np.asarray(res.converged)
+    main = np.arange(cfg.n_starts + 1)  # the source's start + n_starts random starts
+    feas = viol <= cfg.tol
+    # exact re-evaluation of the best distinct surrogate-feasible optima of the main level
+    order = [k for k in main[np.argsort(-f_all[main])] if feas[k]]
+    picks = _distinct(Ls, order, cfg.n_report)
+    rows = []
+    for k in picks:
+        ex = _exact(cfg, (prob.off, prob.Rs), Ls[k])
+        rows.append({"start": k, "objective": f_all[k], **ex, "exact_ok": _exact_ok(ex, ex_paper)})
+    ok_rows = [r for r in rows if r["exact_ok"]]
+    best_row = ok_rows[0] if ok_rows else (rows[0] if rows else None)
+
     summary: dict = {
+        "n_starts": int(cfg.n_starts),
+        "n_starts_total": int(len(f_all)),
         "objective_paper": float(f_paper),
-        "objective_best": float(f_all[best]),
-        "improvement_pct": 100.0 * (float(f_all[best]) / float(f_paper) - 1.0),
-        "best_start": best,
-        "n_feasible_optima": int(ok.sum()),
-        "region_feasible_fraction_paper": float(jax.jit(_region_feasible)(paper, off, Rs)),
-        "region_feasible_fraction_best": float(frac[best]),
-        "penalty_best": float(viol_all[best]),
+        "cow_volume_L_paper": ex_paper["cow_volume_L"],
+        "tilt_capability_deg_paper": ex_paper["tilt_capability_deg"],
+        "region_feasible_fraction_paper": ex_paper["region_feasible_fraction"],
+        "surrogate_cow_volume_L_paper": float(prob.ref_sur[0]) * 1e3,
+        "surrogate_tilt_paper": float(prob.ref_sur[1]),
+        "surrogate_region_paper": float(prob.ref_sur[2]),
+        "converged_fraction": float(np.mean(conv[main])),
+        "feasible_fraction": float(np.mean(feas[main])),
+        "n_exact_checked": len(rows),
+        "n_exact_ok": len(ok_rows),
+        "wall_s": wall_grad,
+        "evaluations": int(len(f_all) * cfg.outer * (cfg.inner + 2)),
+        "evaluations_main": int(len(main) * cfg.outer * (cfg.inner + 2)),
     }
-    for name in LENGTHS:
-        summary[f"best_{name}_mm"] = float(getattr(d_best, name)) * 1e3
-    for k, n in enumerate(REGION_INDICES):
-        summary[f"region_{n}_paper"] = float(ref_vals[k])
-        summary[f"region_{n}_best"] = float(vals_best[k])
-    summary.update(_optimum_workspaces(cfg, paper, d_best))
+    fm = f_all[main][feas[main]]
+    summary.update(
+        {
+            "optima_objective_max": float(fm.max()) if fm.size else math.nan,
+            "optima_objective_median": float(np.median(fm)) if fm.size else math.nan,
+            "optima_objective_min": float(fm.min()) if fm.size else math.nan,
+            "optima_within_1pct_of_best": int(np.sum(fm >= 0.99 * fm.max())) if fm.size else 0,
+            "n_distinct_optima_1mm": len(_distinct(Ls, order, len(order))),
+        }
+    )
+    if best_row is not None:
+        k = best_row["start"]
+        summary.update(
+            {
+                "best_start": k,
+                "best_exact_ok": best_row["exact_ok"],
+                "objective_best": float(best_row["objective"]),
+                "improvement_pct": 100.0 * (float(best_row["objective"]) / float(f_paper) - 1.0),
+                "cow_volume_L_best": best_row["cow_volume_L"],
+                "tilt_capability_deg_best": best_row["tilt_capability_deg"],
+                "region_feasible_fraction_best": best_row["region_feasible_fraction"],
+                **{f"best_{n}_mm": float(Ls[k][i]) * 1e3 for i, n in enumerate(LENGTHS)},
+            }
+        )
+        _, sur_b = jax.jit(prob.terms)(jnp.asarray(Ls[k]))
+        summary["surrogate_cow_volume_L_best"] = float(sur_b[0]) * 1e3
+        summary["surrogate_tilt_best"] = float(sur_b[1])
+        vals_b, _ = jax.jit(prob.terms)(jnp.asarray(Ls[k]))
+        for i, n in enumerate(REGION_INDICES):
+            summary[f"region_{n}_paper"] = float(prob.ref_vals[i])
+            summary[f"region_{n}_best"] = float(vals_b[i])
+    # the Pareto front: best surrogate-feasible optimum at every volume bound, exactly checked
+    pareto = _pareto(cfg, prob, Ls, f_all, feas, levels, ex_paper, rows, float(f_paper))
+    summary["pareto_points"] = len(pareto)
+    # the gradient-free practice with the same wall-time budget
+    summary.update(_de_baseline(cfg, prob, ex_paper, wall_grad * cfg.de_time_factor))
     write_csv(
         out / "optima.csv",
         {
             "start": np.arange(len(f_all)),
+            "level": levels,
             "objective": f_all,
-            "penalty": viol_all,
-            "region_feasible_fraction": frac,
-            **{
-                f"{n}_mm": [float(getattr(_design_from(z, lo, hi), n)) * 1e3 for z in Z]
-                for n in LENGTHS
-            },
+            "max_violation": viol,
+            "converged": conv.astype(float),
+            **{f"{n}_mm": Ls[:, i] * 1e3 for i, n in enumerate(LENGTHS)},
         },
     )
     write_csv(
-        out / "loss_history.csv",
+        out / "exact_checks.csv",
         {
-            "step": np.arange(len(history)),
-            **{f"start{k}": history[:, k] for k in range(history.shape[1])},
+            k: [float(r[k]) for r in rows]
+            for k in (
+                "start",
+                "objective",
+                "cow_volume_L",
+                "tilt_capability_deg",
+                "region_feasible_fraction",
+                "exact_ok",
+            )
         },
     )
-    _plot_loss_history(out, history, best)
-    _optimize_notes(out, cfg, summary)
+    write_csv(
+        out / "pareto.csv",
+        {k: [p[k] for p in pareto] for k in pareto[0]} if pareto else {"level": []},
+    )
+    _plot_pareto(out, pareto, summary)
+    _plot_al_history(out, np.asarray(res.history), cfg)
+    _optimize_notes(out, cfg, summary, rows, pareto)
     return summary
 
 
-def _objective(cfg, off, Rs, ref_vals):
-    """(objective, of_design): objective(z) -> (f, violation) with f = sum_k w_k I_k / I_k(paper)
-    / sum_k w_k over the region (1 for the source's design) and violation the mean smooth
-    constraint violation; of_design(d) the same for a design d."""
-    w = jnp.array([cfg.w_gpi_force, cfg.w_gpi_torque, cfg.w_gci_pos, cfg.w_gci_ori])
-    lo, hi = (b * 1e-3 for b in cfg.bounds_mm)
-
-    def of_design(d):
-        vals, viol = _region_terms(d, off, Rs)
-        return jnp.sum(w * vals / ref_vals) / jnp.sum(w), viol
-
-    def objective(z):
-        return of_design(_design_from(z, lo, hi))
-
-    return objective, of_design
-
-
-def _optimize_starts(cfg, objective, paper, lo, hi):
-    """Adam from the source's design and cfg.n_starts random starts at once (optimize.multistart)
-    on loss = -f + penalty x violation. Returns the final z (n, 5) and the loss history
-    (n_steps, n)."""
+def _al_starts(cfg, prob, L_paper):
+    """The augmented Lagrangian (optimize.augmented_lagrangian, adam inner loops) from the
+    source's design, cfg.n_starts random starts and n_pareto starts per Pareto level, all at once
+    (vmap, split over the local devices). Returns (ALResult, levels (n,))."""
     import optax
 
-    def loss(z):
-        f, viol = objective(z)
-        return -f + cfg.penalty * viol
+    from jaxkin.batched import shard_batch
 
     rng = np.random.default_rng(cfg.seed + 1)
-    z0 = jnp.concatenate(
-        [_z_from(paper, lo, hi)[None], jnp.asarray(rng.normal(0.0, 1.0, (cfg.n_starts, 5)))]
+    n_par = cfg.n_pareto * len(cfg.pareto_levels)
+    z0 = np.concatenate(
+        [
+            np.asarray(prob.z_of(jnp.asarray(L_paper)))[None],
+            rng.normal(0.0, 1.0, (cfg.n_starts + n_par, 5)),
+        ]
     )
-    run = jax.jit(
-        lambda z0: optimize.multistart(
-            loss,
-            z0,
-            optax.adam(cfg.learning_rate),
-            cfg.n_steps,
-            progress="optax",
-            nonfinite="entry",
+    levels = np.concatenate(
+        [np.ones(cfg.n_starts + 1), np.repeat(np.asarray(cfg.pareto_levels, float), cfg.n_pareto)]
+    )
+    n_dev = len(jax.local_devices())
+    pad = (-len(z0)) % n_dev
+    z0p = np.concatenate([z0, z0[:pad]])
+    lvp = np.concatenate([levels, levels[:pad]])
+    opt = optax.adam(optax.cosine_decay_schedule(cfg.learning_rate, cfg.inner, alpha=0.05))
+
+    def one(z, level):
+        def fc(zz):  # minimise -f subject to c <= 0
+            f, c = prob.f_c(prob.L_of(zz), level)
+            return -f, c
+
+        return optimize.augmented_lagrangian(
+            fc,
+            z,
+            opt,
+            outer=cfg.outer,
+            inner=cfg.inner,
+            mu0=cfg.mu0,
+            tol=cfg.tol,
+            gtol=cfg.gtol,
         )
+
+    res = jax.jit(jax.vmap(one))(shard_batch(jnp.asarray(z0p)), shard_batch(jnp.asarray(lvp)))
+    res = jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(z0)], res)
+    return res, levels
+
+
+def _pareto(cfg, prob, Ls, f_all, feas, levels, ex_paper, rows, f_paper):
+    """One point per volume bound: the best surrogate-feasible optimum, re-evaluated exactly.
+    The bound 1 reuses the main study's exact check."""
+    pts = [
+        {
+            "level": 0.0,
+            "objective": f_paper,
+            "cow_volume_L": ex_paper["cow_volume_L"],
+            "tilt_capability_deg": ex_paper["tilt_capability_deg"],
+            "exact_ok": 1.0,
+            "is_paper": 1.0,
+        }
+    ]
+    by_level = {1.0: [r for r in rows if r["exact_ok"]][:1]}
+    for lv in cfg.pareto_levels:
+        idx = np.nonzero((levels == lv) & feas)[0]
+        if not len(idx):
+            continue
+        # the best few candidates, the first that meets the exact tilt and region checks
+        cand = []
+        for k in idx[np.argsort(-f_all[idx])][:3]:
+            ex = _exact(cfg, (prob.off, prob.Rs), Ls[k])
+            ok = _exact_ok(ex, ex_paper, level=0.0)
+            cand.append({"objective": f_all[k], **ex, "exact_ok": ok})
+            if ok:
+                break
+        by_level[lv] = [c for c in cand if c["exact_ok"]][:1] or cand[-1:]
+    for lv, cs in sorted(by_level.items()):
+        for c in cs:
+            pts.append(
+                {
+                    "level": lv,
+                    "objective": float(c["objective"]),
+                    "cow_volume_L": c["cow_volume_L"],
+                    "tilt_capability_deg": c["tilt_capability_deg"],
+                    "exact_ok": float(c["exact_ok"]),
+                    "is_paper": 0.0,
+                }
+            )
+    return pts
+
+
+def _de_baseline(cfg, prob, ex_paper, budget_s):
+    """scipy.optimize.differential_evolution on the same objective and smooth constraints (the
+    lengths directly, in the same bounds), the population evaluated in one jit-compiled batch,
+    stopped when its wall time reaches ``budget_s``; its optimum re-evaluated exactly."""
+    import time
+
+    from scipy.optimize import NonlinearConstraint, differential_evolution
+
+    npop = cfg.de_popsize * 5
+    batch = jax.jit(jax.vmap(prob.f_c))
+    cache: dict = {}
+    counts = {"batches": 0, "designs": 0}
+
+    def fc(X):  # X (5, S) or (5,) -> (f (S,), c (3, S)); padded to npop rows (one compilation)
+        X = np.asarray(X, float)
+        if X.ndim == 1:
+            f, c = fc(X[:, None])
+            return f[0], c[:, 0]
+        key = X.tobytes()
+        if key not in cache:
+            S = X.shape[1]
+            Xp = np.concatenate([X.T, np.repeat(X.T[:1], max(npop - S, 0), 0)])
+            f, c = batch(jnp.asarray(Xp))
+            counts["batches"] += 1
+            counts["designs"] += S
+            cache.clear()
+            cache[key] = (-np.asarray(f)[:S], np.asarray(c)[:S].T)
+        return cache[key]
+
+    t0 = time.perf_counter()
+    best_t = {"trace": []}
+
+    def stop(intermediate_result):
+        best_t["trace"].append((time.perf_counter() - t0, -float(intermediate_result.fun)))
+        if time.perf_counter() - t0 >= budget_s:
+            raise StopIteration
+
+    lo, hi = prob.lo, prob.hi
+    r = differential_evolution(
+        lambda X: fc(X)[0],
+        [(lo, hi)] * 5,
+        constraints=[NonlinearConstraint(lambda X: fc(X)[1], -np.inf, 0.0)],
+        popsize=cfg.de_popsize,
+        maxiter=cfg.de_maxiter,
+        tol=0.0,
+        atol=0.0,
+        polish=False,
+        vectorized=True,
+        updating="deferred",
+        rng=cfg.seed,
+        callback=stop,
     )
-    res = run(z0)
-    return res.params, np.asarray(res.history).T
-
-
-def _optimum_workspaces(cfg, paper, d_best):
-    """COW volume (R = I, spacing h_mm) and COW-averaged indices of the source's design and the
-    optimum."""
-    h = cfg.h_mm * 1e-3
-    out = {}
-    for tag, d in (("paper", paper), ("best", d_best)):
-        dn = jax.tree_util.tree_map(np.asarray, d)
-        cow = ws.constant_orientation_workspace(_feas_prop, dn, h=h)
-        out[f"cow_volume_L_{tag}"] = cow.volume * 1e3
-        if len(cow.points):
-            loc = ws.evaluate(_local_prop, cow.points, np.eye(3), dn, math.pi)
-            s = _summ_local(loc)
-            for n in (
-                "gpi_force_max",
-                "gpi_force_min",
-                "gpi_torque_max",
-                "gpi_torque_min",
-                "gci_pos",
-                "gci_ori",
-            ):
-                out[f"cow_{n}_{tag}"] = s[n]
+    wall = time.perf_counter() - t0
+    L = np.asarray(r.x)
+    f, c = (np.asarray(x) for x in jax.jit(prob.f_c)(jnp.asarray(L)))
+    ex = _exact(cfg, (prob.off, prob.Rs), L)
+    out = {
+        "baseline.method": "scipy.optimize.differential_evolution",
+        "baseline.objective_best": float(f),
+        "baseline.wall_s": wall,
+        "baseline.budget_s": budget_s,
+        "baseline.evaluations": int(r.nfev),
+        "baseline.generations": int(r.nit),
+        "baseline.surrogate_max_violation": float(max(np.max(c), 0.0)),
+        "baseline.cow_volume_L": ex["cow_volume_L"],
+        "baseline.tilt_capability_deg": ex["tilt_capability_deg"],
+        "baseline.region_feasible_fraction": ex["region_feasible_fraction"],
+        "baseline.exact_ok": _exact_ok(ex, ex_paper),
+        **{f"baseline.{n}_mm": float(L[i]) * 1e3 for i, n in enumerate(LENGTHS)},
+    }
     return out
 
 
-def _plot_loss_history(out, history, best):
+def _plot_pareto(out, pareto, summary):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.plot(history, lw=0.8)
-    ax.plot(history[:, best], "k-", lw=2, label=f"best (start {best})")
-    ax.set_xlabel("optax step")
-    ax.set_ylabel("loss = -objective + penalty")
-    ax.legend()
-    figure(out / "loss_history.png", fig)
+    pts = [p for p in pareto if not p["is_paper"]]
+    ok = [p for p in pts if p["exact_ok"]]
+    bad = [p for p in pts if not p["exact_ok"]]
+    ax.plot(
+        [p["cow_volume_L"] for p in ok],
+        [p["objective"] for p in ok],
+        "o-",
+        label="optima (exact checks pass)",
+    )
+    if bad:
+        ax.plot(
+            [p["cow_volume_L"] for p in bad],
+            [p["objective"] for p in bad],
+            "x",
+            label="optima (exact check fails)",
+        )
+    ax.plot(
+        [summary["cow_volume_L_paper"]],
+        [summary["objective_paper"]],
+        "k*",
+        ms=12,
+        label="source's design",
+    )
+    if "baseline.objective_best" in summary:
+        ax.plot(
+            [summary["baseline.cow_volume_L"]],
+            [summary["baseline.objective_best"]],
+            "s",
+            mfc="none",
+            label="differential evolution",
+        )
+    ax.set_xlabel("COW volume (exact, h grid) [L]")
+    ax.set_ylabel("objective (source = 1)")
+    ax.legend(fontsize=8)
+    figure(out / "pareto.png", fig)
 
 
-def _optimize_notes(out, cfg, summary):
-    th_ref = np.degrees(np.asarray(ph.reference_theta())[:2])
+def _plot_al_history(out, hist, cfg):
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.5))
+    k = np.arange(1, hist.shape[1] + 1)
+    axs[0].plot(k, np.median(-hist[: cfg.n_starts + 1, :, 0], axis=0), "k-", label="median")
+    axs[0].plot(k, np.max(-hist[: cfg.n_starts + 1, :, 0], axis=0), "b--", label="max")
+    axs[0].set_xlabel("outer iteration")
+    axs[0].set_ylabel("objective")
+    axs[0].legend()
+    axs[1].semilogy(k, np.median(hist[: cfg.n_starts + 1, :, 1], axis=0) + 1e-12, "k-")
+    axs[1].set_xlabel("outer iteration")
+    axs[1].set_ylabel("median max violation")
+    figure(out / "al_history.png", fig)
+
+
+def _optimize_notes(out, cfg, s, rows, pareto):
+    def g(k, fmt=".4g"):
+        v = s.get(k, math.nan)
+        return format(v, fmt) if isinstance(v, float) else str(v)
+
     lines = [
-        "Beyond the source: adam on (L1, L2, L3, R0, R1), each bounded to "
-        f"[{cfg.bounds_mm[0]:g}, {cfg.bounds_mm[1]:g}] mm by a sigmoid, for the objective "
-        "sum_k w_k I_k / I_k(paper) with I = (GPI_force,min, GPI_torque,min, GCI_pos, GCI_ori) "
-        f"averaged over {cfg.n_region} fixed random poses within +-{cfg.region_half_mm:g} mm and "
-        f"+-{cfg.region_tilt_deg:g} deg of each design's reference pose (theta = "
-        f"{th_ref[0]:g}/{th_ref[1]:g} deg). "
-        "A smooth penalty (softplus of the F1-F4 margins) keeps that working region feasible; "
-        f"{cfg.n_starts + 1} starts (the source's design first) run at once under vmap, "
-        f"{cfg.n_steps} steps at learning rate {cfg.learning_rate:g}, penalty weight "
-        f"{cfg.penalty:g}.",
+        "Beyond the source: design optimisation of (L1, L2, L3, R0, R1), each boxed to "
+        f"[{cfg.bounds_mm[0]:g}, {cfg.bounds_mm[1]:g}] mm by a sigmoid.",
         "",
-        "| | paper | optimum |",
-        "|---|---|---|",
+        "Objective: f = sum_k w_k I_k / I_k(source) / sum_k w_k (the source's design = 1, "
+        "larger is better) with I = (GPI_force,min, GPI_torque,min, GCI_pos, GCI_ori) averaged "
+        f"over {cfg.n_region} fixed random poses within +-{cfg.region_half_mm:g} mm and "
+        f"+-{cfg.region_tilt_deg:g} deg of each design's reference pose.",
+        "",
+        "Constraints (each c <= 0, scaled by the source's value), all smooth surrogates built "
+        "from the signed F1-F4 margins of spec 9.1 (pantograph_haptic.feasibility_margins, "
+        f"soft-min with temperature {cfg.margin_temperature:g}) through a sigmoid of width "
+        f"{cfg.tau:g}: (1) the COW volume at R = I, sum of sigmoid-weighted cells of a fixed "
+        f"cylindrical grid (dr = {cfg.cow_dr_mm:g} mm, dz = {cfg.cow_dz_mm:g} mm, "
+        f"{cfg.cow_n_phi} azimuths on the 60 deg wedge, times 6 by the D3 symmetry), at least "
+        "the source's surrogate volume; (2) the tilt capability at the reference pose: the "
+        f"sigmoid-weighted fraction of {cfg.tilt_n_phi} azimuths x {cfg.tilt_n_theta} tilts in "
+        "(0, theta_c] (theta_c = the source's exact tilt capability) where some torsion of "
+        f"{list(cfg.tilt_sigma_deg)} deg is feasible (soft-max over the torsions), at least "
+        "the source's; (3) the sigmoid-weighted feasible fraction of the objective's region, at "
+        "least the source's.",
+        "",
+        f"Method: augmented Lagrangian (jaxkin.optimize.augmented_lagrangian, {cfg.outer} "
+        f"multiplier updates x {cfg.inner} adam steps, lr {cfg.learning_rate:g} cosine-decayed "
+        f"per inner loop, mu0 = {cfg.mu0:g}) from the source's design and {cfg.n_starts} random "
+        f"starts, plus {cfg.n_pareto} starts at each Pareto volume bound "
+        f"{list(cfg.pareto_levels)}, all at once under vmap ({s['n_starts_total']} starts, "
+        f"{g('wall_s', '.1f')} s including compilation).",
+        "",
+        "Every reported optimum is re-evaluated exactly: the COW volume on the fine grid "
+        f"(h = {cfg.h_mm:g} mm, spec 9.2 box, enlarged where touched), the tilt capability by "
+        f"the orientation workspace of spec 9.3 (phi {cfg.tilt_phi_step_deg:g} deg, theta "
+        f"{cfg.tilt_theta_step_deg:g} deg, sigma {cfg.tilt_sigma_step_deg:g} deg steps) at the "
+        "reference pose, and the exact feasible fraction of the region (must be 1).",
+        "",
+        "| | source | gradient optimum | differential evolution |",
+        "|---|---|---|---|",
+        f"| objective | {g('objective_paper')} | {g('objective_best')} | {g('baseline.objective_best')} |",
+        f"| COW volume [L], exact | {g('cow_volume_L_paper')} | {g('cow_volume_L_best')} | {g('baseline.cow_volume_L')} |",
+        f"| COW volume [L], surrogate | {g('surrogate_cow_volume_L_paper')} | {g('surrogate_cow_volume_L_best')} | |",
+        f"| tilt capability [deg], exact | {g('tilt_capability_deg_paper')} | {g('tilt_capability_deg_best')} | {g('baseline.tilt_capability_deg')} |",
+        f"| region feasible fraction, exact | {g('region_feasible_fraction_paper')} | {g('region_feasible_fraction_best')} | {g('baseline.region_feasible_fraction')} |",
+        f"| exact constraints hold | yes | {g('best_exact_ok')} | {g('baseline.exact_ok')} |",
+        f"| wall time [s] | | {g('wall_s', '.1f')} | {g('baseline.wall_s', '.1f')} |",
+        f"| design evaluations | | {g('evaluations_main')} main ({g('evaluations')} all, value+gradient) | {g('baseline.evaluations')} (value) |",
         *[
-            f"| region {n} | {summary[f'region_{n}_paper']:.4g} | {summary[f'region_{n}_best']:.4g} |"
-            for n in REGION_INDICES
+            f"| {n} [mm] | {v:g} | {g(f'best_{n}_mm', '.1f')} | {g(f'baseline.{n}_mm', '.1f')} |"
+            for n, v in zip(LENGTHS, np.asarray(_lengths_of(ph.Design.paper())) * 1e3)
         ],
-        f"| COW volume [L] | {summary['cow_volume_L_paper']:.3g} | {summary['cow_volume_L_best']:.3g} |",
-        f"| objective | {summary['objective_paper']:.4f} | {summary['objective_best']:.4f} |",
         "",
-        f"Optimum (start {summary['best_start']}): "
-        + ", ".join(f"{n} = {summary[f'best_{n}_mm']:.1f}" for n in LENGTHS)
-        + f" mm; improvement {summary['improvement_pct']:.1f} %. "
-        "The GPI terms reward smaller devices (J scales with 1/length) and are held back only "
-        "by the working-region constraint; a different region or weights give a different "
-        "optimum, so this is a demonstration of the differentiable pipeline, not a redesign. "
-        "The constraint protects only the working region: the full COW of the optimum "
-        f"({summary['cow_volume_L_best']:.2f} L) can be much smaller than the source's "
-        f"({summary['cow_volume_L_paper']:.2f} L); a COW-volume term would need a smooth "
-        "volume surrogate, which is not attempted here.",
+        f"Starts: converged fraction {g('converged_fraction', '.3f')} (feasible within tol = "
+        f"{cfg.tol:g}, stationarity <= {cfg.gtol:g}, objective settled), surrogate-feasible "
+        f"fraction {g('feasible_fraction', '.3f')}; feasible optima: objective min / median / "
+        f"max {g('optima_objective_min')} / {g('optima_objective_median')} / "
+        f"{g('optima_objective_max')}, {g('optima_within_1pct_of_best')} within 1 % of the "
+        f"best, {g('n_distinct_optima_1mm')} distinct at 1 mm. Of the {len(rows)} best distinct "
+        f"optima checked exactly, {g('n_exact_ok')} meet every constraint exactly; the reported "
+        "optimum is the best of those.",
+        "",
+        "Pareto front (best optimum per COW-volume bound, exact volume): "
+        + "; ".join(
+            f"bound {p['level']:g}: f = {p['objective']:.4f}, V = {p['cow_volume_L']:.2f} L, "
+            f"tilt {p['tilt_capability_deg']:.0f} deg{'' if p['exact_ok'] else ' (fails exact check)'}"
+            for p in pareto
+            if not p["is_paper"]
+        )
+        + ". See pareto.png (the source's design marked).",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")

@@ -15,8 +15,14 @@ Example::
     res = optimize.multistart(loss, starts, optax.adam(1e-2), steps=500)
     best = optimize.best_of(res)
 
+Constrained problems (min f(x) s.t. c(x) <= 0) go through :func:`augmented_lagrangian`, an outer
+loop of multiplier updates around :func:`minimize`; it is a pure function of the start as well,
+so ``vmap`` of it runs thousands of constrained starts at once.
+
 References:
     DeepMind optax documentation, https://optax.readthedocs.io (optimizer API).
+    J. Nocedal, S. J. Wright, Numerical Optimization, 2nd ed., Springer (2006), section 17.4
+    (augmented Lagrangian, inequality constraints, eqs. 17.65 and 17.67).
 """
 
 from __future__ import annotations
@@ -38,6 +44,9 @@ __all__ = [
     "hinge_penalty",
     "box",
     "unbox",
+    "ALResult",
+    "augmented_lagrangian",
+    "al_penalty",
 ]
 
 
@@ -251,3 +260,164 @@ def unbox(x, lo, hi, eps: float = 1e-9):
     """Inverse of :func:`box`."""
     t = jnp.clip((x - lo) / (hi - lo), eps, 1 - eps)
     return jnp.log(t) - jnp.log1p(-t)
+
+
+class ALResult(NamedTuple):
+    """Result of :func:`augmented_lagrangian` (a leading start axis on every field under vmap).
+
+    Attributes:
+        params: the final iterate.
+        objective: f(params).
+        constraints: (m,) c(params); feasible where every entry is <= 0.
+        multipliers: (m,) the final multiplier estimates lambda >= 0.
+        mu: () the final penalty parameter.
+        max_violation: () max(0, max_i c_i(params)).
+        stationarity: () |grad_x (f + lambda . c)| at params and the final multipliers (2-norm
+            over every leaf).
+        history: (outer, 3) per outer iteration: f, max violation, stationarity (after the inner
+            minimisation of that iteration, at its updated multipliers).
+        converged: () bool: max_violation <= tol, stationarity <= gtol, the complementarity
+            |lambda_i c_i| <= tol for every i and |f_k - f_(k-1)| <= tol max(1, |f_k|) over the
+            last outer iteration.
+    """
+
+    params: object
+    objective: jax.Array
+    constraints: jax.Array
+    multipliers: jax.Array
+    mu: jax.Array
+    max_violation: jax.Array
+    stationarity: jax.Array
+    history: jax.Array
+    converged: jax.Array
+
+
+def al_penalty(c, lam, mu):
+    """Augmented-Lagrangian term of inequality constraints c <= 0 (Nocedal-Wright 17.65, PHR).
+
+    psi = sum_i (max(0, lam_i + mu c_i)^2 - lam_i^2) / (2 mu): smooth (C^1) in c, equal to
+    lam . c + mu/2 |c|^2 where every lam_i + mu c_i > 0 and to -lam_i^2 / (2 mu) where a
+    constraint is inactive.
+
+    Args:
+        c: (m,) constraint values (feasible where <= 0).
+        lam: (m,) multipliers >= 0.
+        mu: () penalty parameter > 0.
+    """
+    return jnp.sum(jnp.square(jnp.maximum(lam + mu * c, 0.0)) - jnp.square(lam)) / (2.0 * mu)
+
+
+def _tree_norm(tree):
+    return jnp.sqrt(sum(jnp.sum(jnp.square(g)) for g in jax.tree_util.tree_leaves(tree)))
+
+
+def augmented_lagrangian(
+    fun,
+    params0,
+    optimizer: optax.GradientTransformation,
+    *,
+    outer: int = 8,
+    inner: int = 50,
+    mu0: float = 10.0,
+    mu_growth: float = 4.0,
+    mu_max: float = 1e6,
+    lam0=None,
+    tol: float = 1e-3,
+    gtol: float = 1e-2,
+    nonfinite: str = "entry",
+) -> ALResult:
+    """Minimise f(x) subject to c(x) <= 0 by the augmented Lagrangian, ``fun(x) = (f, c)``.
+
+    Outer iteration k (lax.scan, ``outer`` times) minimises L_A(x) = f(x) + psi(c(x), lam_k, mu_k)
+    (:func:`al_penalty`) with ``inner`` steps of ``optimizer`` from the last iterate (a fresh
+    optimizer state each time, so a learning-rate schedule restarts), then updates the
+    multipliers lam_(k+1) = max(0, lam_k + mu_k c(x_k)) (Nocedal-Wright 17.67 for inequalities)
+    and multiplies mu by ``mu_growth`` (up to ``mu_max``) when the largest violation is above
+    ``tol`` and did not fall below a quarter of the previous one. Each outer iteration costs inner + 1 evaluations of
+    ``fun`` with its VJP (one lax.scan; ``fun`` is traced once). The whole loop is a pure function of ``params0``: ``jax.vmap`` of
+    it runs many starts at once.
+
+    Args:
+        fun: differentiable ``fun(params) -> (f (), c (m,))``: the objective (minimised) and the
+            constraints, feasible where every entry of c is <= 0; scale c to order 1 (``tol``
+            applies to it directly).
+        params0: the start (pytree of arrays).
+        optimizer: optax gradient transformation of the inner loops.
+        outer: number of multiplier updates, >= 1.
+        inner: optimizer steps per outer iteration, >= 1.
+        mu0, mu_growth, mu_max: the penalty parameter, its growth factor (>= 1) and cap.
+        lam0: (m,) initial multipliers (default 0).
+        tol: feasibility, complementarity and objective-change tolerance of ``converged``.
+        gtol: stationarity tolerance of ``converged`` (units of grad f).
+        nonfinite: as in :func:`minimize` (default "entry").
+
+    Returns:
+        :class:`ALResult`.
+
+    Raises:
+        ValueError: outer or inner < 1, mu0 <= 0, mu_growth < 1, c not 1-D.
+
+    References:
+        Nocedal and Wright (2006), section 17.4 and framework 17.3.
+    """
+    if int(outer) < 1 or int(inner) < 1:
+        raise ValueError(f"outer and inner must be >= 1, got outer={outer}, inner={inner}")
+    if not mu0 > 0:
+        raise ValueError(f"mu0 must be positive, got {mu0}")
+    if not mu_growth >= 1:
+        raise ValueError(f"mu_growth must be >= 1, got {mu_growth}")
+    shapes = jax.eval_shape(fun, params0)
+    if len(shapes) != 2 or len(shapes[1].shape) != 1:
+        raise ValueError("fun must return (f (), c (m,)) with a 1-D constraint array c")
+    dt = hist_dtype(params0)
+    m = shapes[1].shape[0]
+    lam = jnp.zeros((m,), dt) if lam0 is None else jnp.asarray(lam0, dt)
+    mu = jnp.asarray(mu0, dt)
+
+    if nonfinite not in NONFINITE:
+        raise ValueError(f"nonfinite must be one of {NONFINITE}, got {nonfinite!r}")
+    state0 = optimizer.init(params0)
+    period = int(inner) + 1
+
+    # One flat scan of outer x (inner + 1) steps and one VJP of fun per step (fun is traced
+    # once): the gradient of L_A is the VJP with cotangent (1, w), w = max(0, lam + mu c)
+    # (d psi / d c = w); steps 0..inner-1 of a period apply the optimizer, step ``inner`` only
+    # updates the multipliers to lam <- w, where the same VJP is the gradient of the Lagrangian
+    # f + lam . c at the new multipliers (the stationarity measure).
+    def step(carry, k):
+        x, state, lam_, mu_, v_prev = carry
+        (f, c), vjp = jax.vjp(fun, x)
+        w = jnp.maximum(lam_ + mu_ * c, 0.0)
+        (g,) = vjp((jnp.ones_like(f), w.astype(c.dtype)))
+        is_update = (k % period) == inner
+        g_opt, _ = _finite_grads(f + al_penalty(c, lam_, mu_), g, nonfinite)
+        upd, new_state = optimizer.update(g_opt, state, x)
+        x_new = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(is_update, a, b), x, optax.apply_updates(x, upd)
+        )
+        new_state = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(is_update, a, b), state0, new_state
+        )
+        v = jnp.maximum(jnp.max(c), 0.0)
+        grow = jnp.minimum(mu_ * mu_growth, mu_max)
+        mu_new = jnp.where(is_update & (v > tol) & (v > 0.25 * v_prev), grow, mu_)
+        lam_new = jnp.where(is_update & jnp.isfinite(w), w, lam_)
+        v_new = jnp.where(is_update, v, v_prev)
+        row = jnp.stack([f, v, _tree_norm(g)])
+        return (x_new, new_state, lam_new, mu_new, v_new), (row, c)
+
+    inf = jnp.asarray(jnp.inf, dt)
+    (x, _, lam, mu, v), (rows, cs) = jax.lax.scan(
+        step, (params0, state0, lam, mu, inf), jnp.arange(int(outer) * period)
+    )
+    hist = rows[inner::period]  # (outer, 3) at the multiplier updates
+    c = cs[-1]  # the last step is an update step: x did not move after it
+    f, stat = hist[-1, 0], hist[-1, 2]
+    df = jnp.abs(f - hist[-2, 0]) if int(outer) > 1 else jnp.asarray(jnp.inf, dt)
+    converged = (
+        (v <= tol)
+        & (stat <= gtol)
+        & jnp.all(jnp.abs(lam * c) <= tol)
+        & (df <= tol * jnp.maximum(1.0, jnp.abs(f)))
+    )
+    return ALResult(x, f, c, lam, mu, v, stat, hist, converged)

@@ -61,6 +61,8 @@ __all__ = [
     "rrr_offset_for_limit",
     "feasibility",
     "feasible",
+    "feasibility_margins",
+    "smooth_feasible",
     "euler_xyz",
     "euler_rates_matrix",
     "check_length",
@@ -540,6 +542,100 @@ def feasibility(
 def feasible(design: Design, p, R, **kw):
     """() bool: the pose passes the feasibility test of spec 9.1 (keywords as :func:`feasibility`)."""
     return feasibility(design, p, R, **kw)["feasible"]
+
+
+def feasibility_margins(
+    design: Design,
+    p,
+    R,
+    *,
+    branch: int = 0,
+    s_min=1e-3,
+    m_L=1e-3,
+    z_min=0.0,
+    theta_lim=None,
+    motor_range=None,
+    kappa_min=None,
+) -> dict:
+    """Signed, smooth margins of the checks F1-F7 of spec 9.1: > 0 where the check passes.
+
+    Each entry has the sign of the matching test of :func:`feasibility` (the same keywords and
+    defaults) and is a smooth function of the design and the pose on both sides of the boundary,
+    so that a workspace surrogate built from it has a useful gradient. Lengths are divided by
+    ell = L1 + L2 (the pantograph reach), so every margin is dimensionless and of order 1:
+
+    - F1: s_i^2 - s_min^2 with s_i^2 = rho_i^2 - c_i^2 of (P2) (negative where alpha does not
+      exist; ``feasibility`` tests s_i >= s_min), (3,);
+    - F2: (L_m - (L1 - L2) - m_L)/ell, (L_m - (L2 - L1) - m_L)/ell (together L_m > |L1 - L2| +
+      m_L), (L1 + L2 - m_L - L_m)/ell and (L_m^2 - (L1^2 - L2^2) - 2 m_L max(L1, L2))/ell^2, (12,);
+    - F3: cos alpha_i, (3,); F4: (Q_iz - z_min)/ell, (3,);
+    - F5 (motor_range given): (theta - lo)/pi and (hi - theta)/pi, (12,);
+    - F6 (theta_lim given): cos(theta_lim) - e_i . n_i, (3,);
+    - F7 (kappa_min given): sigma_min(J)/sigma_max(J) - kappa_min, (1,).
+
+    Args:
+        design, p, R, branch, s_min, m_L, z_min, theta_lim, motor_range, kappa_min: as in
+            :func:`feasibility`.
+
+    Returns:
+        dict "F1".."F4" (and "F5".."F7" where requested) of 1-D margin arrays.
+
+    References:
+        Spec pantograph_haptic.md 9.1 (the checks), 3.2 (P2) (s_i).
+    """
+    sol = ik_full(design, p, R, branch)
+    p, R = check_pose(p, R)
+    dt = sol.Q.dtype
+    L1, L2, L3 = (jnp.asarray(x, dt) for x in (design.L1, design.L2, design.L3))
+    ell = L1 + L2
+    # (P2): s^2 = A^2 + B^2 - c^2, recomputed unclipped (ik_full keeps s >= 0)
+    n, _ = _leg_axes(design, dt)
+    a, _, b = _hand_axes(design, R, dt)
+    Ac = jnp.sum(n * a, axis=-1)
+    Bc = n @ b
+    c = (n @ p + jnp.asarray(design.R1, dt) * Ac - jnp.asarray(design.RQ, dt)) / L3
+    s2 = Ac * Ac + Bc * Bc - c * c
+    Lm = sol.Lm
+    out = {
+        "F1": s2 - jnp.asarray(s_min, dt) ** 2,
+        "F2": jnp.concatenate(
+            [
+                (Lm - (L1 - L2) - m_L) / ell,
+                (Lm - (L2 - L1) - m_L) / ell,
+                (L1 + L2 - m_L - Lm) / ell,
+                (Lm * Lm - (L1 * L1 - L2 * L2) - 2.0 * m_L * jnp.maximum(L1, L2)) / (ell * ell),
+            ]
+        ),
+        "F3": sol.cos_alpha,
+        "F4": (sol.Q[:, 2] - z_min) / ell,
+    }
+    if motor_range is not None:
+        lo, hi = motor_range
+        out["F5"] = jnp.concatenate([(sol.theta - lo) / np.pi, (hi - sol.theta) / np.pi])
+    if theta_lim is not None:
+        out["F6"] = jnp.cos(theta_lim) - jnp.sum(-sol.d * sol.n, axis=-1)
+    if kappa_min is not None:
+        sv = jnp.linalg.svd(jacobian(design, p, R, branch), compute_uv=False)
+        out["F7"] = jnp.reshape(sv[-1] / sv[0] - kappa_min, (1,))
+    return out
+
+
+def smooth_feasible(design: Design, p, R, temperature=0.02, **kw):
+    """() smooth margin of the whole test of spec 9.1: soft-min of :func:`feasibility_margins`.
+
+    m = -t log sum_k exp(-m_k / t) (t = ``temperature``), a lower bound of the smallest margin
+    within t log(K) of it (K the number of margins): m > 0 implies every check passes. A
+    workspace surrogate weights a pose by sigmoid(m / tau).
+
+    Args:
+        design, p, R: as in :func:`feasibility`; keywords as :func:`feasibility_margins`.
+        temperature: t > 0, in the (dimensionless) units of the margins.
+
+    Returns:
+        () the smooth margin.
+    """
+    m = jnp.concatenate(list(feasibility_margins(design, p, R, **kw).values()))
+    return -temperature * jax.nn.logsumexp(-m / temperature)
 
 
 # ----------------------------------------------------------------------------- forward kinematics

@@ -92,3 +92,68 @@ def test_history_progress_and_nonfinite_modes(capsys):
         optimize.minimize(loss, x0, optax.sgd(0.1), steps=2, nonfinite="skip")
     with pytest.raises(ValueError, match="steps"):
         optimize.minimize(loss, x0, optax.sgd(0.1), steps=0)
+
+
+# augmented Lagrangian: min (x - 2)^2 + (y - 1)^2 s.t. x + y <= 2 has the KKT point
+# (1.5, 0.5) with lambda = 1 (grad f = -lambda grad c: 2 (x - 2) = -lambda, 2 (y - 1) = -lambda)
+TOL_AL_X = 2e-3  # adam + cosine decay, 10 x 150 steps
+TOL_AL_LAM = 0.1  # lambda moves by mu c per update: mu0 = 10 times the inner residual (~5e-3)
+
+
+def _al_problem(x):
+    f = (x[0] - 2.0) ** 2 + (x[1] - 1.0) ** 2
+    return f, jnp.stack([x[0] + x[1] - 2.0, x[0] - 5.0])  # the second is inactive
+
+
+def _al_run(x0, outer=10, inner=150):
+    opt = optax.adam(optax.cosine_decay_schedule(0.05, inner, alpha=0.01))
+    return optimize.augmented_lagrangian(
+        _al_problem, x0, opt, outer=outer, inner=inner, tol=1e-3, gtol=1e-2
+    )
+
+
+def test_augmented_lagrangian_converges_to_the_kkt_point():
+    starts = jnp.array([[0.0, 0.0], [3.0, 3.0], [-2.0, 4.0], [4.0, -1.0]])
+    res = jax.jit(jax.vmap(_al_run))(starts)
+    np.testing.assert_allclose(res.params, np.tile([1.5, 0.5], (4, 1)), atol=TOL_AL_X)
+    np.testing.assert_allclose(res.multipliers[:, 0], 1.0, atol=TOL_AL_LAM)
+    np.testing.assert_allclose(res.multipliers[:, 1], 0.0, atol=1e-12)
+    np.testing.assert_allclose(res.objective, 0.5, atol=2 * TOL_AL_X)
+    assert res.history.shape == (4, 10, 3)
+    assert bool(jnp.all(res.converged))
+    assert float(jnp.max(res.max_violation)) <= 1e-3
+    # an inactive constraint only: the unconstrained minimum, zero multipliers, from a feasible
+    # start the iterates stay feasible
+    r = optimize.augmented_lagrangian(
+        lambda x: (jnp.sum((x - 0.5) ** 2), jnp.stack([x[0] + x[1] - 2.0])),
+        jnp.zeros(2),
+        optax.adam(0.05),
+        outer=3,
+        inner=100,
+    )
+    np.testing.assert_allclose(r.params, [0.5, 0.5], atol=TOL_AL_X)
+    assert float(r.multipliers[0]) == 0.0 and float(jnp.max(r.history[:, 1])) == 0.0
+
+
+def test_al_penalty_matches_its_closed_form_and_gradient():
+    c = jnp.array([0.3, -0.2, -2.0])
+    lam = jnp.array([1.0, 0.5, 0.1])
+    mu = 4.0
+    # active where lam + mu c > 0: lam c + mu c^2 / 2; inactive: -lam^2 / (2 mu)
+    want = (1.0 * 0.3 + 2.0 * 0.09) - 0.5**2 / 8.0 - 0.1**2 / 8.0  # only c_0 active
+    assert float(optimize.al_penalty(c, lam, mu)) == pytest.approx(want, rel=1e-12)
+    g = jax.grad(optimize.al_penalty)(c, lam, mu)
+    np.testing.assert_allclose(g, jnp.maximum(lam + mu * c, 0.0), rtol=1e-12)
+
+
+def test_augmented_lagrangian_rejects_bad_arguments():
+    with pytest.raises(ValueError, match="outer"):
+        optimize.augmented_lagrangian(_al_problem, jnp.zeros(2), optax.adam(0.1), outer=0)
+    with pytest.raises(ValueError, match="mu0"):
+        optimize.augmented_lagrangian(_al_problem, jnp.zeros(2), optax.adam(0.1), mu0=0.0)
+    with pytest.raises(ValueError, match="1-D"):
+        optimize.augmented_lagrangian(
+            lambda x: (jnp.sum(x), jnp.sum(x)), jnp.zeros(2), optax.adam(0.1)
+        )
+    with pytest.raises(ValueError, match="nonfinite"):
+        optimize.augmented_lagrangian(_al_problem, jnp.zeros(2), optax.adam(0.1), nonfinite="bad")
