@@ -1128,8 +1128,8 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
         "n_exact_checked": len(rows),
         "n_exact_ok": len(ok_rows),
         "wall_s": wall_grad,
-        "evaluations": int(len(f_all) * cfg.outer * (cfg.inner + 2)),
-        "evaluations_main": int(len(main) * cfg.outer * (cfg.inner + 2)),
+        "evaluations": int(len(f_all) * cfg.outer * (cfg.inner + 1)),
+        "evaluations_main": int(len(main) * cfg.outer * (cfg.inner + 1)),
     }
     fm = f_all[main][feas[main]]
     summary.update(
@@ -1205,10 +1205,8 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
 def _al_starts(cfg, prob, L_paper):
     """The augmented Lagrangian (optimize.augmented_lagrangian, adam inner loops) from the
     source's design, cfg.n_starts random starts and n_pareto starts per Pareto level, all at once
-    (vmap, split over the local devices). Returns (ALResult, levels (n,))."""
+    (vmap). Returns (ALResult, levels (n,))."""
     import optax
-
-    from jaxkin.batched import shard_batch
 
     rng = np.random.default_rng(cfg.seed + 1)
     n_par = cfg.n_pareto * len(cfg.pareto_levels)
@@ -1221,10 +1219,6 @@ def _al_starts(cfg, prob, L_paper):
     levels = np.concatenate(
         [np.ones(cfg.n_starts + 1), np.repeat(np.asarray(cfg.pareto_levels, float), cfg.n_pareto)]
     )
-    n_dev = len(jax.local_devices())
-    pad = (-len(z0)) % n_dev
-    z0p = np.concatenate([z0, z0[:pad]])
-    lvp = np.concatenate([levels, levels[:pad]])
     opt = optax.adam(optax.cosine_decay_schedule(cfg.learning_rate, cfg.inner, alpha=0.05))
 
     def one(z, level):
@@ -1243,7 +1237,8 @@ def _al_starts(cfg, prob, L_paper):
             gtol=cfg.gtol,
         )
 
-    res = jax.jit(jax.vmap(one))(shard_batch(jnp.asarray(z0p)), shard_batch(jnp.asarray(lvp)))
+    # one device: splitting this loop over two host devices hung in testing (cf. issue 17)
+    res = jax.jit(jax.vmap(one))(jnp.asarray(z0), jnp.asarray(levels))
     res = jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(z0)], res)
     return res, levels
 
