@@ -829,11 +829,11 @@ def _design_notes(out, cfg, table, trend_lines, L_sel, summary):
 @dataclasses.dataclass(frozen=True)
 class OptimizeConfig:
     n_starts: int = 1024  # starts at the source's workspace (the source's design is start 0)
-    outer: int = 6  # augmented-Lagrangian multiplier updates
-    inner: int = 20  # adam steps per multiplier update
+    outer: int = 5  # augmented-Lagrangian multiplier updates
+    inner: int = 12  # adam steps per multiplier update
     learning_rate: float = 0.05  # adam, cosine-decayed within every inner loop
     mu0: float = 20.0  # initial penalty parameter
-    n_region: int = 24  # region samples (positions x small rotations) of the objective
+    n_region: int = 12  # region samples (positions x small rotations) of the objective
     region_half_mm: float = 20.0  # half-edge of the working cube around the reference pose
     region_tilt_deg: float = 10.0  # orientation range in the working region
     w_gpi_force: float = 0.25
@@ -843,22 +843,23 @@ class OptimizeConfig:
     bounds_mm: tuple[float, float] = (40.0, 250.0)  # every length
     # smooth surrogates: cylindrical grid on the 60 deg wedge (D3 symmetry) for the COW volume,
     # (phi, theta, sigma) grid at the reference pose for the tilt capability
-    cow_dr_mm: float = 30.0
-    cow_dz_mm: float = 30.0
+    cow_dr_mm: float = 40.0
+    cow_dz_mm: float = 40.0
     cow_r_max_mm: float = 300.0
     cow_z_mm: tuple[float, float] = (0.0, 480.0)
     cow_n_phi: int = 2
     tilt_n_phi: int = 4  # azimuths in [0, 60] deg
-    tilt_n_theta: int = 5  # tilts in (0, theta_c] (theta_c: the source's exact capability)
-    tilt_sigma_deg: tuple[float, ...] = (-30.0, -15.0, 0.0, 15.0, 30.0)
+    tilt_n_theta: int = 3  # tilts in (0, theta_c] (theta_c: the source's exact capability)
+    tilt_sigma_deg: tuple[float, ...] = (-20.0, 0.0, 20.0)
     margin_temperature: float = 0.01  # soft-min of the F1-F4 margins
     tau: float = 0.02  # sigmoid width of the smooth indicator (margin units)
     tol: float = 2e-3  # feasibility / convergence tolerance of the augmented Lagrangian
     gtol: float = 5e-2
     # Pareto front: the COW-volume bound as a fraction of the source's, n_pareto starts each
-    pareto_levels: tuple[float, ...] = (0.25, 0.5, 0.75, 1.25, 1.5)
-    n_pareto: int = 32
+    pareto_levels: tuple[float, ...] = (0.5, 0.75, 1.25, 1.5)
+    n_pareto: int = 16
     n_report: int = 8  # distinct optima re-evaluated exactly
+    chunk: int = 256  # starts per compiled call (all chunks run the same vmapped program)
     h_mm: float = 10.0  # fine COW grid of the exact re-evaluation
     tilt_phi_step_deg: float = 10.0  # exact orientation workspace (spec 9.3)
     tilt_theta_step_deg: float = 1.0
@@ -880,6 +881,7 @@ class OptimizeConfig:
             "n_report",
             "de_popsize",
             "de_maxiter",
+            "chunk",
         ):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key {k!r} must be >= 1")
@@ -958,6 +960,27 @@ def _tilt_grid(cfg, theta_c):
     return Rs.reshape(P.shape + (3, 3))
 
 
+def _sym3_eigvals(A):
+    """(3,) ascending eigenvalues of a symmetric 3 x 3 matrix in closed form (trigonometric
+    solution of the characteristic cubic, O. K. Smith, Comm. ACM 4(4) 168, 1961).
+
+    q = tr A / 3, p = sqrt(tr((A - qI)^2) / 6), r = det((A - qI) / p) / 2, phi = acos(r) / 3:
+    lambda = q + 2 p cos(phi + 2 pi k / 3). r is clipped just inside [-1, 1] and p kept positive,
+    so the value and gradient stay finite at repeated eigenvalues (where the gradient of the
+    individual eigenvalues is not defined)."""
+    q = jnp.trace(A) / 3.0
+    B = A - q * jnp.eye(3, dtype=A.dtype)
+    p = safe_sqrt(jnp.sum(B * B) / 6.0, 1e-300)
+    p = jnp.maximum(p, 1e-30 * jnp.maximum(jnp.abs(q), 1e-300))
+    C = B / p
+    det = jnp.dot(C[0], jnp.cross(C[1], C[2]))  # explicit: no LU call
+    r = jnp.clip(det / 2.0, -1.0 + 1e-12, 1.0 - 1e-12)
+    phi = jnp.arccos(r) / 3.0
+    hi = q + 2.0 * p * jnp.cos(phi)
+    lo = q + 2.0 * p * jnp.cos(phi + 2.0 * np.pi / 3.0)
+    return jnp.stack([lo, 3.0 * q - hi - lo, hi])
+
+
 def _design_of(L):
     """The source's design with the lengths L (5,) m = (L1, L2, L3, R0, R1)."""
     return ph.Design.paper().replace(**{n: L[k] for k, n in enumerate(LENGTHS)})
@@ -999,9 +1022,10 @@ class _Problem:
             p = p_ref + o
             Jv, Jw = indices.split_jacobian(ph.jacobian(d, p, R))
             # singular values of J_v, J_w (6, 3) from the eigenvalues of the 3 x 3 Gram matrices
-            # (the same values as indices.payload_split / isotropy_split, cheaper to compile)
-            sv = safe_sqrt(jnp.linalg.eigvalsh(Jv.T @ Jv))  # ascending
-            sw = safe_sqrt(jnp.linalg.eigvalsh(Jw.T @ Jw))
+            # (the same values as indices.payload_split / isotropy_split, in closed form: no LAPACK
+            # call inside the long vmapped loop, which hung XLA's CPU runtime here)
+            sv = safe_sqrt(_sym3_eigvals(Jv.T @ Jv))  # ascending
+            sw = safe_sqrt(_sym3_eigvals(Jw.T @ Jw))
             vals = jnp.stack([sv[0], sw[0], sv[0] / sv[-1], sw[0] / sw[-1]])
             return vals, self._ind(self._margin(d, p, R))
 
@@ -1103,6 +1127,9 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
     conv = np.asarray(res.converged)
     main = np.arange(cfg.n_starts + 1)  # the source's start + n_starts random starts
     feas = viol <= cfg.tol
+    hist = np.asarray(res.history)
+    # settled: feasible and the objective moved by <= 1e-3 (relative) over the last outer iteration
+    settled = feas & (np.abs(hist[:, -1, 0] - hist[:, -2, 0]) <= 1e-3 * np.abs(hist[:, -1, 0]))
     # exact re-evaluation of the best distinct surrogate-feasible optima of the main level
     order = [k for k in main[np.argsort(-f_all[main])] if feas[k]]
     picks = _distinct(Ls, order, cfg.n_report)
@@ -1124,6 +1151,7 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
         "surrogate_tilt_paper": float(prob.ref_sur[1]),
         "surrogate_region_paper": float(prob.ref_sur[2]),
         "converged_fraction": float(np.mean(conv[main])),
+        "settled_fraction": float(np.mean(settled[main])),
         "feasible_fraction": float(np.mean(feas[main])),
         "n_exact_checked": len(rows),
         "n_exact_ok": len(ok_rows),
@@ -1237,9 +1265,21 @@ def _al_starts(cfg, prob, L_paper):
             gtol=cfg.gtol,
         )
 
-    # one device: splitting this loop over two host devices hung in testing (cf. issue 17)
-    res = jax.jit(jax.vmap(one))(jnp.asarray(z0), jnp.asarray(levels))
-    res = jax.tree_util.tree_map(lambda x: np.asarray(x)[: len(z0)], res)
+    # one device, cfg.chunk starts per call (one compilation, the last chunk padded): the whole
+    # batch in one call, or split over two host devices, hung in XLA's CPU runtime here
+    # (threads asleep, no progress; cf. issue 17)
+    run = jax.jit(jax.vmap(one))
+    n, ch = len(z0), min(cfg.chunk, len(z0))
+    pad = (-n) % ch
+    zp = np.concatenate([z0, np.repeat(z0[:1], pad, 0)])
+    lp = np.concatenate([levels, np.repeat(levels[:1], pad)])
+    parts = [
+        jax.tree_util.tree_map(
+            np.asarray, run(jnp.asarray(zp[i : i + ch]), jnp.asarray(lp[i : i + ch]))
+        )
+        for i in progress(range(0, n + pad, ch), desc="AL chunks")
+    ]
+    res = jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
     return res, levels
 
 
@@ -1282,6 +1322,18 @@ def _pareto(cfg, prob, Ls, f_all, feas, levels, ex_paper, rows, f_paper):
                     "is_paper": 0.0,
                 }
             )
+    # non-dominated: no other exactly-feasible point has both a larger volume and objective
+    for p in pts:
+        p["dominated"] = float(
+            any(
+                q is not p
+                and q["exact_ok"]
+                and q["cow_volume_L"] >= p["cow_volume_L"]
+                and q["objective"] >= p["objective"]
+                and (q["cow_volume_L"], q["objective"]) != (p["cow_volume_L"], p["objective"])
+                for q in pts
+            )
+        )
     return pts
 
 
@@ -1346,7 +1398,8 @@ def _de_baseline(cfg, prob, ex_paper, budget_s):
         "baseline.objective_best": float(f),
         "baseline.wall_s": wall,
         "baseline.budget_s": budget_s,
-        "baseline.evaluations": int(r.nfev),
+        "baseline.evaluations": int(counts["designs"]),
+        "baseline.nfev_scipy": int(r.nfev),
         "baseline.generations": int(r.nit),
         "baseline.surrogate_max_violation": float(max(np.max(c), 0.0)),
         "baseline.cow_volume_L": ex["cow_volume_L"],
@@ -1469,7 +1522,9 @@ def _optimize_notes(out, cfg, s, rows, pareto):
         ],
         "",
         f"Starts: converged fraction {g('converged_fraction', '.3f')} (feasible within tol = "
-        f"{cfg.tol:g}, stationarity <= {cfg.gtol:g}, objective settled), surrogate-feasible "
+        f"{cfg.tol:g}, stationarity <= {cfg.gtol:g}, complementarity, objective settled); "
+        f"settled fraction {g('settled_fraction', '.3f')} (feasible, objective change <= 1e-3 "
+        "over the last outer iteration); surrogate-feasible "
         f"fraction {g('feasible_fraction', '.3f')}; feasible optima: objective min / median / "
         f"max {g('optima_objective_min')} / {g('optima_objective_median')} / "
         f"{g('optima_objective_max')}, {g('optima_within_1pct_of_best')} within 1 % of the "
@@ -1481,6 +1536,7 @@ def _optimize_notes(out, cfg, s, rows, pareto):
         + "; ".join(
             f"bound {p['level']:g}: f = {p['objective']:.4f}, V = {p['cow_volume_L']:.2f} L, "
             f"tilt {p['tilt_capability_deg']:.0f} deg{'' if p['exact_ok'] else ' (fails exact check)'}"
+            f"{' (dominated)' if p['dominated'] else ''}"
             for p in pareto
             if not p["is_paper"]
         )

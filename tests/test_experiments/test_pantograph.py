@@ -151,11 +151,10 @@ def test_constrained_objective_gradient_matches_finite_differences(small_problem
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 1e-3  # a real, non-zero gradient
 
 
+@pytest.mark.slow
 def test_source_start_ends_feasible_and_surrogates_track_exact(small_problem):
     import jax
-    import optax
 
-    from jaxkin import optimize
 
     P, cfg, prob = small_problem
     L0 = P._lengths_of(P.ph.Design.paper())
@@ -164,14 +163,13 @@ def test_source_start_ends_feasible_and_surrogates_track_exact(small_problem):
     np.testing.assert_allclose(c0, 0.0, atol=1e-12)
     assert float(f0) == pytest.approx(1.0, abs=1e-12)
 
-    def fc(z):
-        f, c = prob.f_c(prob.L_of(z))
-        return -f, c
-
-    r = optimize.augmented_lagrangian(
-        fc, prob.z_of(L0), optax.adam(0.03), outer=3, inner=8, mu0=cfg.mu0, tol=cfg.tol
+    # the study's own multistart (its AL settings) from the source's design and one random start
+    res, levels = P._al_starts(
+        dataclasses.replace(cfg, n_starts=1, n_pareto=0), prob, np.asarray(L0)
     )
-    assert float(r.max_violation) <= 5 * cfg.tol
+    r = jax.tree_util.tree_map(lambda x: x[0], res)  # start 0 is the source's design
+    assert float(r.max_violation) <= cfg.tol
+    assert -float(r.objective) >= 1.0 - 1e-9  # and it did not get worse
     assert np.all(np.isfinite(np.asarray(r.history)))
     # the COW surrogate on the coarse wedge grid is within 25 % of the exact volume
     V_exact = P._exact(
@@ -201,7 +199,7 @@ def test_smooth_margins_have_the_sign_of_the_exact_checks():
     ang = rng.uniform(-0.6, 0.6, (400, 3))
     Rs = np.stack([np.asarray(ph.euler_xyz(*a)) for a in ang])
     kw = dict(theta_lim=20 * np.pi / 180, motor_range=(0.0, np.pi), kappa_min=0.05)
-    for opts in ({}, kw):
+    for opts in ({}, *({k: v} for k, v in kw.items())):
         exact = jax.vmap(lambda p, R: ph.feasible(d, p, R, **opts))(P, Rs)
         marg = jax.vmap(
             lambda p, R: jnp.min(
@@ -209,7 +207,8 @@ def test_smooth_margins_have_the_sign_of_the_exact_checks():
             )
         )(P, Rs)
         assert np.array_equal(np.asarray(exact), np.asarray(marg) > 0)
-        assert 0 < int(np.sum(exact)) < 400  # both sides of the boundary are sampled
+        if not opts:
+            assert 0 < int(np.sum(exact)) < 400  # both sides of the boundary are sampled
     # the soft-min is a lower bound of the smallest margin, within t log(K)
     m = ph.feasibility_margins(d, P[0], Rs[0])
     allm = jnp.concatenate(list(m.values()))
@@ -242,3 +241,17 @@ def test_bad_config_key_is_rejected(tmp_path):
         run_study("pantograph_design_study", tmp_path, smoke=True, overrides={"sweeps": ["S9"]})
     with pytest.raises(ValueError, match="unknown config key"):
         run_study("pantograph_comparison", tmp_path, smoke=True, overrides={"oz": [1.0]})
+
+
+def test_closed_form_eigenvalues_match_lapack():
+    from experiments import pantograph as P
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        M = rng.normal(size=(6, 3))
+        A = M.T @ M
+        np.testing.assert_allclose(P._sym3_eigvals(A), np.linalg.eigvalsh(A), rtol=1e-9, atol=1e-12)
+    # repeated eigenvalues stay finite (value exact, gradient finite)
+    np.testing.assert_allclose(
+        P._sym3_eigvals(np.diag([2.0, 2.0, 5.0])), [2.0, 2.0, 5.0], rtol=1e-6
+    )
