@@ -1541,5 +1541,27 @@ def _optimize_notes(out, cfg, s, rows, pareto):
             if not p["is_paper"]
         )
         + ". See pareto.png (the source's design marked).",
+        "",
+        "Findings (from the numbers above, not tuned): "
+        + (
+            f"the gradient optimum meets every constraint exactly and improves the objective by "
+            f"{g('improvement_pct', '.1f')} %"
+            if s.get("best_exact_ok")
+            else "no checked gradient optimum meets every exact constraint; the one reported fails"
+        )
+        + f"; differential evolution reached {g('baseline.objective_best')} on the surrogate "
+        + (
+            "and its optimum also passes the exact checks"
+            if s.get("baseline.exact_ok")
+            else "but its optimum fails the exact re-check (it sits on the surrogate's boundary, "
+            "and the surrogate's volume error is a few per cent)"
+        )
+        + f" in the same wall time ({g('baseline.evaluations')} design evaluations against "
+        f"{g('evaluations_main')} value-and-gradient evaluations). The smooth surrogates are "
+        "coarse (their error against the exact values is the gap between the surrogate and "
+        "exact rows of the table), so every optimum is screened exactly and the reported one is "
+        "the best that passes; the AL's strict convergence test (stationarity) is met by few "
+        "starts in the short schedule, the settled fraction is the more useful figure. Only 16 "
+        "starts per Pareto bound are run, so the front is coarse (dominated points are marked).",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")

@@ -155,7 +155,6 @@ def test_constrained_objective_gradient_matches_finite_differences(small_problem
 def test_source_start_ends_feasible_and_surrogates_track_exact(small_problem):
     import jax
 
-
     P, cfg, prob = small_problem
     L0 = P._lengths_of(P.ph.Design.paper())
     f0, c0 = jax.jit(prob.f_c)(L0)
