@@ -1544,8 +1544,8 @@ def _optimize_notes(out, cfg, s, rows, pareto):
         "",
         "Findings (from the numbers above, not tuned): "
         + (
-            f"the gradient optimum meets every constraint exactly and improves the objective by "
-            f"{g('improvement_pct', '.1f')} %"
+            "the gradient optimum meets every constraint exactly and changes the objective by "
+            f"{g('improvement_pct', '+.1f')} % against the source"
             if s.get("best_exact_ok")
             else "no checked gradient optimum meets every exact constraint; the one reported fails"
         )
@@ -1561,7 +1561,8 @@ def _optimize_notes(out, cfg, s, rows, pareto):
         "coarse (their error against the exact values is the gap between the surrogate and "
         "exact rows of the table), so every optimum is screened exactly and the reported one is "
         "the best that passes; the AL's strict convergence test (stationarity) is met by few "
-        "starts in the short schedule, the settled fraction is the more useful figure. Only 16 "
-        "starts per Pareto bound are run, so the front is coarse (dominated points are marked).",
+        "starts in the short schedule, the settled fraction is the more useful figure. Only "
+        f"{cfg.n_pareto} starts per Pareto bound are run, so the front is coarse (dominated "
+        "points are marked).",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
