@@ -5,7 +5,8 @@ Measures states (configurations, postures) per second of
 - the gait chain's inverse dynamics (``gait_chain.build(Design.paper())``):
   ``jaxkin.batched.rnea`` in float64 and float32, the textbook ``jit(vmap(jk.rnea))``,
   Pinocchio's ``rnea`` in a Python loop, Pinocchio's ``rneaInParallel`` (C++, OpenMP,
-  ``ModelPool``), MJX ``jit(vmap(inverse))``;
+  ``ModelPool``), OpenSim's ``InverseDynamicsSolver`` in a Python loop (the model exported by
+  ``jk.export.to_osim``), MJX ``jit(vmap(inverse))``;
 - the spherical module's IK + Jacobian + input torques, the pantograph's IK + 6x6 Jacobian +
   singular values, the landing simulation and the gradient of its objective;
 
@@ -18,7 +19,7 @@ XLA flags must be set before JAX starts: ``make bench`` sets
 records the flags in effect. Times are best of ``repeats`` runs after a warm-up call.
 
 The project's own modules are imported directly: a broken module fails the benchmark. Only the
-peers from the extras may be missing: Pinocchio (``test``) and MJX (``mujoco.mjx``) are skipped
+peers from the extras may be missing: Pinocchio and OpenSim (``test``) and MJX (``mujoco.mjx``) are skipped
 when their package is not installed (``importlib.util.find_spec``), and so is every section
 that the config turns off; a skipped section writes no number keys, but a
 ``<section>.skipped_reason`` string and a line in ``notes.md``.
@@ -60,6 +61,7 @@ class Config:
     seed: int = 0
     pinocchio_loop_n: int = 20000  # the Python loop is timed on this many states
     pinocchio_threads: int = 2
+    opensim_loop_n: int = 2000  # OpenSim's InverseDynamicsSolver, a Python loop over states
     textbook: bool = True  # time jit(vmap(jk.rnea))
     flops_unmaterialised: bool = True  # XLA's count without the stage materialisation
     mjx: bool = True
@@ -73,7 +75,14 @@ class Config:
     landing_steps: tuple[int, int, int, int] = (450, 50, 200, 800)
 
     def validate(self):
-        for k in ("batch", "repeats", "chunk", "pinocchio_loop_n", "pinocchio_threads"):
+        for k in (
+            "batch",
+            "repeats",
+            "chunk",
+            "pinocchio_loop_n",
+            "pinocchio_threads",
+            "opensim_loop_n",
+        ):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key {k!r} must be >= 1, got {getattr(self, k)}")
         for k in ("mjx_batch", "mechanism_batch", "landing_postures"):
@@ -403,6 +412,33 @@ def _peer_pinocchio(b: _Bench):
     s["rnea_gait.states_per_s_pinocchio_parallel"] = par[cfg.batch]
 
 
+def _peer_opensim(b: _Bench):
+    """OpenSim's ``InverseDynamicsSolver`` on the exported model (``jk.export.to_osim``), one
+    state at a time from Python (OpenSim has no batched inverse dynamics)."""
+    if not _installed("opensim"):
+        b.skip("rnea_gait.opensim", "the opensim package is not installed (extra `test`)")
+        return
+    from experiments.peers import OpenSimPeer
+
+    cfg, s, nb, k = b.cfg, b.summary, b.nb, b.k
+    peer = OpenSimPeer(b.model)
+    nl = min(cfg.opensim_loop_n, b.nmax)
+    tau = np.empty((nl, nb))
+    best = math.inf
+    for _ in range(max(1, cfg.repeats)):
+        t0 = time.perf_counter()
+        for i in range(nl):
+            tau[i] = peer.inverse(b.Q[i], b.QD[i], b.QDD[i])
+        best = min(best, time.perf_counter() - t0)
+    s["rnea_gait.states_per_s_opensim_loop"] = nl / best
+    s["rnea_gait.opensim_loop_n"] = nl
+    s["rnea_gait.max_abs_diff_vs_opensim"] = float(
+        np.abs(tau[: min(k, nl)] - b.tau_fast[: min(k, nl)]).max()
+    )
+    for n in b.sizes:
+        b.rows.append(("OpenSim InverseDynamicsSolver loop", n, nl / best))
+
+
 def _peer_mjx(b: _Bench):
     """MJX ``jit(vmap(inverse))`` on the exported MJCF."""
     if not b.cfg.mjx:
@@ -450,6 +486,7 @@ _RATIOS = {
     "rnea_gait.ratio_vs_pinocchio_loop": "rnea_gait.states_per_s_pinocchio_loop",
     "rnea_gait.ratio_vs_pinocchio_parallel": "rnea_gait.states_per_s_pinocchio_parallel",
     "rnea_gait.ratio_vs_mjx": "rnea_gait.states_per_s_mjx",
+    "rnea_gait.ratio_vs_opensim_loop": "rnea_gait.states_per_s_opensim_loop",
     "rnea_gait.ratio_vs_textbook_jax": "rnea_gait.states_per_s_textbook_jax",
 }
 
@@ -659,6 +696,7 @@ def run(cfg: Config, out: Path) -> dict:
     _gait_flops(b)
     _gait_textbook(b)
     _peer_pinocchio(b)
+    _peer_opensim(b)
     _peer_mjx(b)
     _gait_ratios(b)
     _sweep(b)
@@ -708,6 +746,8 @@ _TABLE = (
     ("rnea_gait.states_per_s_pinocchio_loop", "rnea_gait.pinocchio"),
     ("rnea_gait.states_per_s_pinocchio_parallel", "rnea_gait.pinocchio"),
     ("rnea_gait.states_per_s_mjx", "rnea_gait.mjx"),
+    ("rnea_gait.states_per_s_opensim_loop", "rnea_gait.opensim"),
+    ("rnea_gait.ratio_vs_opensim_loop", "rnea_gait.opensim"),
     ("rnea_gait.ratio_vs_pinocchio_loop", "rnea_gait.pinocchio"),
     ("rnea_gait.ratio_vs_pinocchio_parallel", "rnea_gait.pinocchio"),
     ("rnea_gait.ratio_vs_mjx", "rnea_gait.mjx"),

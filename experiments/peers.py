@@ -108,3 +108,67 @@ def mujoco_inverse(model: Model, q, qd, qdd):
 def mjcf_dof_index(mm, nb: int) -> np.ndarray:
     """MuJoCo dof index of each jaxkin joint (MuJoCo numbers dofs depth-first)."""
     return np.array([mm.joint(f"j{i}").dofadr[0] for i in range(nb)])
+
+
+class OpenSimPeer:
+    """An OpenSim model of a jaxkin model (``jk.export.to_osim``) for inverse dynamics.
+
+    Attributes:
+        model: the ``opensim.Model`` (system initialised); state: its ``SimTK::State``.
+        coordinates: the OpenSim coordinates ``q<i>`` in the jaxkin joint order.
+        u_index: (nb,) OpenSim's U (speed) index of each jaxkin coordinate ``q<i>`` (OpenSim
+            orders its coordinates by its own tree walk, not by the jaxkin body order).
+    """
+
+    def __init__(self, model: Model):
+        import os
+        import tempfile
+
+        import opensim as osim
+
+        from jaxkin.export import to_osim
+
+        with tempfile.TemporaryDirectory() as d:
+            path = os.path.join(d, "model.osim")
+            with open(path, "w") as fh:
+                fh.write(to_osim(model))
+            self.model = osim.Model(path)
+        self.state = self.model.initSystem()
+        self.nb = model.nb
+        self.coordinates = [self.model.getCoordinateSet().get(f"q{i}") for i in range(model.nb)]
+        self._solver = osim.InverseDynamicsSolver(self.model)
+        self.u_index = self._find_u_index()
+
+    def _find_u_index(self):
+        """Set each coordinate's speed alone to 1 and read where it lands in U."""
+        out = []
+        for i in range(self.nb):
+            for c in self.coordinates:
+                c.setSpeedValue(self.state, 0.0)
+            self.coordinates[i].setSpeedValue(self.state, 1.0)
+            U = self.state.getU()
+            u = np.array([U.get(k) for k in range(self.state.getNU())])
+            if np.count_nonzero(u) != 1:
+                raise RuntimeError(f"coordinate q{i} maps to {np.count_nonzero(u)} speeds")
+            out.append(int(np.flatnonzero(u)[0]))
+        if sorted(out) != list(range(self.nb)):
+            raise RuntimeError(f"OpenSim speeds do not map one-to-one: {out}")
+        return np.array(out)
+
+    def set_state(self, q, qd):
+        """Set every coordinate's value and speed (jaxkin order) and realise velocities."""
+        for i, c in enumerate(self.coordinates):
+            c.setValue(self.state, float(q[i]), False)
+            c.setSpeedValue(self.state, float(qd[i]))
+        self.model.realizeVelocity(self.state)
+
+    def inverse(self, q, qd, qdd):
+        """OpenSim's generalized forces (N m or N) in the jaxkin joint order."""
+        import opensim as osim
+
+        self.set_state(q, qd)
+        udot = osim.Vector(self.nb, 0.0)
+        for i in range(self.nb):
+            udot.set(int(self.u_index[i]), float(qdd[i]))
+        tau = self._solver.solve(self.state, udot)
+        return np.array([tau.get(k) for k in range(tau.size())])[self.u_index]

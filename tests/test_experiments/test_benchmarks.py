@@ -18,6 +18,8 @@ RATES = (
     "rnea_gait.states_per_s_pinocchio_parallel",
     "rnea_gait.ratio_vs_pinocchio_loop",
     "rnea_gait.ratio_vs_pinocchio_parallel",
+    "rnea_gait.states_per_s_opensim_loop",
+    "rnea_gait.ratio_vs_opensim_loop",
     "sweep.states_per_s",
     "spherical.configs_per_s_f64",
     "pantograph.configs_per_s_f64",
@@ -59,6 +61,7 @@ def test_benchmarks_smoke(tmp_path):
     # speed numbers come with correctness: the fast path against jk.rnea and Pinocchio
     assert s["rnea_gait.max_abs_diff_vs_jk_rnea"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_vs_pinocchio"] < TOL_TORQUE_ABS
+    assert s["rnea_gait.max_abs_diff_vs_opensim"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_parallel_vs_loop"] < TOL_TORQUE_ABS
     assert s["rnea_gait.model"] == "gait_chain.build(Design.paper())"
     # the materialised kernel stays within 2x of the arithmetic it emits (XLA:CPU duplicated

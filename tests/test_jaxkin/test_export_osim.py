@@ -8,15 +8,13 @@ order through each coordinate's U index (OpenSim orders them by its multibody tr
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxkin as jk
+from experiments.peers import OpenSimPeer
 from jaxkin.mechanisms import gait_chain as gc
 from jaxkin.testing import random_tree
 
@@ -29,56 +27,10 @@ TOL_POSE = 1e-12
 N_STATES = 20
 
 
-def _load(xml):
-    """opensim.Model of an .osim string (through a temporary file) and its initial state."""
-    with tempfile.TemporaryDirectory() as d:
-        path = os.path.join(d, "model.osim")
-        with open(path, "w") as fh:
-            fh.write(xml)
-        om = osim.Model(path)
-    state = om.initSystem()
-    return om, state
-
-
-def _u_index(om, state, nb):
-    """OpenSim U index of each jaxkin coordinate q<i>: set its speed alone to 1, read U."""
-    cs = om.getCoordinateSet()
-    out = []
-    for i in range(nb):
-        for j in range(nb):
-            cs.get(f"q{j}").setSpeedValue(state, 0.0)
-        cs.get(f"q{i}").setSpeedValue(state, 1.0)
-        u = np.array([state.getU().get(k) for k in range(state.getNU())])
-        assert np.count_nonzero(u) == 1, (i, u)
-        out.append(int(np.flatnonzero(u)[0]))
-    assert sorted(out) == list(range(nb))
-    return np.array(out)
-
-
-def _set_state(om, state, q, qd):
-    cs = om.getCoordinateSet()
-    for i in range(len(q)):
-        c = cs.get(f"q{i}")
-        c.setValue(state, float(q[i]), False)
-        c.setSpeedValue(state, float(qd[i]))
-    om.realizeVelocity(state)
-
-
-def _osim_inverse(om, state, uidx, q, qd, qdd):
-    """OpenSim's generalised forces (N m or N) in the jaxkin joint order."""
-    _set_state(om, state, q, qd)
-    udot = osim.Vector(len(q), 0.0)
-    for i in range(len(q)):
-        udot.set(int(uidx[i]), float(qdd[i]))
-    tau = osim.InverseDynamicsSolver(om).solve(state, udot)
-    return np.array([tau.get(k) for k in range(tau.size())])[uidx]
-
-
 def _compare(model, rng, n=N_STATES):
     """Largest |tau_osim - tau_jaxkin| / max(1, |tau|) over random states and gravity alone."""
-    om, state = _load(jk.export.to_osim(model))
-    assert om.getNumCoordinates() == model.nb
-    uidx = _u_index(om, state, model.nb)
+    peer = OpenSimPeer(model)
+    assert peer.model.getNumCoordinates() == model.nb
     rnea = jax.jit(jk.rnea)  # one compilation per model, states looped
     err, scale_max = 0.0, 0.0
     z = np.zeros(model.nb)
@@ -90,7 +42,7 @@ def _compare(model, rng, n=N_STATES):
         if k % 4 == 0:
             qd, qdd = z, z
         ours = np.asarray(rnea(model, jnp.asarray(q), jnp.asarray(qd), jnp.asarray(qdd)))
-        ref = _osim_inverse(om, state, uidx, q, qd, qdd)
+        ref = peer.inverse(q, qd, qdd)
         scale = max(1.0, np.abs(ours).max())
         err = max(err, np.abs(ours - ref).max() / scale)
         scale_max = max(scale_max, np.abs(ours).max())
@@ -164,30 +116,29 @@ def test_random_trees_inverse_dynamics_equal_opensim(rng):
 def test_gravity_is_written_and_used(rng):
     """Gravity alone, with gravity switched off: OpenSim's torques vanish as ours do."""
     model = random_tree(4, 5, p_prismatic=0.4)
-    om, state = _load(jk.export.to_osim(model))
-    g = om.getGravity()
+    peer = OpenSimPeer(model)
+    g = peer.model.getGravity()
     np.testing.assert_array_equal([g.get(k) for k in range(3)], np.asarray(model.gravity))
-    uidx = _u_index(om, state, model.nb)
     q, z = rng.uniform(-1, 1, model.nb), np.zeros(model.nb)
-    tau_g = _osim_inverse(om, state, uidx, q, z, z)
+    tau_g = peer.inverse(q, z, z)
     assert np.abs(tau_g).max() > 1.0
     m0 = model.replace(gravity=jnp.zeros(3))
-    om0, state0 = _load(jk.export.to_osim(m0))
-    tau0 = _osim_inverse(om0, state0, _u_index(om0, state0, model.nb), q, z, z)
+    tau0 = OpenSimPeer(m0).inverse(q, z, z)
     assert np.abs(tau0).max() < TOL_OSIM
 
 
 def test_body_frames_and_coordinates_match(rng):
     """Names, coordinate types and each body's pose in ground agree with forward kinematics."""
     model = random_tree(5, 8, p_prismatic=0.4, depth_first=False)
-    om, state = _load(jk.export.to_osim(model))
+    peer = OpenSimPeer(model)
+    om, state = peer.model, peer.state
     cs = om.getCoordinateSet()
     for i, kind in enumerate(model.kinds):
         mt = cs.get(f"q{i}").getMotionType()
         want = osim.Coordinate.Rotational if kind == "revolute" else osim.Coordinate.Translational
         assert mt == want, (i, kind, mt)
     q = rng.uniform(-1.5, 1.5, model.nb)
-    _set_state(om, state, q, np.zeros(model.nb))
+    peer.set_state(q, np.zeros(model.nb))
     R, p = jk.forward_kinematics(model, jnp.asarray(q))
     for i in range(model.nb):
         X = om.getBodySet().get(f"b{i}").getTransformInGround(state)
