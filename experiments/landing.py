@@ -597,11 +597,17 @@ def _simulation_notes(cfg, d, res, summary, stats, sens, limits):
             f"{S[f'{n}.x_zmp_offset_start_phase3_m']:+.3g} m ({n})" for n in POSTURE_NAMES
         )
         + " from the foot's centre (the foot is "
-        f"{float(d.length[3]):g} m long). The vertical ground reaction of the plan even turns "
-        "negative (the foot would have to be held down): its minimum in phase 3 is "
-        + " and ".join(f"{S[f'{n}.min_vertical_grf_bw_phase3']:.3g}" for n in POSTURE_NAMES)
-        + " body weights, and the ZMP's denominator passes through zero there, which is where "
-        "Phi_x reaches -1e3 and below. No [choice] parameter of the "
+        f"{float(d.length[3]):g} m long). The smallest vertical ground reaction of phase 3 is "
+        + " and ".join(
+            f"{S[f'{n}.min_vertical_grf_bw_phase3']:.3g} body weights ({n})" for n in POSTURE_NAMES
+        )
+        + (
+            "; where it is negative the plan would need the foot held down, and the ZMP's "
+            "denominator passes through zero (Phi_x of -1e3 and below)"
+            if min(S[f"{n}.min_vertical_grf_bw_phase3"] for n in POSTURE_NAMES) < 0
+            else ""
+        )
+        + ". No [choice] parameter of the "
         "resolution removes it (table below): it is the free-joint impact model's answer for "
         "these postures, and the posture optimisation is where it is penalised.",
         f"- **The straight knee hyperextends**: the straight posture starts phase 3 with the knee "
