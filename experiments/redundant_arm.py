@@ -68,6 +68,14 @@ class Config:
     e6_temperature: float = 0.01  # smooth-min temperature, fraction of the value scale
     e6_max_shift: float = 0.15  # m, largest move of an attachment point
     e6_length_ratio: float = 2.6  # max(l)/min(l) allowed per actuator over the grid
+    e6_starts: int = 256  # multistart: the source's geometry + random ones within e6_max_shift
+    e6_chunk: int = 64  # starts per compiled call (every chunk runs the same vmapped program)
+    e6_seed: int = 0
+    e6_conv_window: int = 10  # converged: objective change over the last e6_conv_window steps ...
+    e6_conv_tol: float = 1e-4  # ... <= e6_conv_tol x max(1, |objective|)
+    e6_feas_tol: float = 1e-3  # relative tolerance of the exact length-ratio and shift checks
+    e6_de_time_factor: float = 1.0  # differential_evolution budget / the gradient multistart's
+    e6_de_popsize: int = 5  # differential_evolution population (per variable)
     chunk: int = (
         2048  # postures per jit call (all grids padded to it: one compilation per structure)
     )
@@ -93,6 +101,16 @@ class Config:
             raise ValueError(f"config key 'weights' must be > 0, got {self.weights}")
         if self.e6_iterations < 0 or self.chunk < 1:
             raise ValueError("config keys 'e6_iterations' >= 0 and 'chunk' >= 1 required")
+        if self.e6_starts < 0 or self.e6_chunk < 1 or self.e6_de_popsize < 1:
+            raise ValueError(
+                "config keys 'e6_starts' >= 0, 'e6_chunk' >= 1 and 'e6_de_popsize' >= 1 required"
+            )
+        if (
+            self.e6_starts
+            and self.e6_iterations
+            and not 1 <= self.e6_conv_window <= self.e6_iterations
+        ):
+            raise ValueError("config key 'e6_conv_window' must be in [1, e6_iterations]")
 
 
 def _designs(ra, cfg, **kw):
@@ -413,7 +431,196 @@ def _e6(ra, cfg, base, out):
     }
     for n, v in gnorm.items():
         res[f"e6_grad_norm_{n}"] = v
+    if cfg.e6_starts > 0 and cfg.e6_iterations > 0:
+        res.update(_e6_multistart(cfg, objective, geom0, grid_values, sign0, out))
     return res, hist
+
+
+def _e6_exact(cfg, grid_values, geom0, sign0, scale):
+    """The exact (non-smooth) E6 quantities of a geometry on the E6 grid: the min of each
+    capability relative to the source's (what the smooth min approximates), the smallest lever
+    arm in the direction of its initial sign, the largest length ratio and the largest shift."""
+    import jax.numpy as jnp
+
+    def exact(geom):
+        F, V, A, lev, L = grid_values(geom)
+        worst = jnp.stack([jnp.min(x) / s for x, s in zip((F, V, A), scale)])
+        signed = jnp.where(sign0[None] != 0, lev * sign0[None], jnp.inf)
+        shift = jnp.max(
+            jnp.stack([jnp.max(jnp.abs(geom[n][i] - geom0[n][i])) for n in geom0 for i in (0, 1)])
+        )
+        return {
+            "worst": worst,
+            "worst_mean": jnp.mean(worst),
+            "min_signed_lever_m": jnp.min(signed),
+            "length_ratio_max": jnp.max(jnp.max(L, 0) / jnp.min(L, 0)),
+            "max_shift_m": shift,
+        }
+
+    return exact
+
+
+def _e6_feasible(cfg, ex):
+    return (
+        (np.asarray(ex["min_signed_lever_m"]) >= -E6_SIGN_TOL_M)
+        & (np.asarray(ex["length_ratio_max"]) <= cfg.e6_length_ratio * (1 + cfg.e6_feas_tol))
+        & (np.asarray(ex["max_shift_m"]) <= cfg.e6_max_shift * (1 + cfg.e6_feas_tol))
+    )
+
+
+def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
+    """E6 from cfg.e6_starts starts at once (optimize.multistart under vmap, chunked): start 0 is
+    the source's geometry, the others uniform within e6_max_shift of it; every final geometry
+    re-checked exactly (min over the grid, lever signs, length ratios, shifts); then
+    scipy.optimize.differential_evolution on the same objective in the same box with the same
+    wall time."""
+    import time
+
+    import jax
+    import jax.numpy as jnp
+    import optax
+    from jax.flatten_util import ravel_pytree
+    from scipy.optimize import differential_evolution
+
+    from jaxkin import optimize
+
+    z0, unravel = ravel_pytree(geom0)
+    z0 = np.asarray(z0)
+    F0, V0, A0, _, _ = jax.jit(grid_values)(geom0)
+    scale = (jnp.min(F0), jnp.min(V0), jnp.min(A0))
+    exact = _e6_exact(cfg, grid_values, geom0, sign0, scale)
+    rng = np.random.default_rng(cfg.e6_seed)
+    n = cfg.e6_starts
+    Z0 = np.concatenate(
+        [z0[None], z0 + cfg.e6_max_shift * rng.uniform(-1.0, 1.0, (n - 1, z0.size))]
+    )
+
+    def loss(z):
+        return objective(unravel(z))[0]
+
+    run = jax.jit(
+        lambda zs: optimize.multistart(
+            loss, zs, optax.adam(cfg.e6_learning_rate), cfg.e6_iterations
+        )
+    )
+    t0 = time.perf_counter()
+    res = _chunks(run, Z0, cfg.e6_chunk, "E6 starts")
+    wall = time.perf_counter() - t0
+    Z, hist = np.asarray(res.params), np.asarray(res.history)
+    f_hist = np.concatenate([hist, np.asarray(res.loss)[:, None]], axis=1)
+    chk = jax.jit(jax.vmap(lambda z: {"objective": loss(z), **exact(unravel(z))}))
+    ex = _chunks(chk, Z, cfg.e6_chunk, "E6 exact check")
+    f = np.asarray(ex["objective"])
+    feas = _e6_feasible(cfg, ex) & np.isfinite(f)
+    w = cfg.e6_conv_window
+    conv = np.isfinite(f) & (
+        np.abs(f_hist[:, -1] - f_hist[:, -1 - w]) <= cfg.e6_conv_tol * np.maximum(1.0, np.abs(f))
+    )
+    pool = np.nonzero(feas)[0] if feas.any() else np.nonzero(np.isfinite(f))[0]
+    best = int(pool[np.argmin(f[pool])])
+    fo = f[feas]
+    r = {
+        "e6_n_starts": int(n),
+        "e6_n_variables": int(z0.size),
+        "e6_wall_s": wall,
+        "e6_evaluations": int(n * (cfg.e6_iterations + 1)),
+        "e6_converged_fraction": float(np.mean(conv)),
+        "e6_feasible_fraction": float(np.mean(feas)),
+        "e6_objective_best": float(f[best]),
+        "e6_best_start": best,
+        "e6_best_exact_feasible": bool(feas[best]),
+        "e6_optima_objective_median": float(np.median(fo)) if fo.size else float("nan"),
+        "e6_optima_objective_max": float(fo.max()) if fo.size else float("nan"),
+    }
+    for k, v in ex.items():
+        if k == "worst":
+            for j, name in enumerate(("load", "vel", "acc")):
+                r[f"e6_best_exact_{name}_rel"] = float(v[best][j])
+        elif k != "objective":
+            r[f"e6_best_exact_{k}"] = float(v[best])
+    _, aux = jax.jit(objective)(unravel(jnp.asarray(Z[best])))
+    r["e6_best_smooth_worst_mean"] = float(jnp.mean(jnp.stack(aux)))
+
+    # the gradient-free practice: the same objective, the box |shift| <= e6_max_shift
+    npop = cfg.e6_de_popsize * z0.size
+    batch = jax.jit(jax.vmap(loss))
+    counts = {"designs": 0}
+
+    def fde(X):  # X (d, S) -> (S,), padded to npop columns (one compilation)
+        X = np.asarray(X, float)
+        S = X.shape[1]
+        Xp = np.concatenate([X.T, np.repeat(X.T[:1], max(npop - S, 0), 0)])
+        counts["designs"] += S
+        return np.asarray(batch(jnp.asarray(Xp)))[:S]
+
+    budget = wall * cfg.e6_de_time_factor
+    t1 = time.perf_counter()
+
+    def stop(intermediate_result):
+        if time.perf_counter() - t1 >= budget:
+            raise StopIteration
+
+    de = differential_evolution(
+        fde,
+        [(a - cfg.e6_max_shift, a + cfg.e6_max_shift) for a in z0],
+        popsize=cfg.e6_de_popsize,
+        maxiter=100000,
+        tol=0.0,
+        atol=0.0,
+        polish=False,
+        vectorized=True,
+        updating="deferred",
+        rng=cfg.e6_seed,
+        callback=stop,
+    )
+    wall_de = time.perf_counter() - t1
+    exb = jax.tree_util.tree_map(
+        np.asarray, jax.jit(lambda z: exact(unravel(z)))(jnp.asarray(de.x))
+    )
+    r.update(
+        {
+            "e6_baseline.method": "scipy.optimize.differential_evolution",
+            "e6_baseline.objective_best": float(de.fun),
+            "e6_baseline.wall_s": wall_de,
+            "e6_baseline.budget_s": budget,
+            "e6_baseline.evaluations": int(counts["designs"]),
+            "e6_baseline.generations": int(de.nit),
+            "e6_baseline.exact_feasible": bool(_e6_feasible(cfg, exb)),
+            "e6_baseline.exact_worst_mean": float(exb["worst_mean"]),
+            "e6_baseline.exact_min_signed_lever_m": float(exb["min_signed_lever_m"]),
+            "e6_baseline.exact_length_ratio_max": float(exb["length_ratio_max"]),
+        }
+    )
+    write_csv(
+        out / "e6_optima.csv",
+        {
+            "start": np.arange(n),
+            "objective": f,
+            "converged": conv.astype(float),
+            "exact_feasible": feas.astype(float),
+            "exact_worst_mean": np.asarray(ex["worst_mean"]),
+            "min_signed_lever_m": np.asarray(ex["min_signed_lever_m"]),
+            "length_ratio_max": np.asarray(ex["length_ratio_max"]),
+            "max_shift_m": np.asarray(ex["max_shift_m"]),
+        },
+    )
+    return r
+
+
+def _chunks(fn, X, chunk, desc):
+    """fn (jitted, vmapped) over the rows of X in chunks of ``chunk`` (the last one padded with
+    row 0: every call has the same shape, one compilation); the outputs concatenated."""
+    import jax
+    import jax.numpy as jnp
+
+    n, ch = len(X), min(chunk, len(X))
+    pad = (-n) % ch
+    Xp = np.concatenate([X, np.repeat(X[:1], pad, 0)])
+    parts = [
+        jax.tree_util.tree_map(np.asarray, fn(jnp.asarray(Xp[i : i + ch])))
+        for i in progress(range(0, n + pad, ch), desc=desc)
+    ]
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
 
 
 # ----------------------------------------------------------------------------- figures
@@ -707,6 +914,7 @@ def _notes(out, cfg, s):
         f"E6: worst-case (grid {cfg.e6_step_deg:g} deg) load {f('e6_load_min_initial_N')} -> {f('e6_load_min_final_N')} N, velocity "
         f"{f('e6_vel_min_initial_mps')} -> {f('e6_vel_min_final_mps')} m/s, acceleration {f('e6_acc_min_initial_mps2')} -> "
         f"{f('e6_acc_min_final_mps2')} m/s^2 after {cfg.e6_iterations} Adam steps (lever signs kept within {E6_SIGN_TOL_M * 1e3:g} mm: {s['e6_lever_signs_kept']}; smallest signed lever {f('e6_min_signed_lever_m')} m).",
+        _e6_multistart_note(cfg, s),
         f"E7: exact (zonogon) / min-norm load capacity, median: redundant2 {f('e7_ratio_median_redundant2')}, redundant4 "
         f"{f('e7_ratio_median_redundant4')}, bi-articular {f('e7_ratio_median_biarticular')} (must be 1: non-redundant).",
         "",
@@ -714,3 +922,29 @@ def _notes(out, cfg, s):
         f"sizing maxima are grid maxima ({cfg.step_deg:g} deg), not refined by local optimisation.",
     ]
     (out / "notes.md").write_text("\n".join(lines) + "\n")
+
+
+def _e6_multistart_note(cfg, s):
+    if "e6_n_starts" not in s:
+        return "E6 multistart: not run (e6_starts = 0 or e6_iterations = 0)."
+    f = lambda k: f"{s[k]:.4g}" if isinstance(s.get(k), float) else str(s.get(k))
+    return (
+        f"E6 multistart: {s['e6_n_starts']} starts at once (optimize.multistart under vmap, "
+        f"{cfg.e6_chunk} per compiled call; start 0 = the source's geometry, the others uniform "
+        f"within {cfg.e6_max_shift:g} m of it, seed {cfg.e6_seed}), {cfg.e6_iterations} Adam steps "
+        f"each, {f('e6_wall_s')} s, {s['e6_evaluations']} objective+gradient evaluations; converged "
+        f"(objective change over the last {cfg.e6_conv_window} steps <= {cfg.e6_conv_tol:g}) "
+        f"{f('e6_converged_fraction')}, exactly feasible (smallest signed lever >= "
+        f"-{E6_SIGN_TOL_M * 1e3:g} mm, length ratio <= {cfg.e6_length_ratio:g} and shift <= "
+        f"{cfg.e6_max_shift:g} m within {cfg.e6_feas_tol:g} relative, exact min over the grid) "
+        f"{f('e6_feasible_fraction')}. Best feasible (start {s['e6_best_start']}): objective "
+        f"{f('e6_objective_best')} (smooth worst-case mean {f('e6_best_smooth_worst_mean')}, exact "
+        f"{f('e6_best_exact_worst_mean')}: load {f('e6_best_exact_load_rel')}, velocity "
+        f"{f('e6_best_exact_vel_rel')}, acceleration {f('e6_best_exact_acc_rel')} x the source's "
+        f"minima). Gradient-free baseline (scipy.optimize.differential_evolution, the same objective "
+        f"in the box |shift| <= {cfg.e6_max_shift:g} m, population {cfg.e6_de_popsize} x "
+        f"{s['e6_n_variables']}, the same wall time): objective {f('e6_baseline.objective_best')} after "
+        f"{f('e6_baseline.wall_s')} s, {s['e6_baseline.evaluations']} evaluations, "
+        f"{s['e6_baseline.generations']} generations; exact worst-case mean "
+        f"{f('e6_baseline.exact_worst_mean')}, exactly feasible {s['e6_baseline.exact_feasible']}."
+    )

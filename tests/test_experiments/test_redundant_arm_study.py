@@ -58,6 +58,26 @@ def test_summary_keys_and_values(smoke):
     assert s["e7_exact_ge_minnorm_redundant4"] and s["e7_exact_ge_minnorm_redundant2"]
     assert abs(s["e7_ratio_median_biarticular"] - 1.0) < 1e-8
     assert s["e6_grad_finite"]
+    # E6 multistart: start 0 is the study's single run (the source's geometry), so the best
+    # exactly-feasible start is no worse than it when start 0 is feasible
+    _, cfg, _, _ = load("redundant_arm", smoke=True)
+    assert s["e6_n_starts"] == cfg.e6_starts
+    assert s["e6_evaluations"] == cfg.e6_starts * (cfg.e6_iterations + 1)
+    for k in ("e6_converged_fraction", "e6_feasible_fraction"):
+        assert 0.0 <= s[k] <= 1.0
+    rows = np.genfromtxt(out / "e6_optima.csv", delimiter=",", names=True)
+    assert rows.size == cfg.e6_starts
+    np.testing.assert_allclose(rows["objective"][0], s["e6_objective_final"], rtol=1e-9)
+    if rows["exact_feasible"][0]:
+        assert s["e6_objective_best"] <= s["e6_objective_final"] + 1e-12
+    assert s["e6_objective_best"] == pytest.approx(rows["objective"][s["e6_best_start"]])
+    # the exact min over the grid is >= the smooth ('sum') min of every capability
+    assert s["e6_best_exact_worst_mean"] >= s["e6_best_smooth_worst_mean"] - 1e-12
+    assert s["e6_baseline.method"] == "scipy.optimize.differential_evolution"
+    assert s["e6_baseline.evaluations"] >= cfg.e6_de_popsize * s["e6_n_variables"]
+    assert s["e6_baseline.wall_s"] >= s["e6_baseline.budget_s"] > 0
+    assert s["e6_baseline.budget_s"] == pytest.approx(cfg.e6_de_time_factor * s["e6_wall_s"])
+    assert np.isfinite(s["e6_baseline.objective_best"])
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk) == set(s)
     for f in ("maps.csv", "sizing.csv", "stats.csv", "notes.md", "maps_joint.png", "maps_hand.png"):
