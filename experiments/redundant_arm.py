@@ -385,7 +385,13 @@ def _e6(ra, cfg, base, out):
     # history: the objective at the start, then before every update (as optimize records it)
     hist = [float(obj0)]
     geom = geom0
-    if cfg.e6_iterations > 0:
+    multi = {}
+    if cfg.e6_starts > 0 and cfg.e6_iterations > 0:
+        # start 0 of the multistart is this run (the source's geometry, the same optimizer and
+        # steps): one compilation instead of two
+        multi, geom, hist0 = _e6_multistart(cfg, objective, geom0, grid_values, sign0, out)
+        hist += [float(v) for v in hist0]
+    elif cfg.e6_iterations > 0:
         run = jax.jit(
             lambda g: optimize.minimize(
                 lambda p: objective(p)[0],
@@ -431,8 +437,7 @@ def _e6(ra, cfg, base, out):
     }
     for n, v in gnorm.items():
         res[f"e6_grad_norm_{n}"] = v
-    if cfg.e6_starts > 0 and cfg.e6_iterations > 0:
-        res.update(_e6_multistart(cfg, objective, geom0, grid_values, sign0, out))
+    res.update(multi)
     return res, hist
 
 
@@ -508,8 +513,19 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
     wall = time.perf_counter() - t0
     Z, hist = np.asarray(res.params), np.asarray(res.history)
     f_hist = np.concatenate([hist, np.asarray(res.loss)[:, None]], axis=1)
-    chk = jax.jit(jax.vmap(lambda z: {"objective": loss(z), **exact(unravel(z))}))
-    ex = _chunks(chk, Z, cfg.e6_chunk, "E6 exact check")
+    # one compiled batch (npop rows) for the exact check and the baseline's generations
+    npop = cfg.e6_de_popsize * z0.size
+
+    def one(z):
+        value, aux = objective(unravel(z))
+        return {
+            "objective": value,
+            "smooth_worst_mean": jnp.mean(jnp.stack(aux)),
+            **exact(unravel(z)),
+        }
+
+    both = jax.jit(jax.vmap(one))
+    ex = _chunks(both, Z, npop, "E6 exact check")
     f = np.asarray(ex["objective"])
     feas = _e6_feasible(cfg, ex) & np.isfinite(f)
     w = cfg.e6_conv_window
@@ -536,14 +552,12 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
         if k == "worst":
             for j, name in enumerate(("load", "vel", "acc")):
                 r[f"e6_best_exact_{name}_rel"] = float(v[best][j])
+        elif k == "smooth_worst_mean":
+            r["e6_best_smooth_worst_mean"] = float(v[best])
         elif k != "objective":
             r[f"e6_best_exact_{k}"] = float(v[best])
-    _, aux = jax.jit(objective)(unravel(jnp.asarray(Z[best])))
-    r["e6_best_smooth_worst_mean"] = float(jnp.mean(jnp.stack(aux)))
 
     # the gradient-free practice: the same objective, the box |shift| <= e6_max_shift
-    npop = cfg.e6_de_popsize * z0.size
-    batch = jax.jit(jax.vmap(loss))
     counts = {"designs": 0}
 
     def fde(X):  # X (d, S) -> (S,), padded to npop columns (one compilation)
@@ -551,7 +565,7 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
         S = X.shape[1]
         Xp = np.concatenate([X.T, np.repeat(X.T[:1], max(npop - S, 0), 0)])
         counts["designs"] += S
-        return np.asarray(batch(jnp.asarray(Xp)))[:S]
+        return np.asarray(both(jnp.asarray(Xp))["objective"])[:S]
 
     budget = wall * cfg.e6_de_time_factor
     t1 = time.perf_counter()
@@ -575,7 +589,7 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
     )
     wall_de = time.perf_counter() - t1
     exb = jax.tree_util.tree_map(
-        np.asarray, jax.jit(lambda z: exact(unravel(z)))(jnp.asarray(de.x))
+        lambda v: np.asarray(v)[0], both(jnp.asarray(np.repeat(np.asarray(de.x)[None], npop, 0)))
     )
     r.update(
         {
@@ -604,16 +618,17 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
             "max_shift_m": np.asarray(ex["max_shift_m"]),
         },
     )
-    return r
+    return r, unravel(jnp.asarray(Z[0])), hist[0]
 
 
 def _chunks(fn, X, chunk, desc):
     """fn (jitted, vmapped) over the rows of X in chunks of ``chunk`` (the last one padded with
-    row 0: every call has the same shape, one compilation); the outputs concatenated."""
+    row 0, also when X has fewer rows: every call has the shape (chunk, ...), one compilation per
+    chunk size); the outputs concatenated."""
     import jax
     import jax.numpy as jnp
 
-    n, ch = len(X), min(chunk, len(X))
+    n, ch = len(X), chunk
     pad = (-n) % ch
     Xp = np.concatenate([X, np.repeat(X[:1], pad, 0)])
     parts = [

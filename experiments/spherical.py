@@ -21,6 +21,7 @@ import functools
 import math
 import sys
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -835,9 +836,19 @@ class OptimizeConfig:
     reach_penalty: float = 10.0
     steps: int = 300
     learning_rate: float = 0.02
-    n_starts: int = 4  # the paper design plus random starts
+    n_starts: int = 1024  # the paper design (start 0) plus random starts
     seed: int = 0
     alpha_bounds_deg: tuple[float, ...] = (15.0, 75.0, 45.0, 135.0, 45.0, 135.0, 15.0, 75.0)
+    chunk: int = 256  # starts per compiled call (every chunk runs the same vmapped program)
+    conv_window: int = 30  # converged: objective change over the last conv_window steps ...
+    conv_tol: float = 1e-5  # ... <= conv_tol x max(1, |objective|)
+    feas_tol: float = (
+        1e-3  # exact check: peak torque <= (1 + feas_tol) bound, D^2 >= (1 - feas_tol) margin
+    )
+    distinct_deg: float = 0.5  # two optima are distinct when some alpha differs by more
+    de_time_factor: float = 1.0  # differential_evolution wall-time budget / the gradient run's
+    de_popsize: int = 15  # differential_evolution population (per variable)
+    de_maxiter: int = 100000  # generations cap (the wall-time budget stops it first)
 
     def validate(self):
         if len(self.alpha_bounds_deg) != 8:
@@ -851,6 +862,13 @@ class OptimizeConfig:
                 raise ValueError(f"config key {k!r} must be > 0")
         if self.n_balance < 2:
             raise ValueError("config key 'n_balance' must be >= 2")
+        if self.chunk < 1 or not 1 <= self.conv_window <= self.steps:
+            raise ValueError("config keys: 'chunk' >= 1 and 1 <= 'conv_window' <= 'steps' required")
+        for k in ("conv_tol", "feas_tol", "de_time_factor", "distinct_deg"):
+            if not getattr(self, k) >= 0:
+                raise ValueError(f"config key {k!r} must be >= 0")
+        if self.de_popsize < 1 or self.de_maxiter < 1:
+            raise ValueError("config keys 'de_popsize' and 'de_maxiter' must be >= 1")
 
 
 def _balance_samples(n, q_deg=(-20.0, 20.0), T=2.0):
@@ -870,13 +888,29 @@ def _balance_samples(n, q_deg=(-20.0, 20.0), T=2.0):
     return jnp.concatenate(Rs), jnp.concatenate(ws), jnp.concatenate(wds)
 
 
-def _alpha_problem(cfg):
-    """(design_of, objective, evaluate, x_paper) of the twist-angle optimisation.
+class _AlphaProblem(NamedTuple):
+    """The twist-angle optimisation (see :func:`_alpha_problem`)."""
 
-    design_of(x): the design of the unconstrained x (4,) (alpha boxed to alpha_bounds_deg);
-    objective(x, bound): -smooth worst inverse condition (Frobenius) over the workspace grid +
-    torque and reach penalties; evaluate(x, bound): jitted dict of the reported measures;
-    x_paper: the source's design in x.
+    design_of: object
+    objective: object
+    objective_alpha: object
+    exact: object
+    evaluate: object
+    x_paper: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+
+
+def _alpha_problem(cfg):
+    """The twist-angle optimisation of ``cfg``.
+
+    Fields: design_of(x): the design of the unconstrained x (4,) (alpha boxed to
+    alpha_bounds_deg); objective(x, bound): -smooth worst inverse condition (Frobenius) over the
+    workspace grid + torque and reach penalties; objective_alpha(a, bound): the same of the
+    twist angles a (4,) rad; exact(x, bound): the same terms with the exact (non-smooth) min and
+    max on the same grid and samples (closed forms only, for vmap over thousands of optima);
+    evaluate(x, bound): jitted dict of the reported measures (SVD: one design at a time);
+    x_paper: the source's design in x; lo, hi: the alpha bounds (rad).
     """
     jax = _jax()
     import jax.numpy as jnp
@@ -896,10 +930,13 @@ def _alpha_problem(cfg):
     )
     Rw = jax.vmap(tilt_torsion)(jnp.asarray(phi), jnp.asarray(th), jnp.asarray(ta))
     Rb, wb, wdb = _balance_samples(cfg.n_balance, cfg.balance_q_deg, cfg.balance_T)
+    Rall = jnp.concatenate([Rw, Rb])
+
+    def design_a(a):
+        return sm.Design(a[0], a[1], a[2], a[3])
 
     def design_of(x):
-        a = optimize.box(x, lo, hi)
-        return sm.Design(a[0], a[1], a[2], a[3])
+        return design_a(optimize.box(x, lo, hi))
 
     def inv_cond_F(d, R):
         G = sm.jacobian(d, R)
@@ -908,136 +945,399 @@ def _alpha_problem(cfg):
 
     def parts(d):
         inv = jax.vmap(lambda R: inv_cond_F(d, R))(Rw)
-        reach = jax.vmap(lambda R: sm.jacobian_factors(d, R)[1] ** 2)(jnp.concatenate([Rw, Rb]))
+        reach = jax.vmap(lambda R: sm.jacobian_factors(d, R)[1] ** 2)(Rall)
         tau = jax.vmap(lambda R, w, wd: sm.input_torques(d, R, w, wd, subject))(Rb, wb, wdb)
         return inv, reach, tau
 
-    def objective(x, bound):
-        inv, reach, tau = parts(design_of(x))
+    def objective_d(d, bound):
+        inv, reach, tau = parts(d)
         soft_worst = optimize.soft_min(inv, cfg.softmin_temperature, normalization="sum")
         peak = optimize.soft_max(jnp.abs(tau) / bound, cfg.peak_temperature, normalization="sum")
         pen_tau = cfg.torque_penalty * jax.nn.relu(peak - 1.0) ** 2
         pen_reach = cfg.reach_penalty * jnp.sum(jax.nn.relu(cfg.reach_margin - reach) ** 2)
         return -soft_worst + pen_tau + pen_reach
 
+    def objective(x, bound):
+        return objective_d(design_of(x), bound)
+
+    def objective_alpha(a, bound):
+        return objective_d(design_a(a), bound)
+
+    def exact(x, bound):
+        # the smooth terms and their exact (non-smooth) counterparts on the same poses
+        d = design_of(x)
+        inv, reach, tau = parts(d)
+        oks = jax.vmap(lambda R: sm.ik(d, R)[1])(Rall)
+        return {
+            "objective": objective_d(d, bound),
+            "softmin_inv_cond_frobenius": optimize.soft_min(
+                inv, cfg.softmin_temperature, normalization="sum"
+            ),
+            "worst_inv_cond_frobenius": jnp.min(inv),
+            "softmax_torque_ratio": optimize.soft_max(
+                jnp.abs(tau) / bound, cfg.peak_temperature, normalization="sum"
+            ),
+            "peak_input_torque_Nm": jnp.max(jnp.abs(tau)),
+            "min_D2": jnp.min(reach),
+            "reachable": jnp.all(oks),
+            "alpha_deg": jnp.degrees(optimize.box(x, lo, hi)),
+        }
+
     @jax.jit
     def evaluate(x, bound):
         d = design_of(x)
-        inv, reach, tau = parts(d)
         meas = jax.vmap(lambda R: pose_measures(d, R))(Rw)
+        ex = exact(x, bound)
         return {
-            "objective": objective(x, bound),
-            "worst_inv_cond_frobenius": jnp.min(inv),
-            "mean_inv_cond_frobenius": jnp.mean(inv),
+            **ex,
+            "mean_inv_cond_frobenius": jnp.mean(parts(d)[0]),
             "worst_inv_cond": jnp.min(meas["inv_cond"]),
             "worst_cond": jnp.max(meas["cond"]),
-            "peak_input_torque_Nm": jnp.max(jnp.abs(tau)),
-            "min_D2": jnp.min(reach),
-            "reachable": jnp.all(meas["reachable"] > 0),
-            "alpha_deg": jnp.degrees(jnp.stack([d.alpha0, d.alpha1, d.alpha2, d.alpha3])),
+            "reachable": ex["reachable"] & jnp.all(meas["reachable"] > 0),
         }
 
     p = sm.Design.paper()
     a_paper = np.array([p.alpha0, p.alpha1, p.alpha2, p.alpha3], float)
     x_paper = np.asarray(optimize.unbox(a_paper, lo, hi))
-    return design_of, objective, evaluate, x_paper
+    return _AlphaProblem(design_of, objective, objective_alpha, exact, evaluate, x_paper, lo, hi)
+
+
+def _exact_feasible(cfg, ex, bound):
+    """The exact constraints of the twist-angle study: peak input torque <= bound and
+    min D_m^2 >= reach_margin (relative tolerance feas_tol), every pose reachable."""
+    return (
+        (np.asarray(ex["peak_input_torque_Nm"]) <= (1.0 + cfg.feas_tol) * bound)
+        & (np.asarray(ex["min_D2"]) >= (1.0 - cfg.feas_tol) * cfg.reach_margin)
+        & np.asarray(ex["reachable"], bool)
+    )
+
+
+def _chunked(fn, X, chunk, desc):
+    """fn (jitted, vmapped) over the rows of X in chunks of ``chunk`` (the last one padded with
+    row 0, so every call has the same shape: one compilation); the outputs concatenated."""
+    jax = _jax()
+    import jax.numpy as jnp
+
+    n, ch = len(X), min(chunk, len(X))
+    pad = (-n) % ch
+    Xp = np.concatenate([X, np.repeat(X[:1], pad, 0)])
+    parts = [
+        jax.tree_util.tree_map(np.asarray, fn(jnp.asarray(Xp[i : i + ch])))
+        for i in progress(range(0, n + pad, ch), desc=desc)
+    ]
+    return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
+
+
+def _distinct_alpha(A_deg, order, tol_deg):
+    """Indices of ``order`` whose alphas differ from every earlier pick by > tol_deg somewhere."""
+    picked = []
+    for k in order:
+        if all(np.max(np.abs(A_deg[k] - A_deg[j])) > tol_deg for j in picked):
+            picked.append(int(k))
+    return picked
+
+
+def _flat(prefix, ev):
+    out = {}
+    for k, v in ev.items():
+        if k == "alpha_deg":
+            for i in range(4):
+                out[f"{prefix}.alpha{i}_deg"] = float(np.asarray(v)[i])
+        elif k == "reachable":
+            out[f"{prefix}.{k}"] = bool(v)
+        else:
+            out[f"{prefix}.{k}"] = float(v)
+    return out
 
 
 @study("spherical_optimize", OptimizeConfig)
 def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
+    import time
+
     jax = _jax()
     import jax.numpy as jnp
     import optax
 
     from jaxkin import optimize
 
-    _, objective, evaluate, x_paper = _alpha_problem(cfg)
-    paper = evaluate(jnp.asarray(x_paper), 1.0)
-    bound = cfg.torque_bound_factor * float(paper["peak_input_torque_Nm"])
+    prob = _alpha_problem(cfg)
+    x_paper = prob.x_paper
+    paper0 = prob.evaluate(jnp.asarray(x_paper), 1.0)
+    bound = cfg.torque_bound_factor * float(paper0["peak_input_torque_Nm"])
     rng = np.random.default_rng(cfg.seed)
-    x0 = np.vstack([x_paper] + [rng.normal(size=4) for _ in range(cfg.n_starts - 1)])
+    # start 0: the paper design; the random starts are drawn in the order of the 4-start
+    # study that preceded this one (its starts are this study's first 4)
+    x0 = np.vstack([x_paper[None], rng.normal(size=(cfg.n_starts - 1, 4))])
+
+    t0 = time.perf_counter()
     run = jax.jit(
-        lambda x0, b: optimize.multistart(
-            lambda x: objective(x, b),
-            x0,
-            optax.adam(cfg.learning_rate),
-            cfg.steps,
-            progress="optimize",
+        lambda xs: optimize.multistart(
+            lambda x: prob.objective(x, bound), xs, optax.adam(cfg.learning_rate), cfg.steps
         )
     )
-    res = run(jnp.asarray(x0), bound)
-    x, hist = res.params, np.asarray(res.history).T
-    finals = [evaluate(x[i], bound) for i in range(x.shape[0])]
-    best = int(np.argmin([float(f["objective"]) for f in finals]))
+    res = _chunked(run, x0, cfg.chunk, "optimize chunks")
+    wall_grad = time.perf_counter() - t0
+    x, hist = res.params, np.asarray(res.history)  # (n, 4), (n, steps)
+    f_hist = np.concatenate([hist, np.asarray(res.loss)[:, None]], axis=1)
+    ex = _chunked(jax.jit(jax.vmap(lambda z: prob.exact(z, bound))), x, cfg.chunk, "exact check")
+    f_all = np.asarray(ex["objective"])
+    feas = _exact_feasible(cfg, ex, bound)
+    w = cfg.conv_window
+    conv = np.isfinite(f_all) & (
+        np.abs(f_hist[:, -1] - f_hist[:, -1 - w]) <= cfg.conv_tol * np.maximum(1.0, np.abs(f_all))
+    )
+    ok = feas & np.isfinite(f_all)
+    pool = np.nonzero(ok)[0] if ok.any() else np.nonzero(np.isfinite(f_all))[0]
+    best = int(pool[np.argmin(f_all[pool])])
+    A = np.asarray(ex["alpha_deg"])
+    order = [int(k) for k in np.argsort(f_all) if ok[k]]
+    fo = f_all[ok]
+
     summary = {}
-    for name, ev in (("paper", evaluate(jnp.asarray(x_paper), bound)), ("optimum", finals[best])):
-        for k, v in ev.items():
-            if k == "alpha_deg":
-                for i in range(4):
-                    summary[f"{name}.alpha{i}_deg"] = float(v[i])
-            elif k == "reachable":
-                summary[f"{name}.{k}"] = bool(v)
-            else:
-                summary[f"{name}.{k}"] = float(v)
+    paper = prob.evaluate(jnp.asarray(x_paper), bound)
+    summary.update(_flat("paper", paper))
+    summary.update(_flat("optimum", prob.evaluate(jnp.asarray(x[best]), bound)))
+    summary["paper.exact_feasible"] = bool(_exact_feasible(cfg, paper, bound))
+    summary["optimum.exact_feasible"] = bool(feas[best])
     summary["optimum.start_index"] = best
     summary["torque_bound_Nm"] = bound
+    summary.update(
+        {
+            "n_starts": int(cfg.n_starts),
+            "finite_fraction": float(np.mean(np.isfinite(f_all))),
+            "objective_paper": float(paper["objective"]),
+            "objective_best": float(f_all[best]),
+            "wall_s": wall_grad,
+            "evaluations": int(cfg.n_starts * (cfg.steps + 1)),
+            "converged_fraction": float(np.mean(conv)),
+            "feasible_fraction": float(np.mean(feas)),
+            "converged_feasible_fraction": float(np.mean(conv & feas)),
+            "optima_objective_min": float(fo.min()) if fo.size else math.nan,
+            "optima_objective_median": float(np.median(fo)) if fo.size else math.nan,
+            "optima_objective_max": float(fo.max()) if fo.size else math.nan,
+            "optima_within_1pct_of_best": int(np.sum(fo <= f_all[best] + 0.01 * abs(f_all[best])))
+            if fo.size
+            else 0,
+            "n_distinct_optima": len(_distinct_alpha(A, order, cfg.distinct_deg)),
+            # the earlier 4-start study's result (its starts are this study's first 4; it took
+            # the best final objective without an exact check)
+            "objective_best_first4_starts": float(np.nanmin(f_all[:4])),
+            "optimum_first4_start_index": int(np.nanargmin(f_all[:4])),
+            "optimum_first4_alpha_diff_deg": float(
+                np.max(np.abs(A[best] - A[int(np.nanargmin(f_all[:4]))]))
+            ),
+        }
+    )
+    summary.update(_de_alpha_baseline(cfg, prob, bound, wall_grad * cfg.de_time_factor))
+    write_csv(
+        out / "optima.csv",
+        {
+            "start": np.arange(len(f_all)),
+            "objective": f_all,
+            "converged": conv.astype(float),
+            "exact_feasible": feas.astype(float),
+            **{f"alpha{i}_deg": A[:, i] for i in range(4)},
+            **{
+                k: np.asarray(ex[k], float)
+                for k in (
+                    "softmin_inv_cond_frobenius",
+                    "worst_inv_cond_frobenius",
+                    "softmax_torque_ratio",
+                    "peak_input_torque_Nm",
+                    "min_D2",
+                )
+            },
+        },
+    )
+    # a start whose objective went non-finite (near-singular designs) drops out of the quantiles
+    q = np.nanpercentile(np.where(np.isfinite(f_hist), f_hist, np.nan), [10, 50, 90], axis=0)
     write_csv(
         out / "history.csv",
-        {"step": np.arange(len(hist)), **{f"start{i}": hist[:, i] for i in range(hist.shape[1])}},
+        {
+            "step": np.arange(f_hist.shape[1]),
+            "paper_start": f_hist[0],
+            "best_start": f_hist[best],
+            "p10": q[0],
+            "median": q[1],
+            "p90": q[2],
+        },
     )
-    _plot_history(out, hist)
-    _optimize_notes(out, cfg, summary, finals, best)
+    _plot_history(out, f_hist, best, q, summary)
+    _optimize_notes(out, cfg, summary)
     return summary
 
 
-def _plot_history(out, hist):
+def _de_alpha_baseline(cfg, prob, bound, budget_s):
+    """scipy.optimize.differential_evolution on the same (penalised) objective, over the twist
+    angles in the same bounds, the population evaluated in one jit-compiled batch and stopped
+    when its wall time reaches ``budget_s``; its optimum re-checked exactly."""
+    import time
+
+    jax = _jax()
+    import jax.numpy as jnp
+    from scipy.optimize import differential_evolution
+
+    from jaxkin import optimize
+
+    npop = cfg.de_popsize * 4
+    batch = jax.jit(jax.vmap(lambda a: prob.objective_alpha(a, bound)))
+    counts = {"designs": 0}
+
+    def f(X):  # X (4, S) -> (S,); padded to npop columns (one compilation)
+        X = np.asarray(X, float)
+        S = X.shape[1]
+        Xp = np.concatenate([X.T, np.repeat(X.T[:1], max(npop - S, 0), 0)])
+        counts["designs"] += S
+        v = np.asarray(batch(jnp.asarray(Xp)))[:S]
+        # a non-finite objective (the Frobenius measure breaks down where a leg is singular,
+        # D_m = 0) is rejected, as the gradient run drops non-finite starts
+        return np.where(np.isfinite(v), v, np.inf)
+
+    t0 = time.perf_counter()
+
+    def stop(intermediate_result):
+        if time.perf_counter() - t0 >= budget_s:
+            raise StopIteration
+
+    r = differential_evolution(
+        f,
+        list(zip(prob.lo, prob.hi)),
+        popsize=cfg.de_popsize,
+        maxiter=cfg.de_maxiter,
+        tol=0.0,
+        atol=0.0,
+        polish=False,
+        vectorized=True,
+        updating="deferred",
+        rng=cfg.seed,
+        callback=stop,
+    )
+    wall = time.perf_counter() - t0
+    xb = np.asarray(optimize.unbox(np.asarray(r.x), prob.lo, prob.hi))
+    ev = prob.evaluate(jnp.asarray(xb), bound)
+    out = {
+        "baseline.method": "scipy.optimize.differential_evolution",
+        "baseline.objective_best": float(r.fun),
+        "baseline.wall_s": wall,
+        "baseline.budget_s": budget_s,
+        "baseline.evaluations": int(counts["designs"]),
+        "baseline.nfev_scipy": int(r.nfev),
+        "baseline.generations": int(r.nit),
+        "baseline.exact_feasible": bool(_exact_feasible(cfg, ev, bound)),
+    }
+    out.update(_flat("baseline", {k: v for k, v in ev.items() if k != "objective"}))
+    return out
+
+
+def _plot_history(out, f_hist, best, q, summary):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.5))
-    for i in range(hist.shape[1]):
-        ax.plot(hist[:, i], label=f"start {i}" + (" (paper)" if i == 0 else ""))
+    k = np.arange(f_hist.shape[1])
+    ax.fill_between(k, q[0], q[2], alpha=0.3, label="10-90 % of starts")
+    ax.plot(k, q[1], "k-", label="median")
+    ax.plot(k, f_hist[0], "g--", label="start 0 (paper)")
+    ax.plot(k, f_hist[best], "b-", label=f"best (start {best})")
+    ax.axhline(summary["baseline.objective_best"], color="r", ls=":", label="DE baseline")
     ax.set_xlabel("Adam step")
     ax.set_ylabel("objective (lower is better)")
-    ax.legend()
+    lo = min(np.nanmin(q[0]), summary["baseline.objective_best"])
+    hi = np.nanmax(q[2][k >= k[-1] // 10])
+    if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+        ax.set_ylim(lo - 0.05 * abs(lo), hi + 0.05 * abs(lo))
+    ax.legend(fontsize=7)
     ax.grid(True, alpha=0.3)
     figure(out / "history.png", fig)
 
 
-def _optimize_notes(out, cfg, summary, finals, best):
+def _optimize_notes(out, cfg, summary):
+    s = summary
     q0, q1 = cfg.balance_q_deg
+
+    def g(k, fmt=".5f"):
+        v = s.get(k)
+        return "n/a" if v is None else (str(v) if isinstance(v, bool) else format(v, fmt))
+
     notes = [
         "Twist-angle optimisation (beyond the source; the paper names it as future work). Variables "
-        "alpha0..alpha3 (bounded by a sigmoid map to alpha_bounds_deg); objective = -softmin (temperature "
-        f"{cfg.softmin_temperature}) of the Frobenius inverse condition number 3/(|G|_F |G^-1|_F) "
-        f"over the rehabilitation workspace (tilt <= {cfg.tilt_deg} deg in {cfg.n_dir} directions, torsion "
+        "alpha0..alpha3 (bounded by a sigmoid map to alpha_bounds_deg); objective (minimised) = "
+        f"-softmin (temperature {cfg.softmin_temperature}) of the Frobenius inverse condition number "
+        f"3/(|G|_F |G^-1|_F) over the rehabilitation workspace (tilt <= {cfg.tilt_deg} deg in "
+        f"{cfg.n_dir} directions x {cfg.n_tilt} tilts x {cfg.n_torsion} torsions, torsion "
         f"+-{cfg.torsion_deg} deg) + a quadratic penalty (weight {cfg.torque_penalty:g}) when the "
         f"smooth peak (temperature {cfg.peak_temperature:g}) input torque of the pitch/roll "
         f"balance tests (cubic {q0:g} -> {q1:g} deg in {cfg.balance_T:g} s, {cfg.n_balance} "
         f"samples each) exceeds {cfg.torque_bound_factor} x the paper design's peak "
-        f"({summary['torque_bound_Nm']:.1f} N m) + a penalty (weight {cfg.reach_penalty:g}) "
+        f"({s['torque_bound_Nm']:.1f} N m) + a penalty (weight {cfg.reach_penalty:g}) "
         f"keeping D_m^2 >= {cfg.reach_margin}. The Frobenius form is used "
-        "because it is smooth where singular values coincide (the 2-norm inverse condition is reported too). "
-        f"Adam (learning rate {cfg.learning_rate:g}), {cfg.steps} steps, {cfg.n_starts} starts "
-        "(start 0 = paper design).",
+        "because it is smooth where singular values coincide (the 2-norm inverse condition is "
+        "reported too). The soft min and soft max use the 'sum' normalisation, so they bound the "
+        "exact min from below and the exact max from above (the surrogate is conservative).",
         "",
-        "| | alpha0 | alpha1 | alpha2 | alpha3 | worst inv cond (F) | worst inv cond (2) | peak torque (N m) |",
-        "|---|---|---|---|---|---|---|---|",
+        f"Method: Adam (learning rate {cfg.learning_rate:g}), {cfg.steps} steps, from {cfg.n_starts} "
+        f"starts at once (jaxkin.optimize.multistart under vmap, {cfg.chunk} starts per compiled "
+        "call; start 0 = the paper design, the others N(0, 1) in the unbounded variables, seed "
+        f"{cfg.seed}; the first 4 are the starts of the earlier 4-start study). Every final iterate "
+        "is re-checked exactly on the same grid and samples: the exact min of the inverse "
+        "condition, the exact peak |input torque| <= bound and min D_m^2 >= margin (relative "
+        f"tolerance {cfg.feas_tol:g}) and closed-form IK reachability of every pose; "
+        f"converged = objective change over the last {cfg.conv_window} steps <= {cfg.conv_tol:g} x "
+        "max(1, |objective|). The reported optimum is the best exactly-feasible start.",
+        "",
+        f"Gradient run: {g('wall_s', '.1f')} s wall (compilation included), "
+        f"{s['evaluations']} objective+gradient evaluations; converged fraction "
+        f"{g('converged_fraction', '.3f')}, exactly-feasible fraction {g('feasible_fraction', '.3f')} "
+        f"(both: {g('converged_feasible_fraction', '.3f')}); feasible optima: objective min "
+        f"{g('optima_objective_min')}, median {g('optima_objective_median')}, max "
+        f"{g('optima_objective_max')}, {s['optima_within_1pct_of_best']} within 1 % of the best, "
+        f"{s['n_distinct_optima']} distinct (alphas {cfg.distinct_deg:g} deg apart).",
+        "",
+        "The earlier 4-start study (starts 0-3 here, the same steps and learning rate) gave "
+        f"{g('objective_best_first4_starts')} (start {s['optimum_first4_start_index']}); the "
+        f"best of the {cfg.n_starts} starts, exactly feasible, is {g('objective_best')} (start "
+        f"{s['optimum.start_index']}): "
+        + (
+            "the same optimum."
+            if s["optimum.start_index"] == s["optimum_first4_start_index"]
+            else f"the best moves by {s['objective_best'] - s['objective_best_first4_starts']:.3g} "
+            f"(alphas {s['optimum_first4_alpha_diff_deg']:.3g} deg apart at most): "
+            + (
+                "the same basin, a start that converged further in the 300 steps."
+                if s["optimum_first4_alpha_diff_deg"] < 5.0
+                else "more starts found another basin."
+            )
+        ),
+        "",
+        "Gradient-free baseline: scipy.optimize.differential_evolution on the same objective (the "
+        f"twist angles in the same bounds, population {cfg.de_popsize} x 4, no polish, evaluated "
+        f"in one jit-compiled batch per generation) with the gradient run's wall time x "
+        f"{cfg.de_time_factor:g} as its budget: {g('baseline.wall_s', '.1f')} s, "
+        f"{s['baseline.evaluations']} objective evaluations, {s['baseline.generations']} "
+        f"generations, best objective {g('baseline.objective_best')} (gradient: "
+        f"{g('objective_best')}; paper design {g('objective_paper')}); exactly feasible: "
+        f"{s['baseline.exact_feasible']}.",
+        "",
+        "| | alpha0 | alpha1 | alpha2 | alpha3 | objective | softmin inv cond (F) | worst inv cond (F), exact "
+        "| worst inv cond (2) | softmax torque ratio | peak torque (N m), exact | min D^2, exact | exact feasible |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for name in ("paper", "optimum"):
+    for name in ("paper", "optimum", "baseline"):
+        obj = s["baseline.objective_best"] if name == "baseline" else s[f"{name}.objective"]
         notes.append(
             f"| {name} | "
-            + " | ".join(f"{summary[f'{name}.alpha{i}_deg']:.2f}" for i in range(4))
-            + f" | {summary[f'{name}.worst_inv_cond_frobenius']:.4f} | {summary[f'{name}.worst_inv_cond']:.4f}"
-            f" | {summary[f'{name}.peak_input_torque_Nm']:.1f} |"
+            + " | ".join(f"{s[f'{name}.alpha{i}_deg']:.2f}" for i in range(4))
+            + f" | {obj:.5f} | {s[f'{name}.softmin_inv_cond_frobenius']:.4f}"
+            f" | {s[f'{name}.worst_inv_cond_frobenius']:.4f} | {s[f'{name}.worst_inv_cond']:.4f}"
+            f" | {s[f'{name}.softmax_torque_ratio']:.4f} | {s[f'{name}.peak_input_torque_Nm']:.1f}"
+            f" | {s[f'{name}.min_D2']:.4f} | {s[f'{name}.exact_feasible']} |"
         )
     notes += [
         "",
-        "Final objective per start: "
-        + ", ".join(f"{float(f['objective']):.5f}" for f in finals)
-        + f" (best: start {best}). Worst-case 2-norm cond(G) over the workspace: paper "
-        f"{summary['paper.worst_cond']:.3f}, optimum {summary['optimum.worst_cond']:.3f}.",
+        f"Worst-case 2-norm cond(G) over the workspace: paper {s['paper.worst_cond']:.3f}, "
+        f"optimum {s['optimum.worst_cond']:.3f} (start {s['optimum.start_index']}). Per-start "
+        "optima, exact checks and flags: optima.csv; objective history quantiles: history.csv.",
     ]
     (out / "notes.md").write_text("\n".join(notes) + "\n")

@@ -171,17 +171,75 @@ def test_study_workspace_smoke(tmp_path):
     assert s["workspace_35.cond.max"] >= s["workspace_20.cond.max"]
 
 
-@pytest.mark.slow  # two large compilations (gradient of the vmapped objective, evaluation)
+# central finite differences of the twist-angle objective (float64, O(1) values): step and
+# agreement (truncation ~ h^2 |third derivative|, round-off ~ eps |f| / h)
+FD_STEP = 1e-6
+TOL_FD = 1e-6
+
+
+@pytest.mark.slow  # ~50 s on 2 busy cores: compiles the objective, its gradient and the checks
+def test_optimize_gradient_matches_finite_differences():
+    # the optimiser's gradient (autodiff through soft min, soft max and the penalties) at the
+    # source's design, against central differences of the same objective
+    import jax
+    import jax.numpy as jnp
+
+    _, cfg, _, _ = load("spherical_optimize", smoke=True)
+    prob = sp._alpha_problem(cfg)
+    x = jnp.asarray(prob.x_paper)
+    ev = prob.evaluate(x, 1.0)
+    bound = cfg.torque_bound_factor * float(ev["peak_input_torque_Nm"])
+    f = jax.jit(lambda z: prob.objective(z, bound))
+    g = np.asarray(jax.jit(jax.grad(lambda z: prob.objective(z, bound)))(x))
+    fd = np.array(
+        [
+            (float(f(x.at[i].add(FD_STEP))) - float(f(x.at[i].add(-FD_STEP)))) / (2 * FD_STEP)
+            for i in range(4)
+        ]
+    )
+    np.testing.assert_allclose(g, fd, atol=TOL_FD)
+    assert np.max(np.abs(g)) > 1e-3  # the source's design is not stationary
+    # the smooth terms bound the exact ones (soft min/max with 'sum' normalisation)
+    ex = jax.jit(lambda z: prob.exact(z, bound))(x)
+    assert float(ex["softmin_inv_cond_frobenius"]) <= float(ex["worst_inv_cond_frobenius"])
+    assert float(ex["softmax_torque_ratio"]) >= float(ex["peak_input_torque_Nm"]) / bound
+    assert bool(sp._exact_feasible(cfg, ex, bound))  # the source's design meets the constraints
+
+
+@pytest.mark.slow  # large compilations (gradient of the vmapped objective, exact check, DE batch)
 def test_study_optimize_smoke(tmp_path):
     s = _summary(tmp_path, "spherical_optimize")
+    _, cfg, _, _ = load("spherical_optimize", smoke=True)
     assert s["paper.alpha0_deg"] == pytest.approx(45.0)
     assert s["paper.alpha1_deg"] == pytest.approx(90.0)
     for i in range(4):
         assert np.isfinite(s[f"optimum.alpha{i}_deg"])
-    assert s["optimum.objective"] <= s["paper.objective"] + 1e-12
+        assert np.isfinite(s[f"baseline.alpha{i}_deg"])
+    assert s["n_starts"] == cfg.n_starts
+    assert s["paper.exact_feasible"]
+    # the best exactly-feasible optimum is no worse than the source's design (start 0 is one)
+    assert s["optimum.exact_feasible"]
+    assert s["objective_best"] <= s["objective_paper"] + 1e-12
+    assert s["objective_best"] == pytest.approx(s["optimum.objective"], rel=1e-12)
+    for k in ("converged_fraction", "feasible_fraction", "converged_feasible_fraction"):
+        assert 0.0 <= s[k] <= 1.0
+    assert s["feasible_fraction"] >= 1.0 / cfg.n_starts
+    # exact re-check: the conservative smooth terms bound the exact ones at both optima
+    for name in ("optimum", "baseline"):
+        assert s[f"{name}.softmin_inv_cond_frobenius"] <= s[f"{name}.worst_inv_cond_frobenius"]
+        ratio = s[f"{name}.peak_input_torque_Nm"] / s["torque_bound_Nm"]
+        assert s[f"{name}.softmax_torque_ratio"] >= ratio
+    # the baseline: same wall-time budget, its own evaluations counted
+    assert s["baseline.method"] == "scipy.optimize.differential_evolution"
+    assert s["baseline.evaluations"] >= cfg.de_popsize * 4
+    assert s["baseline.wall_s"] >= s["baseline.budget_s"] > 0
+    assert s["baseline.budget_s"] == pytest.approx(cfg.de_time_factor * s["wall_s"])
+    assert np.isfinite(s["baseline.objective_best"])
+    assert s["evaluations"] == cfg.n_starts * (cfg.steps + 1)
+    optima = (tmp_path / "spherical_optimize" / "optima.csv").read_text().splitlines()
+    assert len(optima) == cfg.n_starts + 1
     # the paper design's peak input torque, recomputed by the balance protocol (balance_test,
     # input_torque_parts) at the optimisation's samples: pitch and roll, n_balance samples each
-    _, cfg, _, _ = load("spherical_optimize", smoke=True)
     q0, q1 = (math.radians(a) for a in cfg.balance_q_deg)
     dt = cfg.balance_T / (cfg.n_balance - 1)
     peak = 0.0
