@@ -598,6 +598,8 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
             "e6_baseline.wall_s": wall_de,
             "e6_baseline.budget_s": budget,
             "e6_baseline.evaluations": int(counts["designs"]),
+            # "budget" (stopped at the wall-time budget) or "converged" (equal energies)
+            "e6_baseline.stopped_by": "budget" if wall_de >= budget else "converged",
             "e6_baseline.generations": int(de.nit),
             "e6_baseline.exact_feasible": bool(_e6_feasible(cfg, exb)),
             "e6_baseline.exact_worst_mean": float(exb["worst_mean"]),

@@ -1222,6 +1222,8 @@ def _de_alpha_baseline(cfg, prob, bound, budget_s):
         "baseline.budget_s": budget_s,
         "baseline.evaluations": int(counts["designs"]),
         "baseline.nfev_scipy": int(r.nfev),
+        # "budget" (stopped at the wall-time budget) or "converged" (equal energies)
+        "baseline.stopped_by": "budget" if wall >= budget_s else "converged",
         "baseline.generations": int(r.nit),
         "baseline.exact_feasible": bool(_exact_feasible(cfg, ev, bound)),
     }
@@ -1314,7 +1316,8 @@ def _optimize_notes(out, cfg, summary):
         "Gradient-free baseline: scipy.optimize.differential_evolution on the same objective (the "
         f"twist angles in the same bounds, population {cfg.de_popsize} x 4, no polish, evaluated "
         f"in one jit-compiled batch per generation) with the gradient run's wall time x "
-        f"{cfg.de_time_factor:g} as its budget: {g('baseline.wall_s', '.1f')} s, "
+        f"{cfg.de_time_factor:g} as its budget: {g('baseline.wall_s', '.1f')} s (stopped by: "
+        f"{s['baseline.stopped_by']}), "
         f"{s['baseline.evaluations']} objective evaluations, {s['baseline.generations']} "
         f"generations, best objective {g('baseline.objective_best')} (gradient: "
         f"{g('objective_best')}; paper design {g('objective_paper')}); exactly feasible: "

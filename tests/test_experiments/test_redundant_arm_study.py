@@ -75,7 +75,9 @@ def test_summary_keys_and_values(smoke):
     assert s["e6_best_exact_worst_mean"] >= s["e6_best_smooth_worst_mean"] - 1e-12
     assert s["e6_baseline.method"] == "scipy.optimize.differential_evolution"
     assert s["e6_baseline.evaluations"] >= cfg.e6_de_popsize * s["e6_n_variables"]
-    assert s["e6_baseline.wall_s"] >= s["e6_baseline.budget_s"] > 0
+    assert s["e6_baseline.budget_s"] > 0
+    stopped = s["e6_baseline.wall_s"] >= s["e6_baseline.budget_s"]
+    assert stopped == (s["e6_baseline.stopped_by"] == "budget")
     assert s["e6_baseline.budget_s"] == pytest.approx(cfg.e6_de_time_factor * s["e6_wall_s"])
     assert np.isfinite(s["e6_baseline.objective_best"])
     on_disk = json.loads((out / "summary.json").read_text())

@@ -232,7 +232,10 @@ def test_study_optimize_smoke(tmp_path):
     # the baseline: same wall-time budget, its own evaluations counted
     assert s["baseline.method"] == "scipy.optimize.differential_evolution"
     assert s["baseline.evaluations"] >= cfg.de_popsize * 4
-    assert s["baseline.wall_s"] >= s["baseline.budget_s"] > 0
+    # stopped at the budget, or earlier when its population converged
+    assert s["baseline.budget_s"] > 0
+    stopped = s["baseline.wall_s"] >= s["baseline.budget_s"]
+    assert stopped == (s["baseline.stopped_by"] == "budget")
     assert s["baseline.budget_s"] == pytest.approx(cfg.de_time_factor * s["wall_s"])
     assert np.isfinite(s["baseline.objective_best"])
     assert s["evaluations"] == cfg.n_starts * (cfg.steps + 1)
