@@ -1341,55 +1341,24 @@ def _de_baseline(cfg, prob, ex_paper, budget_s):
     """scipy.optimize.differential_evolution on the same objective and smooth constraints (the
     lengths directly, in the same bounds), the population evaluated in one jit-compiled batch,
     stopped when its wall time reaches ``budget_s``; its optimum re-evaluated exactly."""
-    import time
+    from experiments.baselines import budgeted_de
 
-    from scipy.optimize import NonlinearConstraint, differential_evolution
-
-    npop = cfg.de_popsize * 5
     batch = jax.jit(jax.vmap(prob.f_c))
-    cache: dict = {}
-    counts = {"batches": 0, "designs": 0}
 
-    def fc(X):  # X (5, S) or (5,) -> (f (S,), c (3, S)); padded to npop rows (one compilation)
-        X = np.asarray(X, float)
-        if X.ndim == 1:
-            f, c = fc(X[:, None])
-            return f[0], c[:, 0]
-        key = X.tobytes()
-        if key not in cache:
-            S = X.shape[1]
-            Xp = np.concatenate([X.T, np.repeat(X.T[:1], max(npop - S, 0), 0)])
-            f, c = batch(jnp.asarray(Xp))
-            counts["batches"] += 1
-            counts["designs"] += S
-            cache.clear()
-            cache[key] = (-np.asarray(f)[:S], np.asarray(c)[:S].T)
-        return cache[key]
+    def fc(Xp):  # (npop, 5) -> (-f (npop,), c (npop, 3)): DE minimises, the objective is maximised
+        f, c = batch(jnp.asarray(Xp))
+        return -np.asarray(f), np.asarray(c)
 
-    t0 = time.perf_counter()
-    best_t = {"trace": []}
-
-    def stop(intermediate_result):
-        best_t["trace"].append((time.perf_counter() - t0, -float(intermediate_result.fun)))
-        if time.perf_counter() - t0 >= budget_s:
-            raise StopIteration
-
-    lo, hi = prob.lo, prob.hi
-    r = differential_evolution(
-        lambda X: fc(X)[0],
-        [(lo, hi)] * 5,
-        constraints=[NonlinearConstraint(lambda X: fc(X)[1], -np.inf, 0.0)],
+    r = budgeted_de(
+        fc,
+        [(prob.lo, prob.hi)] * 5,
+        budget_s,
         popsize=cfg.de_popsize,
         maxiter=cfg.de_maxiter,
-        tol=0.0,
-        atol=0.0,
-        polish=False,
-        vectorized=True,
-        updating="deferred",
-        rng=cfg.seed,
-        callback=stop,
+        seed=cfg.seed,
+        n_constraints=3,
     )
-    wall = time.perf_counter() - t0
+    wall = r.wall_s
     L = np.asarray(r.x)
     f, c = (np.asarray(x) for x in jax.jit(prob.f_c)(jnp.asarray(L)))
     ex = _exact(cfg, (prob.off, prob.Rs), L)
@@ -1398,9 +1367,9 @@ def _de_baseline(cfg, prob, ex_paper, budget_s):
         "baseline.objective_best": float(f),
         "baseline.wall_s": wall,
         "baseline.budget_s": budget_s,
-        "baseline.evaluations": int(counts["designs"]),
-        "baseline.nfev_scipy": int(r.nfev),
-        "baseline.generations": int(r.nit),
+        "baseline.evaluations": r.evaluations,
+        "baseline.nfev_scipy": r.nfev,
+        "baseline.generations": r.generations,
         "baseline.surrogate_max_violation": float(max(np.max(c), 0.0)),
         "baseline.cow_volume_L": ex["cow_volume_L"],
         "baseline.tilt_capability_deg": ex["tilt_capability_deg"],

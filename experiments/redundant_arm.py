@@ -485,8 +485,8 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
     import jax.numpy as jnp
     import optax
     from jax.flatten_util import ravel_pytree
-    from scipy.optimize import differential_evolution
 
+    from experiments.baselines import budgeted_de
     from jaxkin import optimize
 
     z0, unravel = ravel_pytree(geom0)
@@ -558,49 +558,29 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
             r[f"e6_best_exact_{k}"] = float(v[best])
 
     # the gradient-free practice: the same objective, the box |shift| <= e6_max_shift
-    counts = {"designs": 0}
-
-    def fde(X):  # X (d, S) -> (S,), padded to npop columns (one compilation)
-        X = np.asarray(X, float)
-        S = X.shape[1]
-        Xp = np.concatenate([X.T, np.repeat(X.T[:1], max(npop - S, 0), 0)])
-        counts["designs"] += S
-        return np.asarray(both(jnp.asarray(Xp))["objective"])[:S]
-
     budget = wall * cfg.e6_de_time_factor
-    t1 = time.perf_counter()
-
-    def stop(intermediate_result):
-        if time.perf_counter() - t1 >= budget:
-            raise StopIteration
-
-    de = differential_evolution(
-        fde,
+    de = budgeted_de(
+        lambda Xp: np.asarray(both(jnp.asarray(Xp))["objective"]),
         [(a - cfg.e6_max_shift, a + cfg.e6_max_shift) for a in z0],
+        budget,
         popsize=cfg.e6_de_popsize,
         maxiter=100000,
-        tol=0.0,
-        atol=0.0,
-        polish=False,
-        vectorized=True,
-        updating="deferred",
-        rng=cfg.e6_seed,
-        callback=stop,
+        seed=cfg.e6_seed,
     )
-    wall_de = time.perf_counter() - t1
+    wall_de = de.wall_s
     exb = jax.tree_util.tree_map(
         lambda v: np.asarray(v)[0], both(jnp.asarray(np.repeat(np.asarray(de.x)[None], npop, 0)))
     )
     r.update(
         {
             "e6_baseline.method": "scipy.optimize.differential_evolution",
-            "e6_baseline.objective_best": float(de.fun),
+            "e6_baseline.objective_best": de.fun,
             "e6_baseline.wall_s": wall_de,
             "e6_baseline.budget_s": budget,
-            "e6_baseline.evaluations": int(counts["designs"]),
+            "e6_baseline.evaluations": de.evaluations,
             # "budget" (stopped at the wall-time budget) or "converged" (equal energies)
-            "e6_baseline.stopped_by": "budget" if wall_de >= budget else "converged",
-            "e6_baseline.generations": int(de.nit),
+            "e6_baseline.stopped_by": de.stopped_by,
+            "e6_baseline.generations": de.generations,
             "e6_baseline.exact_feasible": bool(_e6_feasible(cfg, exb)),
             "e6_baseline.exact_worst_mean": float(exb["worst_mean"]),
             "e6_baseline.exact_min_signed_lever_m": float(exb["min_signed_lever_m"]),

@@ -1171,60 +1171,37 @@ def _de_alpha_baseline(cfg, prob, bound, budget_s):
     """scipy.optimize.differential_evolution on the same (penalised) objective, over the twist
     angles in the same bounds, the population evaluated in one jit-compiled batch and stopped
     when its wall time reaches ``budget_s``; its optimum re-checked exactly."""
-    import time
-
     jax = _jax()
     import jax.numpy as jnp
-    from scipy.optimize import differential_evolution
 
+    from experiments.baselines import budgeted_de
     from jaxkin import optimize
 
-    npop = cfg.de_popsize * 4
     batch = jax.jit(jax.vmap(lambda a: prob.objective_alpha(a, bound)))
-    counts = {"designs": 0}
-
-    def f(X):  # X (4, S) -> (S,); padded to npop columns (one compilation)
-        X = np.asarray(X, float)
-        S = X.shape[1]
-        Xp = np.concatenate([X.T, np.repeat(X.T[:1], max(npop - S, 0), 0)])
-        counts["designs"] += S
-        v = np.asarray(batch(jnp.asarray(Xp)))[:S]
-        # a non-finite objective (the Frobenius measure breaks down where a leg is singular,
-        # D_m = 0) is rejected, as the gradient run drops non-finite starts
-        return np.where(np.isfinite(v), v, np.inf)
-
-    t0 = time.perf_counter()
-
-    def stop(intermediate_result):
-        if time.perf_counter() - t0 >= budget_s:
-            raise StopIteration
-
-    r = differential_evolution(
-        f,
+    # a non-finite objective (the Frobenius measure breaks down where a leg is singular,
+    # D_m = 0) is rejected, as the gradient run drops non-finite starts
+    r = budgeted_de(
+        lambda Xp: np.asarray(batch(jnp.asarray(Xp))),
         list(zip(prob.lo, prob.hi)),
+        budget_s,
         popsize=cfg.de_popsize,
         maxiter=cfg.de_maxiter,
-        tol=0.0,
-        atol=0.0,
-        polish=False,
-        vectorized=True,
-        updating="deferred",
-        rng=cfg.seed,
-        callback=stop,
+        seed=cfg.seed,
+        reject_nonfinite=True,
     )
-    wall = time.perf_counter() - t0
+    wall = r.wall_s
     xb = np.asarray(optimize.unbox(np.asarray(r.x), prob.lo, prob.hi))
     ev = prob.evaluate(jnp.asarray(xb), bound)
     out = {
         "baseline.method": "scipy.optimize.differential_evolution",
-        "baseline.objective_best": float(r.fun),
+        "baseline.objective_best": r.fun,
         "baseline.wall_s": wall,
         "baseline.budget_s": budget_s,
-        "baseline.evaluations": int(counts["designs"]),
-        "baseline.nfev_scipy": int(r.nfev),
+        "baseline.evaluations": r.evaluations,
+        "baseline.nfev_scipy": r.nfev,
         # "budget" (stopped at the wall-time budget) or "converged" (equal energies)
-        "baseline.stopped_by": "budget" if wall >= budget_s else "converged",
-        "baseline.generations": int(r.nit),
+        "baseline.stopped_by": r.stopped_by,
+        "baseline.generations": r.generations,
         "baseline.exact_feasible": bool(_exact_feasible(cfg, ev, bound)),
     }
     out.update(_flat("baseline", {k: v for k, v in ev.items() if k != "objective"}))
