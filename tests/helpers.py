@@ -59,3 +59,20 @@ def check_jit_vmap(fn, batched_args, in_axes, atol=TOL_F64):
         )
     jax.tree_util.tree_map(lambda x, y: np.testing.assert_array_equal(x, y), out1, out2)
     return out1
+
+
+def off_axis_gait_design(**kw):
+    """A gait-chain design with non-trivial (off-axis) geometry, so that no identity holds by
+    symmetry (keywords passed to ``gait_chain.design_from_geometry``)."""
+    from jaxkin.mechanisms import gait_chain as gc
+
+    return gc.design_from_geometry(
+        body_mass=50.7,
+        height=1.48,
+        p_hip=(0.012, 0.071, -0.018),
+        p_knee=(0.008, 0.006, -0.36),
+        p_ankle=(-0.004, -0.005, -0.365),
+        p_toe=(0.118, 0.01, -0.002),
+        s_ub=(0.01, 0.0, 0.42),
+        **kw,
+    )

@@ -17,6 +17,7 @@ import jaxkin as jk
 from experiments.peers import OpenSimPeer
 from jaxkin.mechanisms import gait_chain as gc
 from jaxkin.testing import random_tree
+from tests.helpers import off_axis_gait_design
 
 osim = pytest.importorskip("opensim")
 
@@ -50,24 +51,9 @@ def _compare(model, rng, n=N_STATES):
     return err
 
 
-def _geometry_design(**kw):
-    """Off-axis gait geometry (as tests/test_mechanisms/test_gait_chain.py), so that no
-    equality holds by symmetry."""
-    return gc.design_from_geometry(
-        body_mass=50.7,
-        height=1.48,
-        p_hip=(0.012, 0.071, -0.018),
-        p_knee=(0.008, 0.006, -0.36),
-        p_ankle=(-0.004, -0.005, -0.365),
-        p_toe=(0.118, 0.01, -0.002),
-        s_ub=(0.01, 0.0, 0.42),
-        **kw,
-    )
-
-
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_gait_chain_inverse_dynamics_equals_opensim(side, rng):
-    d = _geometry_design(added_mass=4.0, added_mass_frac=0.6, added_mass_side="left")
+    d = off_axis_gait_design(added_mass=4.0, added_mass_frac=0.6, added_mass_side="left")
     model = gc.build(d, side)
     assert model.nb == 15
     assert any(model.massless)  # the free root's massless intermediate bodies are exported
@@ -76,7 +62,7 @@ def test_gait_chain_inverse_dynamics_equals_opensim(side, rng):
 
 
 def test_gait_two_leg_tree_equals_opensim(rng):
-    model = gc.build_tree(_geometry_design(added_mass=2.0, added_mass_frac=0.5))
+    model = gc.build_tree(off_axis_gait_design(added_mass=2.0, added_mass_frac=0.5))
     assert model.nb == 24
     err = _compare(model, rng, n=8)
     assert err < TOL_OSIM, err

@@ -11,7 +11,7 @@ import pytest
 
 import jaxkin as jk
 from jaxkin.mechanisms import gait_chain as gc
-from tests.helpers import TOL_F32_REL, TOL_PEER, TraceCounter, check_jit_vmap
+from tests.helpers import TOL_F32_REL, TOL_PEER, TraceCounter, check_jit_vmap, off_axis_gait_design
 from tests.reference.gait_numpy import chain_fk, craig_rnea, rot
 
 # float64 round-off of the chain (15 bodies, forces ~1e3 N): same bound as the peers
@@ -24,20 +24,6 @@ TOL_TABLE_REL = 5e-4
 TOL_FD_REL = 1e-6
 
 N_STATES = 1000  # spec 13.1: >= 1000 random states
-
-
-def _geometry_design(**kw):
-    """A design with non-trivial (off-axis) geometry so that no identity holds by symmetry."""
-    return gc.design_from_geometry(
-        body_mass=50.7,
-        height=1.48,
-        p_hip=(0.012, 0.071, -0.018),
-        p_knee=(0.008, 0.006, -0.36),
-        p_ankle=(-0.004, -0.005, -0.365),
-        p_toe=(0.118, 0.01, -0.002),
-        s_ub=(0.01, 0.0, 0.42),
-        **kw,
-    )
 
 
 def _random_states(rng, n, nq=15):
@@ -172,7 +158,7 @@ def test_de_leva_table_option():
 def test_reference_agreement_pinocchio(side, added, rng):
     from experiments.peers import pinocchio_rnea, to_pinocchio
 
-    d = _geometry_design(added_mass=added, added_mass_frac=0.7, added_mass_side=side)
+    d = off_axis_gait_design(added_mass=added, added_mass_frac=0.7, added_mass_side=side)
     q, qd, qdd, grf, cop, tz = _random_states(rng, N_STATES)
     tau = np.asarray(_id_batch(d, q, qd, qdd, grf, cop, tz, side, None, False))
     pm = to_pinocchio(gc.build(d, side))
@@ -189,7 +175,7 @@ def test_reference_agreement_pinocchio(side, added, rng):
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_reference_agreement_craig_numpy(side, rng):
     """Spec 6 (Craig's form) written independently in NumPy, base chain and spec 11.4b2 chain."""
-    d = _geometry_design(added_mass=4.0, added_mass_frac=0.6)
+    d = off_axis_gait_design(added_mass=4.0, added_mass_frac=0.6)
     # the 17-joint chain of spec 11.4b2 on the left only (one more compilation, not two)
     for lj in (False, True) if side == "left" else (False,):
         nq = 17 if lj else 15
@@ -248,7 +234,7 @@ def _mujoco_inverse_with_wrench(model, states, foot):
 @pytest.mark.slow
 @pytest.mark.parametrize("side", ["left", "right"])
 def test_reference_agreement_mujoco(side, rng):
-    d = _geometry_design(added_mass=4.0 if side == "left" else 0.0, added_mass_frac=0.3)
+    d = off_axis_gait_design(added_mass=4.0 if side == "left" else 0.0, added_mass_frac=0.3)
     model = gc.build(d, side)
     n = N_STATES
     q, qd, qdd, grf, cop, tz = _random_states(rng, n)
@@ -310,7 +296,7 @@ def _segments_from_q(d, q, side="left"):
 
 
 def test_extraction_round_trip_and_fk(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     T = 200
     # a smooth random trajectory with |theta2| < 89 deg and theta1, theta3 crossing +-pi
     t = np.linspace(0, 1, T)
@@ -333,7 +319,7 @@ def test_extraction_round_trip_and_fk(rng):
 
 
 def test_singular_branch_holds_theta3_and_reproduces_R():
-    d = _geometry_design()
+    d = off_axis_gait_design()
     T = 5
     q = np.zeros((T, 15))
     q[:, 7] = [0.3, 0.3, np.pi / 2, -np.pi / 2, 0.2]  # hip adduction at +-90 deg in frames 2, 3
@@ -353,7 +339,7 @@ def test_singular_branch_holds_theta3_and_reproduces_R():
 
 
 def test_frames_from_landmarks_and_static_geometry(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     q = rng.uniform(-0.4, 0.4, (6, 15))
     seg = _segments_from_q(d, q)
     R_TH = np.asarray(seg["R_TH"])
@@ -395,7 +381,7 @@ def test_frames_from_landmarks_and_static_geometry(rng):
 
 
 def test_static_equilibrium_root_residual_zero(rng):
-    d = _geometry_design(added_mass=4.0, added_mass_frac=0.6)
+    d = off_axis_gait_design(added_mass=4.0, added_mass_frac=0.6)
     model = gc.build(d)
     z = np.zeros(15)
     center_of_mass = jax.jit(jk.center_of_mass)
@@ -428,7 +414,7 @@ def test_quiet_standing_ankle_plantarflexor():
 
 
 def test_mirror_property(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     q, qd, qdd, grf, cop, tz = _random_states(rng, N_FAST)
     tauL = np.asarray(_id_batch(d, q, qd, qdd, grf, cop, tz, "left", None, False))
     S = gc.MIRROR_SIGN
@@ -453,7 +439,7 @@ def test_mirror_property(rng):
 
 
 def test_joint_axis_identities(rng):
-    d = _geometry_design(added_mass=4.0)
+    d = off_axis_gait_design(added_mass=4.0)
     model = gc.build(d)
     # jitted: eager op-by-op dispatch of the 15-body chain dominated this test
     wrenches = jax.jit(jk.joint_wrenches)
@@ -496,7 +482,7 @@ def test_joint_axis_identities(rng):
 
 
 def test_linearity_in_mass(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     q, qd, qdd, grf, cop, tz = _random_states(rng, N_FAST)
     taus = [
         np.asarray(
@@ -515,7 +501,7 @@ def test_linearity_in_mass(rng):
 
 
 def test_inertia_off_and_length_scale(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     q, qd, qdd, grf, cop, tz = _random_states(rng, 20)
     d0 = d.replace(inertia_scale=0.0)
     assert np.abs(np.asarray(gc.segment_parameters(d0)[2])).max() == 0.0
@@ -559,7 +545,7 @@ def test_force_plate_round_trip(rng):
 
 
 def test_walking_in_minus_x(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     T = 30
     t = np.linspace(0, 0.5, T)
     q = 0.3 * np.sin(2 * np.pi * np.outer(t, rng.uniform(0.5, 2, 15)) + rng.uniform(0, 6, 15))
@@ -588,7 +574,7 @@ def test_walking_in_minus_x(rng):
 
 
 def test_no_contact_means_no_external_load(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     q, qd, qdd, grf, cop, tz = _random_states(rng, 30)
     swing = np.arange(30) % 2 == 0
     grf[swing, 2] = rng.uniform(-5, 19.9, swing.sum())  # plate noise below the 20 N threshold
@@ -609,7 +595,7 @@ def test_no_contact_means_no_external_load(rng):
 
 
 def test_nan_markers_raise(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     seg = dict(_segments_from_q(d, rng.uniform(-0.5, 0.5, (10, 15))))
     seg["R_SH"] = np.asarray(seg["R_SH"]).copy()
     seg["R_SH"][4, 0, 0] = np.nan
@@ -626,7 +612,7 @@ def test_nan_markers_raise(rng):
 
 
 def test_two_leg_tree_matches_chains(rng):
-    d = _geometry_design(added_mass=4.0, added_mass_frac=0.6)
+    d = off_axis_gait_design(added_mass=4.0, added_mass_frac=0.6)
     hat_only = d.replace(mass_frac=np.array([d.mass_frac[0], 0, 0, 0]), added_mass=0.0)
     # N_FAST pairs of states, batched: the left leg and the root from one, the right leg from the other
     qL, qd, qdd, grfL, copL, tzL = _random_states(rng, N_FAST)
@@ -678,7 +664,7 @@ def test_gait_events_and_cycle_normalisation():
 
 
 def test_jit_vmap_one_trace_and_float32(rng):
-    d = _geometry_design(added_mass=4.0)
+    d = off_axis_gait_design(added_mass=4.0)
     q, qd, qdd, grf, cop, tz = _random_states(rng, 8)
     # vmap = loop against the jitted per-sample function (compiled once for the module) ...
     fn = lambda d_, a, b, c, g, p, t: _id_sample(d_, a, b, c, g, p, t)
@@ -723,7 +709,7 @@ def test_jit_vmap_one_trace_and_float32(rng):
 
 
 def test_gradients_wrt_design_match_finite_differences(rng):
-    d = _geometry_design(added_mass=4.0, added_mass_frac=0.6)
+    d = off_axis_gait_design(added_mass=4.0, added_mass_frac=0.6)
     q, qd, qdd, grf, cop, tz = (x[0] for x in _random_states(rng, 1))
 
     def hip_knee(dd):
@@ -796,7 +782,7 @@ def test_bad_inputs_raise_naming_the_parameter(rng):
 
 
 def test_cop_reference_foot_fixed(rng):
-    d = _geometry_design()
+    d = off_axis_gait_design()
     T = 30
     q = rng.uniform(-0.5, 0.5, (T, 15))
     qd, qdd = rng.uniform(-1, 1, (2, T, 15))
