@@ -836,6 +836,9 @@ class OptimizeConfig:
     reach_penalty: float = 10.0
     steps: int = 300
     learning_rate: float = 0.02
+    # "constant" or "cosine" (cosine decay from learning_rate to lr_final_factor x it over steps)
+    lr_schedule: str = "constant"
+    lr_final_factor: float = 0.01
     n_starts: int = 1024  # the paper design (start 0) plus random starts
     seed: int = 0
     alpha_bounds_deg: tuple[float, ...] = (15.0, 75.0, 45.0, 135.0, 45.0, 135.0, 15.0, 75.0)
@@ -869,6 +872,14 @@ class OptimizeConfig:
                 raise ValueError(f"config key {k!r} must be >= 0")
         if self.de_popsize < 1 or self.de_maxiter < 1:
             raise ValueError("config keys 'de_popsize' and 'de_maxiter' must be >= 1")
+        if self.lr_schedule not in ("constant", "cosine"):
+            raise ValueError(
+                f"config key 'lr_schedule' must be 'constant' or 'cosine', got {self.lr_schedule!r}"
+            )
+        if not (self.learning_rate > 0 and 0 < self.lr_final_factor <= 1):
+            raise ValueError(
+                "config keys: 'learning_rate' > 0 and 0 < 'lr_final_factor' <= 1 required"
+            )
 
 
 def _balance_samples(n, q_deg=(-20.0, 20.0), T=2.0):
@@ -944,10 +955,17 @@ def _alpha_problem(cfg):
         return 3.0 / (jnp.sqrt(jnp.sum(G * G)) * jnp.sqrt(jnp.sum(Ginv * Ginv)))
 
     def parts(d):
-        inv = jax.vmap(lambda R: inv_cond_F(d, R))(Rw)
-        reach = jax.vmap(lambda R: sm.jacobian_factors(d, R)[1] ** 2)(Rall)
-        tau = jax.vmap(lambda R, w, wd: sm.input_torques(d, R, w, wd, subject))(Rb, wb, wdb)
-        return inv, reach, tau
+        # one vmapped body per pose set, so the closed-form kinematics of a pose is computed
+        # once for all the terms that use it (XLA merges the identical subexpressions)
+        def at_w(R):
+            return inv_cond_F(d, R), sm.jacobian_factors(d, R)[1] ** 2
+
+        def at_b(R, w, wd):
+            return sm.jacobian_factors(d, R)[1] ** 2, sm.input_torques(d, R, w, wd, subject)
+
+        inv, reach_w = jax.vmap(at_w)(Rw)
+        reach_b, tau = jax.vmap(at_b)(Rb, wb, wdb)
+        return inv, jnp.concatenate([reach_w, reach_b]), tau
 
     def objective_d(d, bound):
         inv, reach, tau = parts(d)
@@ -1014,15 +1032,24 @@ def _exact_feasible(cfg, ex, bound):
 
 def _chunked(fn, X, chunk, desc):
     """fn (jitted, vmapped) over the rows of X in chunks of ``chunk`` (the last one padded with
-    row 0, so every call has the same shape: one compilation); the outputs concatenated."""
+    row 0, so every call has the same shape: one compilation); the outputs concatenated.
+
+    With several local devices (``--xla_force_host_platform_device_count``, as ``make demo``
+    sets) and a chunk they divide, each chunk's rows are split over the devices (a sharded
+    input: XLA partitions the vmapped program, one part per core); the results are the same."""
     jax = _jax()
-    import jax.numpy as jnp
 
     n, ch = len(X), min(chunk, len(X))
     pad = (-n) % ch
     Xp = np.concatenate([X, np.repeat(X[:1], pad, 0)])
+    devs = jax.local_devices()
+    if len(devs) > 1 and ch % len(devs) == 0:
+        mesh = jax.sharding.Mesh(np.array(devs), ("starts",))
+        sharding = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("starts"))
+    else:
+        sharding = devs[0]
     parts = [
-        jax.tree_util.tree_map(np.asarray, fn(jnp.asarray(Xp[i : i + ch])))
+        jax.tree_util.tree_map(np.asarray, fn(jax.device_put(Xp[i : i + ch], sharding)))
         for i in progress(range(0, n + pad, ch), desc=desc)
     ]
     return jax.tree_util.tree_map(lambda *xs: np.concatenate(xs)[:n], *parts)
@@ -1070,9 +1097,12 @@ def run_optimize(cfg: OptimizeConfig, out: Path) -> dict:
     x0 = np.vstack([x_paper[None], rng.normal(size=(cfg.n_starts - 1, 4))])
 
     t0 = time.perf_counter()
+    lr = cfg.learning_rate
+    if cfg.lr_schedule == "cosine":
+        lr = optax.cosine_decay_schedule(lr, cfg.steps, cfg.lr_final_factor)
     run = jax.jit(
         lambda xs: optimize.multistart(
-            lambda x: prob.objective(x, bound), xs, optax.adam(cfg.learning_rate), cfg.steps
+            lambda x: prob.objective(x, bound), xs, optax.adam(lr), cfg.steps
         )
     )
     res = _chunked(run, x0, cfg.chunk, "optimize chunks")
@@ -1256,7 +1286,9 @@ def _optimize_notes(out, cfg, summary):
         "reported too). The soft min and soft max use the 'sum' normalisation, so they bound the "
         "exact min from below and the exact max from above (the surrogate is conservative).",
         "",
-        f"Method: Adam (learning rate {cfg.learning_rate:g}), {cfg.steps} steps, from {cfg.n_starts} "
+        f"Method: Adam (learning rate {cfg.learning_rate:g}"
+        + (f", cosine decay to {cfg.lr_final_factor:g} x it" if cfg.lr_schedule == "cosine" else "")
+        + f"), {cfg.steps} steps, from {cfg.n_starts} "
         f"starts at once (jaxkin.optimize.multistart under vmap, {cfg.chunk} starts per compiled "
         "call; start 0 = the paper design, the others N(0, 1) in the unbounded variables, seed "
         f"{cfg.seed}; the first 4 are the starts of the earlier 4-start study). Every final iterate "
@@ -1274,7 +1306,8 @@ def _optimize_notes(out, cfg, summary):
         f"{g('optima_objective_max')}, {s['optima_within_1pct_of_best']} within 1 % of the best, "
         f"{s['n_distinct_optima']} distinct (alphas {cfg.distinct_deg:g} deg apart).",
         "",
-        "The earlier 4-start study (starts 0-3 here, the same steps and learning rate) gave "
+        "The first 4 starts (those of the earlier 4-start study, here with this run's steps and "
+        "learning rate) give "
         f"{g('objective_best_first4_starts')} (start {s['optimum_first4_start_index']}); the "
         f"best of the {cfg.n_starts} starts, exactly feasible, is {g('objective_best')} (start "
         f"{s['optimum.start_index']}): "
@@ -1284,7 +1317,7 @@ def _optimize_notes(out, cfg, summary):
             else f"the best moves by {s['objective_best'] - s['objective_best_first4_starts']:.3g} "
             f"(alphas {s['optimum_first4_alpha_diff_deg']:.3g} deg apart at most): "
             + (
-                "the same basin, a start that converged further in the 300 steps."
+                f"the same basin, a start that converged further in the {cfg.steps} steps."
                 if s["optimum_first4_alpha_diff_deg"] < 5.0
                 else "more starts found another basin."
             )
@@ -1298,7 +1331,23 @@ def _optimize_notes(out, cfg, summary):
         f"{s['baseline.evaluations']} objective evaluations, {s['baseline.generations']} "
         f"generations, best objective {g('baseline.objective_best')} (gradient: "
         f"{g('objective_best')}; paper design {g('objective_paper')}); exactly feasible: "
-        f"{s['baseline.exact_feasible']}.",
+        f"{s['baseline.exact_feasible']}. "
+        + (
+            f"The baseline stopped on its own after {s['baseline.wall_s'] / s['wall_s']:.2g} of the "
+            "gradient run's wall time with an objective "
+            + (
+                "as good as"
+                if s["baseline.objective_best"] <= s["objective_best"] + 1e-6
+                else "worse than"
+            )
+            + " the gradient run's best: with four variables and a smooth objective, "
+            "differential evolution is the cheaper method here; the multistart's value is the "
+            "map of the basins (optima.csv), not the speed."
+            if s["baseline.stopped_by"] == "converged"
+            and s["baseline.objective_best"] is not None
+            and s["objective_best"] is not None
+            else ""
+        ),
         "",
         "| | alpha0 | alpha1 | alpha2 | alpha3 | objective | softmin inv cond (F) | worst inv cond (F), exact "
         "| worst inv cond (2) | softmax torque ratio | peak torque (N m), exact | min D^2, exact | exact feasible |",
