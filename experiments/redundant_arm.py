@@ -76,6 +76,16 @@ class Config:
     e6_feas_tol: float = 1e-3  # relative tolerance of the exact length-ratio and shift checks
     e6_de_time_factor: float = 1.0  # differential_evolution budget / the gradient multistart's
     e6_de_popsize: int = 5  # differential_evolution population (per variable)
+    # E6 as a constrained problem (augmented Lagrangian, jaxkin.optimize.augmented_lagrangian):
+    # maximise the mean smooth worst case subject to the lever-sign and length-ratio constraints,
+    # the shifts boxed by a sigmoid map (|shift| <= e6_max_shift holds exactly); 0 starts: skipped
+    e6_al_starts: int = 0
+    e6_al_outer: int = 6  # multiplier updates
+    e6_al_inner: int = 25  # Adam steps per multiplier update
+    e6_al_learning_rate: float = 0.05  # Adam, in the boxed (sigmoid) variables
+    e6_al_mu0: float = 10.0  # initial penalty parameter (grows x4 while infeasible)
+    e6_al_tol: float = 1e-3  # feasibility tolerance of the scaled constraints (see _e6_al)
+    e6_al_gtol: float = 1e-2  # stationarity tolerance (gradient of the Lagrangian)
     chunk: int = (
         2048  # postures per jit call (all grids padded to it: one compilation per structure)
     )
@@ -105,6 +115,13 @@ class Config:
             raise ValueError(
                 "config keys 'e6_starts' >= 0, 'e6_chunk' >= 1 and 'e6_de_popsize' >= 1 required"
             )
+        if self.e6_al_starts < 0 or self.e6_al_outer < 1 or self.e6_al_inner < 1:
+            raise ValueError(
+                "config keys 'e6_al_starts' >= 0, 'e6_al_outer' >= 1 and 'e6_al_inner' >= 1 required"
+            )
+        for k in ("e6_al_learning_rate", "e6_al_mu0", "e6_al_tol", "e6_al_gtol"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"config key {k!r} must be > 0, got {getattr(self, k)}")
         if (
             self.e6_starts
             and self.e6_iterations
@@ -603,6 +620,205 @@ def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
     return r, unravel(jnp.asarray(Z[0])), hist[0]
 
 
+E6_LEVER_SCALE_M = 0.01  # the lever-sign constraints are scaled to units of 1 cm
+
+
+def _e6_al(ra, cfg, base, out):
+    """E6 as a constrained problem, solved by the augmented Lagrangian from cfg.e6_al_starts
+    starts at once, with the gradient-free practice beside it.
+
+    Variables: the attachment points z = z0 + e6_max_shift (2 sigmoid(u) - 1) (the shift box
+    holds exactly). Objective (minimised): f = -(mean of the three smooth worst cases relative
+    to the source's minima), the same 'sum' soft min as the penalty form. Constraints c <= 0: every
+    lever arm keeps its initial sign at every grid posture, c = -sign0 * lever / E6_LEVER_SCALE_M,
+    and every actuator's length ratio, c = ratio / e6_length_ratio - 1. Start 0 is the source's
+    geometry, the others uniform within the box (the penalty multistart's draw). Every optimum is
+    re-checked exactly (the min over the grid, the sign and ratio checks of the penalty form); the
+    baseline is scipy.optimize.differential_evolution on the same f with the same constraints
+    (aggregated per lever / actuator by their max: the same feasible set) in the same box, with
+    the same wall time.
+    """
+    import time
+
+    import jax
+    import jax.numpy as jnp
+    import optax
+    from jax.flatten_util import ravel_pytree
+
+    from experiments.baselines import budgeted_de
+    from jaxkin import optimize
+
+    objective, geom0, grid_values, sign0 = e6_problem(ra, cfg, base)
+    z0, unravel = ravel_pytree(geom0)
+    z0 = np.asarray(z0)
+    lo, hi = z0 - cfg.e6_max_shift, z0 + cfg.e6_max_shift
+    F0, V0, A0, _, _ = jax.jit(grid_values)(geom0)
+    scale = (jnp.min(F0), jnp.min(V0), jnp.min(A0))
+    exact = _e6_exact(cfg, grid_values, geom0, sign0, scale)
+
+    def f_and_c(z):
+        geom = unravel(z)
+        _, worst = objective(geom)
+        _, _, _, lev, L = grid_values(geom)
+        c_sign = -sign0[None] * lev / E6_LEVER_SCALE_M  # (n, N_A, 2)
+        c_ratio = jnp.max(L, 0) / jnp.min(L, 0) / cfg.e6_length_ratio - 1.0  # (N_A,)
+        return -(worst[0] + worst[1] + worst[2]) / 3, c_sign, c_ratio
+
+    def fun(u):
+        f, c_sign, c_ratio = f_and_c(optimize.box(u, lo, hi))
+        return f, jnp.concatenate([c_sign.ravel(), c_ratio])
+
+    rng = np.random.default_rng(cfg.e6_seed)
+    n = cfg.e6_al_starts
+    Z0 = np.concatenate(
+        [z0[None], z0 + cfg.e6_max_shift * rng.uniform(-1.0, 1.0, (n - 1, z0.size))]
+    )
+    U0 = np.asarray(optimize.unbox(Z0, lo, hi))
+    run = jax.jit(
+        jax.vmap(
+            lambda u: optimize.augmented_lagrangian(
+                fun,
+                u,
+                optax.adam(cfg.e6_al_learning_rate),
+                outer=cfg.e6_al_outer,
+                inner=cfg.e6_al_inner,
+                mu0=cfg.e6_al_mu0,
+                tol=cfg.e6_al_tol,
+                gtol=cfg.e6_al_gtol,
+            )
+        )
+    )
+    t0 = time.perf_counter()
+    res = _chunks(run, U0, cfg.e6_chunk, "E6 augmented Lagrangian")
+    wall = time.perf_counter() - t0
+    Z = np.asarray(optimize.box(jnp.asarray(res.params), lo, hi))
+
+    def one(z):
+        f, c_sign, c_ratio = f_and_c(z)
+        c_agg = jnp.concatenate([jnp.max(c_sign, 0).ravel(), c_ratio])
+        return {"f": f, "c": c_agg, **exact(unravel(z))}
+
+    npop = cfg.e6_de_popsize * z0.size
+    both = jax.jit(jax.vmap(one))
+    ex = _chunks(both, Z, npop, "E6 AL exact check")
+    f = np.asarray(ex["f"])
+    feas = _e6_feasible(cfg, ex) & np.isfinite(f)
+    conv = np.asarray(res.converged, bool) & np.isfinite(f)
+    pool = np.nonzero(feas)[0] if feas.any() else np.nonzero(np.isfinite(f))[0]
+    best = int(pool[np.argmin(f[pool])])
+    fo = f[feas]
+    r = {
+        "e6_al.method": "jaxkin.optimize.augmented_lagrangian (Adam inner loops)",
+        "e6_al.n_starts": int(n),
+        "e6_al.n_constraints": int(np.asarray(res.constraints).shape[1]),
+        "e6_al.wall_s": wall,
+        "e6_al.evaluations": int(n * cfg.e6_al_outer * (cfg.e6_al_inner + 1)),
+        "e6_al.converged_fraction": float(np.mean(conv)),
+        "e6_al.feasible_fraction": float(np.mean(feas)),
+        "e6_al.converged_feasible_fraction": float(np.mean(conv & feas)),
+        "e6_al.objective_start0_final": float(f[0]),
+        "e6_al.start0_exact_feasible": bool(feas[0]),
+        "e6_al.objective_best": float(f[best]),
+        "e6_al.best_start": best,
+        "e6_al.best_exact_feasible": bool(feas[best]),
+        "e6_al.best_max_violation": float(np.asarray(res.max_violation)[best]),
+        "e6_al.optima_objective_min": float(fo.min()) if fo.size else float("nan"),
+        "e6_al.optima_objective_median": float(np.median(fo)) if fo.size else float("nan"),
+        "e6_al.optima_objective_max": float(fo.max()) if fo.size else float("nan"),
+        "e6_al.optima_within_1pct_of_best": int(np.sum(fo <= f[best] + 0.01 * abs(f[best])))
+        if fo.size
+        else 0,
+    }
+    for k in ("worst_mean", "min_signed_lever_m", "length_ratio_max", "max_shift_m"):
+        r[f"e6_al.best_exact_{k}"] = float(np.asarray(ex[k])[best])
+    for j, name in enumerate(("load", "vel", "acc")):
+        r[f"e6_al.best_exact_{name}_rel"] = float(np.asarray(ex["worst"])[best][j])
+
+    # the gradient-free practice on the same constrained problem, the same wall time
+    de = budgeted_de(
+        lambda Xp: (lambda o: (np.asarray(o["f"]), np.asarray(o["c"])))(both(jnp.asarray(Xp))),
+        list(zip(lo, hi)),
+        wall * cfg.e6_de_time_factor,
+        popsize=cfg.e6_de_popsize,
+        maxiter=100000,
+        seed=cfg.e6_seed,
+        n_constraints=int(np.asarray(ex["c"]).shape[1]),
+        reject_nonfinite=True,
+    )
+    exb = jax.tree_util.tree_map(
+        lambda v: np.asarray(v)[0], both(jnp.asarray(np.repeat(np.asarray(de.x)[None], npop, 0)))
+    )
+    ex0 = jax.tree_util.tree_map(
+        lambda v: np.asarray(v)[0], both(jnp.asarray(np.repeat(z0[None], npop, 0)))
+    )
+    r["e6_al.objective_source"] = float(ex0["f"])
+    r["e6_al.source_exact_feasible"] = bool(_e6_feasible(cfg, ex0))
+    r["e6_al.source_max_constraint"] = float(np.max(ex0["c"]))
+    r.update(
+        {
+            "e6_al.baseline.method": "scipy.optimize.differential_evolution (constraints)",
+            "e6_al.baseline.objective_best": de.fun,
+            "e6_al.baseline.wall_s": de.wall_s,
+            "e6_al.baseline.budget_s": de.budget_s,
+            "e6_al.baseline.evaluations": de.evaluations,
+            "e6_al.baseline.generations": de.generations,
+            "e6_al.baseline.stopped_by": de.stopped_by,
+            "e6_al.baseline.exact_feasible": bool(_e6_feasible(cfg, exb)),
+            "e6_al.baseline.exact_worst_mean": float(exb["worst_mean"]),
+            "e6_al.baseline.max_constraint": float(np.max(exb["c"])),
+        }
+    )
+    write_csv(
+        out / "e6_al_optima.csv",
+        {
+            "start": np.arange(n),
+            "objective": f,
+            "converged": conv.astype(float),
+            "exact_feasible": feas.astype(float),
+            "max_violation": np.asarray(res.max_violation, float),
+            "exact_worst_mean": np.asarray(ex["worst_mean"]),
+            "min_signed_lever_m": np.asarray(ex["min_signed_lever_m"]),
+            "length_ratio_max": np.asarray(ex["length_ratio_max"]),
+            "max_shift_m": np.asarray(ex["max_shift_m"]),
+        },
+    )
+    return r
+
+
+def _e6_al_note(cfg, s):
+    if "e6_al.n_starts" not in s:
+        return "E6 constrained (augmented Lagrangian): not run (e6_al_starts = 0)."
+    f = lambda k: f"{s[k]:.4g}" if isinstance(s.get(k), float) else str(s.get(k))
+    return (
+        f"E6 constrained: maximise the mean smooth worst case subject to {s['e6_al.n_constraints']} "
+        f"constraints (every lever arm keeps its sign at every grid posture, in units of "
+        f"{E6_LEVER_SCALE_M * 100:g} cm; every length ratio <= {cfg.e6_length_ratio:g}), the "
+        f"shifts boxed to {cfg.e6_max_shift:g} m by a sigmoid map; jaxkin.optimize."
+        f"augmented_lagrangian from {s['e6_al.n_starts']} starts at once ({cfg.e6_al_outer} "
+        f"multiplier updates x {cfg.e6_al_inner} Adam steps, learning rate "
+        f"{cfg.e6_al_learning_rate:g}, mu0 {cfg.e6_al_mu0:g}), {f('e6_al.wall_s')} s, "
+        f"{s['e6_al.evaluations']} evaluations. Converged (violation <= {cfg.e6_al_tol:g}, "
+        f"stationarity <= {cfg.e6_al_gtol:g}, complementarity, objective change) "
+        f"{f('e6_al.converged_fraction')}; exactly feasible (the checks above) "
+        f"{f('e6_al.feasible_fraction')}. Best feasible (start {s['e6_al.best_start']}): "
+        f"objective {f('e6_al.objective_best')} (the source's geometry: "
+        f"{f('e6_al.objective_source')}, exactly feasible {s['e6_al.source_exact_feasible']}, "
+        f"largest scaled constraint {f('e6_al.source_max_constraint')}; start 0, from it, ends at "
+        f"{f('e6_al.objective_start0_final')}, feasible {s['e6_al.start0_exact_feasible']}), "
+        f"exact worst-case mean {f('e6_al.best_exact_worst_mean')} (load "
+        f"{f('e6_al.best_exact_load_rel')}, velocity {f('e6_al.best_exact_vel_rel')}, acceleration "
+        f"{f('e6_al.best_exact_acc_rel')} x the source's minima), largest length ratio "
+        f"{f('e6_al.best_exact_length_ratio_max')}, smallest signed lever "
+        f"{f('e6_al.best_exact_min_signed_lever_m')} m. Differential evolution on the same "
+        f"constrained problem (scipy's constraint handling, the same box, the same wall time): "
+        f"objective {f('e6_al.baseline.objective_best')} after {f('e6_al.baseline.wall_s')} s, "
+        f"{s['e6_al.baseline.evaluations']} evaluations, {s['e6_al.baseline.generations']} "
+        f"generations, exactly feasible {s['e6_al.baseline.exact_feasible']} (largest constraint "
+        f"{f('e6_al.baseline.max_constraint')}), exact worst-case mean "
+        f"{f('e6_al.baseline.exact_worst_mean')}."
+    )
+
+
 def _chunks(fn, X, chunk, desc):
     """fn (jitted, vmapped) over the rows of X in chunks of ``chunk`` (the last one padded with
     row 0, also when X has fewer rows: every call has the shape (chunk, ...), one compilation per
@@ -842,6 +1058,8 @@ def run(cfg: Config, out: Path) -> dict:
     # E6 design gradients and optimisation
     e6, hist = _e6(ra, cfg, d4, out)
     summary.update(e6)
+    if cfg.e6_al_starts > 0:
+        summary.update(_e6_al(ra, cfg, d4, out))
 
     # E7 exact load capacity (zonogon) vs min-norm
     for k in ("biarticular", "redundant2", "redundant4"):
@@ -912,6 +1130,8 @@ def _notes(out, cfg, s):
         f"{f('e6_vel_min_initial_mps')} -> {f('e6_vel_min_final_mps')} m/s, acceleration {f('e6_acc_min_initial_mps2')} -> "
         f"{f('e6_acc_min_final_mps2')} m/s^2 after {cfg.e6_iterations} Adam steps (lever signs kept within {E6_SIGN_TOL_M * 1e3:g} mm: {s['e6_lever_signs_kept']}; smallest signed lever {f('e6_min_signed_lever_m')} m).",
         _e6_multistart_note(cfg, s),
+        "",
+        _e6_al_note(cfg, s),
         f"E7: exact (zonogon) / min-norm load capacity, median: redundant2 {f('e7_ratio_median_redundant2')}, redundant4 "
         f"{f('e7_ratio_median_redundant4')}, bi-articular {f('e7_ratio_median_biarticular')} (must be 1: non-redundant).",
         "",

@@ -80,6 +80,22 @@ def test_summary_keys_and_values(smoke):
     assert stopped == (s["e6_baseline.stopped_by"] == "budget")
     assert s["e6_baseline.budget_s"] == pytest.approx(cfg.e6_de_time_factor * s["e6_wall_s"])
     assert np.isfinite(s["e6_baseline.objective_best"])
+    # E6 constrained (augmented Lagrangian): counts, exact re-check, the baseline beside it
+    assert s["e6_al.n_starts"] == cfg.e6_al_starts
+    assert s["e6_al.evaluations"] == cfg.e6_al_starts * cfg.e6_al_outer * (cfg.e6_al_inner + 1)
+    for k in ("e6_al.converged_fraction", "e6_al.feasible_fraction"):
+        assert 0.0 <= s[k] <= 1.0
+    al = np.genfromtxt(out / "e6_al_optima.csv", delimiter=",", names=True)
+    assert al.size == cfg.e6_al_starts
+    assert s["e6_al.objective_best"] == pytest.approx(al["objective"][s["e6_al.best_start"]])
+    # the shifts are boxed: the exact shift check holds for every start by construction
+    assert np.all(al["max_shift_m"] <= cfg.e6_max_shift + 1e-12)
+    assert s["e6_al.objective_start0_final"] == pytest.approx(al["objective"][0])
+    if al["exact_feasible"][0]:  # the best feasible start is no worse than start 0
+        assert s["e6_al.objective_best"] <= al["objective"][0] + 1e-12
+    assert isinstance(s["e6_al.source_exact_feasible"], bool)
+    assert s["e6_al.baseline.budget_s"] == pytest.approx(cfg.e6_de_time_factor * s["e6_al.wall_s"])
+    assert s["e6_al.baseline.evaluations"] >= cfg.e6_de_popsize * s["e6_n_variables"]
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk) == set(s)
     for f in ("maps.csv", "sizing.csv", "stats.csv", "notes.md", "maps_joint.png", "maps_hand.png"):
