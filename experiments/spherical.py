@@ -927,6 +927,7 @@ def _alpha_problem(cfg):
     import jax.numpy as jnp
 
     from jaxkin import optimize
+    from jaxkin.numerics import safe_sqrt
 
     sm, _, _ = _mods()
     subject = sm.Subject.paper()
@@ -950,9 +951,14 @@ def _alpha_problem(cfg):
         return design_a(optimize.box(x, lo, hi))
 
     def inv_cond_F(d, R):
+        # 0 (the worst value) where the pose is out of reach or the Jacobian degenerates: there
+        # the guarded G is 0 and 3 / (|G| |G^-1|) would read +inf, i.e. "best" (a design that
+        # reaches no pose scored -inf); the safe denominator keeps the gradient NaN-free
         G = sm.jacobian(d, R)
         Ginv = sm.jacobian_inverse(d, R)
-        return 3.0 / (jnp.sqrt(jnp.sum(G * G)) * jnp.sqrt(jnp.sum(Ginv * Ginv)))
+        den = safe_sqrt(jnp.sum(G * G)) * safe_sqrt(jnp.sum(Ginv * Ginv))
+        good = sm.ik(d, R)[1] & jnp.isfinite(den) & (den > 1e-12)
+        return jnp.where(good, 3.0 / jnp.where(good, den, 1.0), 0.0)
 
     def parts(d):
         # one vmapped body per pose set, so the closed-form kinematics of a pose is computed

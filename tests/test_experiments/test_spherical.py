@@ -204,6 +204,14 @@ def test_optimize_gradient_matches_finite_differences():
     assert float(ex["softmin_inv_cond_frobenius"]) <= float(ex["worst_inv_cond_frobenius"])
     assert float(ex["softmax_torque_ratio"]) >= float(ex["peak_input_torque_Nm"]) / bound
     assert bool(sp._exact_feasible(cfg, ex, bound))  # the source's design meets the constraints
+    # twist angles where no workspace pose is reachable (D_m = 0 everywhere; found by the DE
+    # baseline): the objective was -inf ("best"), now finite and no better than the source's,
+    # with a finite gradient
+    a_bad = jnp.radians(jnp.array([74.055, 53.477, 129.679, 52.475]))
+    f_bad = float(jax.jit(lambda a: prob.objective_alpha(a, bound))(a_bad))
+    assert np.isfinite(f_bad) and f_bad > float(f(x))
+    g_bad = jax.jit(jax.grad(lambda a: prob.objective_alpha(a, bound)))(a_bad)
+    assert np.all(np.isfinite(np.asarray(g_bad)))
 
 
 @pytest.mark.slow  # large compilations (gradient of the vmapped objective, exact check, DE batch)
