@@ -6,6 +6,7 @@ does it for you).
 """
 
 from jaxkin import export, spatial
+from jaxkin.configuration import difference, integrate, neutral, random_configuration
 from jaxkin.dynamics import (
     bias_torques,
     center_of_mass,
@@ -37,20 +38,24 @@ __all__ = [
     "body_jacobian",
     "body_velocities",
     "center_of_mass",
+    "difference",
     "export",
     "forward_dynamics",
     "forward_kinematics",
     "gravity_torques",
+    "integrate",
     "joint_frames",
     "joint_wrenches",
     "kinetic_energy",
     "mass_matrix",
+    "neutral",
     "point_acceleration",
     "point_jacobian",
     "point_jdot_qdot",
     "point_position",
     "point_velocity",
     "potential_energy",
+    "random_configuration",
     "rnea",
     "spatial",
     "spatial_inertias",

@@ -8,6 +8,14 @@ L = m (v_O + omega x c), H_O = I_c omega + c x L, and f = I a + v x* h.
 
 Force/wrench convention: [moment; force]; moments about the world origin unless stated.
 
+Ball and free joints: a body's joint has a motion subspace S_i (6, nv_i) (see
+:func:`jaxkin.kinematics.multi_joint_frame`); its torques are S_i^T f_i and the mass-matrix
+block between bodies i and j (j an ancestor of i) is S_j^T I^c_i S_i, the same recursion.
+Velocities, accelerations and torques are (nv,) vectors in MuJoCo's qvel layout; a free joint's
+first three torques are the world-frame force on the body, the last three the body-frame
+moment about its origin (MuJoCo's ``qfrc_inverse``). A model's ``armature`` (nv,) adds
+armature * qdd to the torques and armature to M's diagonal, as MuJoCo's ``dof_armature``.
+
 References:
     R. Featherstone, Rigid Body Dynamics Algorithms (2008), ch. 5-6 (RNEA, CRBA).
     J. J. Craig, Introduction to Robotics (2005), sec. 6.5 (iterative Newton-Euler).
@@ -21,6 +29,7 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from jaxkin.kinematics import (
+    body_frames,
     body_motion,
     joint_frame,
     joint_frames,
@@ -28,7 +37,7 @@ from jaxkin.kinematics import (
     motion_step,
     motion_subspace,
 )
-from jaxkin.model import Model, check_q
+from jaxkin.model import Model, check_q, check_v
 from jaxkin.spatial import skew
 
 __all__ = [
@@ -125,7 +134,7 @@ UNROLL_MAX_BODIES = 6
 
 def _transmitted(model: Model, q, qd, qdd, f_ext):
     """Inward pass: the wrench each joint transmits (about the world origin) and S, p."""
-    if model.nb > UNROLL_MAX_BODIES:
+    if model.simple and model.nb > UNROLL_MAX_BODIES:
         return _transmitted_scan(model, q, qd, qdd, f_ext)
     R, p, _, S, V, A = body_motion(model, q, qd, qdd, _base_acceleration(model))
     f_ext = _check_fext(model, f_ext, R.dtype)
@@ -208,14 +217,22 @@ def rnea(model: Model, q, qd, qdd, f_ext=None):
 
     Args:
         model: the tree.
-        q, qd, qdd: (nb,) joint positions, velocities, accelerations (rad, m; per s, per s^2).
+        q: (nq,) joint positions (rad, m; quaternions (w, x, y, z) for ball/free joints).
+        qd, qdd: (nv,) joint velocities and accelerations (per s, per s^2; see
+            :class:`jaxkin.Joint` for the ball/free conventions).
         f_ext: optional (nb, 6) external spatial forces on each body, [moment; force], world
             coordinates, moment about the world origin (N m, N).
     Returns:
-        tau (nb,): joint torques (N m) / forces (N).
+        tau (nv,): joint torques (N m) / forces (N) (+ armature * qdd when the model has one).
     """
     f, S, _ = _transmitted(model, q, qd, qdd, f_ext)
-    return jnp.sum(S * f, axis=1)
+    if model.simple:
+        tau = jnp.sum(S * f, axis=1)
+    else:
+        tau = jnp.concatenate([S[i].T @ f[i] for i in range(model.nb)])
+    if model.armature is not None:
+        tau = tau + model.armature.astype(tau.dtype) * jnp.asarray(qdd, tau.dtype)
+    return tau
 
 
 def joint_wrenches(model: Model, q, qd, qdd, f_ext=None):
@@ -234,14 +251,9 @@ def joint_wrenches(model: Model, q, qd, qdd, f_ext=None):
 def spatial_inertias(model: Model, q):
     """World-frame 6x6 spatial inertia of every body about the world origin, (nb, 6, 6)."""
     R, p = joint_frames(model, q)[:2]
-    out = []
-    for i in range(model.nb):
-        m, c, Ic = _body_inertia_world(model, R, p, i)
-        cx = skew(c)
-        top = jnp.concatenate([Ic + m * cx @ cx.T, m * cx], axis=1)
-        bot = jnp.concatenate([m * cx.T, m * jnp.eye(3, dtype=R.dtype)], axis=1)
-        out.append(jnp.concatenate([top, bot], axis=0))
-    return jnp.stack(out)
+    return jnp.stack(
+        [_spatial_inertia(*_body_inertia_world(model, R, p, i)) for i in range(model.nb)]
+    )
 
 
 def mass_matrix(model: Model, q):
@@ -251,8 +263,49 @@ def mass_matrix(model: Model, q):
         model: the tree.
         q: (nb,) joint coordinates.
     Returns:
-        M (nb, nb), symmetric positive definite when every joint moves mass.
+        M (nv, nv), symmetric positive definite when every joint moves mass (+ the armature
+        on the diagonal when the model has one).
     """
+    if not model.simple:
+        M = _mass_matrix_general(model, q)
+    else:
+        M = _mass_matrix_simple(model, q)
+    if model.armature is not None:
+        M = M + jnp.diag(model.armature.astype(M.dtype))
+    return M
+
+
+def _mass_matrix_general(model: Model, q):
+    """CRBA with block columns: M[v_j, v_i] = S_j^T I^c_i S_i for j an ancestor of i."""
+    Rs, ps, _, S = body_frames(model, q)
+    R, p = jnp.stack(Rs), jnp.stack(ps)
+    I = [_spatial_inertia(*_body_inertia_world(model, R, p, i)) for i in range(model.nb)]
+    nb = model.nb
+    for i in reversed(range(nb)):
+        k = model.parents[i]
+        if k >= 0:
+            I[k] = I[k] + I[i]
+    nvs = [S[i].shape[1] for i in range(nb)]
+    blocks = [[jnp.zeros((nvs[i], nvs[j]), R.dtype) for j in range(nb)] for i in range(nb)]
+    for i in range(nb):
+        F = I[i] @ S[i]
+        for j in model.ancestors(i):
+            Bji = S[j].T @ F
+            blocks[j][i] = Bji
+            if j != i:
+                blocks[i][j] = Bji.T
+    return jnp.block(blocks)
+
+
+def _spatial_inertia(m, c, Ic):
+    """6x6 spatial inertia about the world origin of a body (m, world COM c, I_c)."""
+    cx = skew(c)
+    top = jnp.concatenate([Ic + m * cx @ cx.T, m * cx], axis=1)
+    bot = jnp.concatenate([m * cx.T, m * jnp.eye(3, dtype=c.dtype)], axis=1)
+    return jnp.concatenate([top, bot], axis=0)
+
+
+def _mass_matrix_simple(model: Model, q):
     q = check_q(model, q)
     R, p, s = joint_frames(model, q)
     S = motion_subspace(model, p, s)
@@ -274,13 +327,17 @@ def mass_matrix(model: Model, q):
 
 def gravity_torques(model: Model, q):
     """g(q) = rnea(q, 0, 0): the torques that hold the tree still against gravity."""
-    z = jnp.zeros_like(check_q(model, q))
+    q = check_q(model, q)
+    if model.simple:
+        z = jnp.zeros_like(q)
+    else:
+        z = jnp.zeros(model.nv, jnp.result_type(q.dtype, model.origin.dtype))
     return rnea(model, q, z, z)
 
 
 def bias_torques(model: Model, q, qd):
     """C(q, qd) qd + g(q) = rnea(q, qd, 0)."""
-    return rnea(model, q, qd, jnp.zeros_like(check_q(model, qd, "qd")))
+    return rnea(model, q, qd, jnp.zeros_like(check_v(model, qd, "qd")))
 
 
 def forward_dynamics(model: Model, q, qd, tau, f_ext=None):

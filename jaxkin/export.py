@@ -78,6 +78,19 @@ def to_mjcf(model: Model, name: str = "model", timestep: float = 0.001) -> str:
                 "represent it; give it a small mass"
             )
 
+    arm_all = None if model.armature is None else np.asarray(model.armature, float)
+
+    def armature_of(j):
+        if arm_all is None:
+            return "0"
+        a, b = model.v_slice[j]
+        vals = arm_all[a:b]
+        if np.any(vals != vals[0]):
+            raise ValueError(
+                f"body {j}: MuJoCo has one armature per joint, got different values {vals}"
+            )
+        return f"{vals[0]:.17g}"
+
     def emit(i, indent):
         # chain of merged massless bodies i -> ... -> last (a body with mass)
         chain = [i]
@@ -97,11 +110,37 @@ def to_mjcf(model: Model, name: str = "model", timestep: float = 0.001) -> str:
         ind2 = indent + "  "
         for j, (R_j, p_j) in zip(chain, frames):
             anchor = R_last.T @ (p_j - p_last)
+            arm = armature_of(j)
+            kind = model.kinds[j]
+            if kind == "free":
+                if len(chain) > 1 or model.parents[j] >= 0:
+                    raise ValueError(
+                        f"body {j} has a free joint that is not a root with mass of its own: "
+                        "MuJoCo needs a free joint alone on a child of the world"
+                    )
+                if np.any(origin[j] != 0) or np.any(rotation[j] != np.eye(3)):
+                    raise ValueError(
+                        f"body {j}: a free joint exports to MuJoCo only with a zero origin and "
+                        "an identity rotation (MuJoCo's free-joint qpos is the world pose)"
+                    )
+                s += f'{ind2}<joint name="j{j}" type="free" armature="{arm}" damping="0"/>\n'
+                continue
+            if kind == "ball":
+                if np.abs(R_j - R_last).max() > 1e-12:
+                    raise ValueError(
+                        f"body {j}: a ball joint merged into a body with another orientation "
+                        "cannot be written to MuJoCo (its quaternion would change frame)"
+                    )
+                s += (
+                    f'{ind2}<joint name="j{j}" type="ball" pos="{_f(anchor)}" '
+                    f'limited="false" damping="0" armature="{arm}"/>\n'
+                )
+                continue
             ax = R_last.T @ (R_j @ axis[j])
-            kind = "hinge" if model.kinds[j] == "revolute" else "slide"
+            kind = "hinge" if kind == "revolute" else "slide"
             s += (
                 f'{ind2}<joint name="j{j}" type="{kind}" pos="{_f(anchor)}" axis="{_f(ax)}" '
-                'limited="false" damping="0" armature="0"/>\n'
+                f'limited="false" damping="0" armature="{arm}"/>\n'
             )
         if mass[last] > 0 or np.any(inertia[last]):
             I = inertia[last]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxkin.kinematics import joint_frames, point_acceleration
+from jaxkin.kinematics import body_frames, joint_frames, point_acceleration
 from jaxkin.model import Model, check_q
 
 __all__ = ["point_jacobian", "body_jacobian", "point_jdot_qdot", "FRAMES"]
@@ -34,9 +34,15 @@ def point_jacobian(model: Model, q, body: int, point=(0.0, 0.0, 0.0), frame: str
         point: (3,) the point in the body's frame (m).
         frame: "world" (default) or "body": the coordinates in which v is expressed.
     Returns:
-        J (3, nb).
+        J (3, nv) (columns in the qvel layout for ball/free joints).
     """
     _check(model, body, frame)
+    if not model.simple:
+        Rs, ps, _, S = body_frames(model, q)
+        x = ps[body] + Rs[body] @ jnp.asarray(point, dtype=Rs[0].dtype)
+        # point velocity per unit rate: v_O + omega x x, from the spatial columns at the origin
+        J = _general_columns(model, body, S, lambda Sj: Sj[3:] + jnp.cross(Sj[:3], x, axis=0))
+        return J if frame == "world" else Rs[body].T @ J
     q = check_q(model, q)
     R, p, s = joint_frames(model, q)
     x = p[body] + R[body] @ jnp.asarray(point, dtype=R.dtype)
@@ -53,9 +59,42 @@ def point_jacobian(model: Model, q, body: int, point=(0.0, 0.0, 0.0), frame: str
     return J if frame == "world" else R[body].T @ J
 
 
+def _general_columns(model: Model, body: int, S, col):
+    """Stack col(S_j) (k, nv_j) for the ancestors j of body, zeros elsewhere: (k, nv)."""
+    anc = set(model.ancestors(body))
+    blocks = []
+    k = None
+    for j in range(model.nb):
+        if j in anc:
+            blocks.append(col(S[j]))
+            k = blocks[-1].shape[0]
+        else:
+            blocks.append(None)
+    return jnp.concatenate(
+        [
+            jnp.zeros((k, S[j].shape[1]), S[j].dtype) if b is None else b
+            for j, b in enumerate(blocks)
+        ],
+        axis=1,
+    )
+
+
 def body_jacobian(model: Model, q, body: int, frame: str = "world"):
-    """Jacobian of the body's angular velocity and its origin's velocity, (6, nb) [w; v]."""
+    """Jacobian of the body's angular velocity and its origin's velocity, (6, nv) [w; v]."""
     _check(model, body, frame)
+    if not model.simple:
+        Rs, ps, _, S = body_frames(model, q)
+        x = ps[body]
+        J = _general_columns(
+            model,
+            body,
+            S,
+            lambda Sj: jnp.concatenate([Sj[:3], Sj[3:] + jnp.cross(Sj[:3], x, axis=0)]),
+        )
+        if frame == "body":
+            Rb = Rs[body]
+            J = jnp.concatenate([Rb.T @ J[:3], Rb.T @ J[3:]], axis=0)
+        return J
     q = check_q(model, q)
     R, p, s = joint_frames(model, q)
     anc = set(model.ancestors(body))

@@ -1,5 +1,9 @@
 """Forward kinematics of a kinematic tree: body poses, joint axes, velocities, accelerations.
 
+Ball and free joints (see :class:`jaxkin.Joint` for their coordinates) take the general path
+(:func:`multi_joint_frame`, per-body motion subspaces S_i (6, nv_i)); a model of revolute and
+prismatic joints only keeps the one-coordinate path, specialised at trace time.
+
 All outputs are in world coordinates. Spatial velocities/accelerations of a body are given at
 the world origin (Featherstone's convention in the world frame): ``V = [omega; v_O]`` with v_O
 the velocity of the body-fixed point that coincides with the world origin. Use
@@ -14,8 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.model import Model, check_q
-from jaxkin.spatial import rot_axis
+from jaxkin.model import Model, check_q, check_v
+from jaxkin.spatial import quat_to_matrix, rot_axis, skew
 
 __all__ = [
     "forward_kinematics",
@@ -24,6 +28,8 @@ __all__ = [
     "body_motion",
     "BodyMotion",
     "joint_frame",
+    "multi_joint_frame",
+    "body_frames",
     "motion_axis",
     "motion_subspace",
     "motion_step",
@@ -113,16 +119,103 @@ def joint_frame(
     return R, pj + s_w * q, s_w
 
 
+def multi_joint_frame(kind: str, R_parent, p_parent, rotation, origin, q, rot_identity=False):
+    """One outward step for a ball or free joint: the body's world pose and motion subspace.
+
+    ball: R = R_f Rq(q), p = p_f; free: R = R_f Rq(q[3:]), p = p_f + R_f q[:3], with
+    (p_f, R_f) = (p_parent + R_parent o, R_parent R_0) the joint frame in the world and Rq the
+    rotation of a (w, x, y, z) quaternion (normalised, as MuJoCo does).
+
+    Args:
+        kind: "ball" or "free" (static).
+        R_parent, p_parent: the parent's world pose, or None for the world.
+        rotation, origin: (3, 3) R_0 and (3,) o, the joint frame in the parent frame.
+        q: (4,) quaternion (ball) or (7,) position and quaternion (free).
+        rot_identity: True when R_0 is known to be the identity.
+    Returns:
+        (R (3, 3), p (3,), S): S (6, nv) the world-frame motion subspace at the world origin,
+        [angular; linear] per unit velocity: ball, the three body-frame rotation rates about p,
+        S = [R; [p]x R]; free, first the three translation rates along the joint frame's axes,
+        [0; R_f], then the three body-frame rotation rates.
+    """
+    if rot_identity:
+        Rf = R_parent
+    else:
+        Rf = rotation if R_parent is None else R_parent @ rotation
+    pj = origin if R_parent is None else p_parent + R_parent @ origin
+    quat = q if kind == "ball" else q[3:]
+    Rq = quat_to_matrix(quat)
+    R = Rq if Rf is None else Rf @ Rq
+    if kind == "ball":
+        p = pj
+    else:
+        p = pj + (q[:3] if Rf is None else Rf @ q[:3])
+    S_rot = jnp.concatenate([R, skew(p) @ R], axis=0)
+    if kind == "ball":
+        return R, p, S_rot
+    Rf3 = jnp.eye(3, dtype=R.dtype) if Rf is None else Rf
+    S_lin = jnp.concatenate([jnp.zeros((3, 3), R.dtype), Rf3], axis=0)
+    return R, p, jnp.concatenate([S_lin, S_rot], axis=1)
+
+
+def body_frames(model: Model, q):
+    """The pose pass for any model: per-body R, p, joint axis s and motion subspace S_i.
+
+    Args:
+        model: the tree (any joint kinds).
+        q: (nq,) joint coordinates.
+    Returns:
+        (R list of (3, 3), p list of (3,), s list of (3,) (zero for ball/free), S list of
+        (6, nv_i)), world frame, body order.
+    """
+    q = check_q(model, q)
+    Rs, ps, ss, Ss = [], [], [], []
+    for i in range(model.nb):
+        k = model.parents[i]
+        a, b = model.q_slice[i]
+        kind = model.kinds[i]
+        Rp = None if k < 0 else Rs[k]
+        pp = None if k < 0 else ps[k]
+        if kind in ("revolute", "prismatic"):
+            R, p, s = joint_frame(
+                Rp,
+                pp,
+                model.rotation[i],
+                model.origin[i],
+                model.axis[i],
+                q[a],
+                kind == "revolute",
+                axis_code=model.axis_code[i],
+                axis_sign=model.axis_sign[i],
+                rot_identity=model.rot_identity[i],
+            )
+            S = motion_axis(p, s, kind == "revolute")[:, None]
+        else:
+            R, p, S = multi_joint_frame(
+                kind, Rp, pp, model.rotation[i], model.origin[i], q[a:b], model.rot_identity[i]
+            )
+            s = jnp.zeros(3, R.dtype)
+        Rs.append(R)
+        ps.append(p)
+        ss.append(s)
+        Ss.append(S)
+    return Rs, ps, ss, Ss
+
+
 def joint_frames(model: Model, q):
     """Per-body world pose and world joint axis (the pose pass, :func:`joint_frame` per body).
 
     Args:
         model: the tree.
-        q: (nb,) joint coordinates (rad or m).
+        q: (nq,) joint coordinates (rad or m; quaternions for ball/free joints).
     Returns:
         R (nb, 3, 3) body orientations, p (nb, 3) body origins (= joint origins after a
-        prismatic displacement), s (nb, 3) unit joint axes, world frame.
+        prismatic displacement), s (nb, 3) unit joint axes (zero rows for ball/free joints),
+        world frame.
     """
+    if not model.simple:
+        Rs, ps, ss, _ = body_frames(model, q)
+        return jnp.stack(Rs), jnp.stack(ps), jnp.stack(ss)
     q = check_q(model, q)
     Rs, ps, ss = [], [], []
     for i in range(model.nb):
@@ -216,7 +309,7 @@ class BodyMotion(NamedTuple):
 
     Attributes:
         R: (nb, 3, 3) orientations. p: (nb, 3) origins (m). s: (nb, 3) unit joint axes.
-        S: (nb, 6) motion subspaces. V: (nb, 6) spatial velocities [omega; v_O].
+        S: (nb, 6) motion subspaces; for a model with ball/free joints, a tuple of (6, nv_i). V: (nb, 6) spatial velocities [omega; v_O].
         A: (nb, 6) spatial accelerations [omega_dot; a_O] (None when no qdd was given).
     """
 
@@ -244,6 +337,8 @@ def body_motion(model: Model, q, qd, qdd=None, base_acceleration=None) -> BodyMo
         :class:`BodyMotion`; the accelerations (including ``base_acceleration``) give the
         classical point accelerations by :func:`point_acceleration`'s formula.
     """
+    if not model.simple:
+        return _body_motion_general(model, q, qd, qdd, base_acceleration)
     qd = check_q(model, qd, "qd")
     if qdd is not None:
         qdd = check_q(model, qdd, "qdd")
@@ -263,6 +358,53 @@ def body_motion(model: Model, q, qd, qdd=None, base_acceleration=None) -> BodyMo
         V.append(Vi)
         A.append(Ai)
     return BodyMotion(R, p, s, S, jnp.stack(V), None if qdd is None else jnp.stack(A))
+
+
+def _body_motion_general(model: Model, q, qd, qdd, base_acceleration) -> BodyMotion:
+    """:func:`body_motion` for any joint kinds: v_i = v_k + S_i u_i, a_i = a_k + S_i du_i + c_i.
+
+    c_i = v_i x (S_i u_i) for the joints whose motion axes are fixed in the body (revolute,
+    prismatic, ball); a free joint's translation axes are fixed in the parent instead, so
+    c_i = v_k x (S_lin u_lin) + v_i x (S_rot u_rot) (Featherstone eq. 5.7 with S-dot per
+    column; with a world parent this is MuJoCo's cdof_dot).
+    """
+    qd = check_v(model, qd, "qd")
+    if qdd is not None:
+        qdd = check_v(model, qdd, "qdd")
+    Rs, ps, ss, Ss = body_frames(model, q)
+    dt = Rs[0].dtype
+    a0 = None if base_acceleration is None else jnp.asarray(base_acceleration).astype(dt)
+    V, A = [], []
+    for i in range(model.nb):
+        k = model.parents[i]
+        a, b = model.v_slice[i]
+        S = Ss[i]
+        Vp = None if k < 0 else V[k]
+        vJ = S @ qd[a:b]
+        Vi = vJ if Vp is None else Vp + vJ
+        Ai = None
+        if qdd is not None:
+            if model.kinds[i] == "free":
+                vlin = S[:, :3] @ qd[a : a + 3]
+                c = _crm_mul(Vi, vJ - vlin)
+                if Vp is not None:
+                    c = c + _crm_mul(Vp, vlin)
+            else:
+                c = _crm_mul(Vi, vJ)
+            Ai = S @ qdd[a:b] + c
+            Ap = a0 if k < 0 else A[k]
+            if Ap is not None:
+                Ai = Ap + Ai
+        V.append(Vi)
+        A.append(Ai)
+    return BodyMotion(
+        jnp.stack(Rs),
+        jnp.stack(ps),
+        jnp.stack(ss),
+        tuple(Ss),
+        jnp.stack(V),
+        None if qdd is None else jnp.stack(A),
+    )
 
 
 def body_velocities(model: Model, q, qd):

@@ -28,16 +28,34 @@ from jaxkin.numerics import concrete
 
 __all__ = ["Joint", "Body", "Model", "JOINT_KINDS"]
 
-JOINT_KINDS = ("revolute", "prismatic")
+JOINT_KINDS = ("revolute", "prismatic", "ball", "free")
+# coordinates (nq) and velocities (nv) of each joint kind
+JOINT_NQ = {"revolute": 1, "prismatic": 1, "ball": 4, "free": 7}
+JOINT_NV = {"revolute": 1, "prismatic": 1, "ball": 3, "free": 6}
 
 
 @dataclasses.dataclass(frozen=True)
 class Joint:
-    """A one-DOF joint.
+    """A joint: one-DOF ("revolute", "prismatic") or multi-DOF ("ball", "free").
+
+    Coordinates and velocities follow MuJoCo's conventions (quaternions ordered (w, x, y, z)):
+
+    - "revolute" / "prismatic": q = angle (rad) / displacement (m) about / along ``axis``.
+    - "ball": q = unit quaternion (4,), the body's orientation in the joint frame; v = angular
+      velocity (3,), rad/s, in the body frame (MuJoCo's ball joint; Pinocchio's
+      JointModelSpherical with its quaternion reordered (x, y, z, w)).
+    - "free": q = (position (3,) m, unit quaternion (4,)), the body origin's position and the
+      body's orientation in the joint frame; v = (linear velocity (3,) of the body origin, m/s,
+      in the joint frame; angular velocity (3,), rad/s, in the body frame). With the joint frame
+      the world (parent -1, zero origin, identity rotation) this is MuJoCo's free joint
+      (``qvel[0:3]`` world linear velocity of the body origin, ``qvel[3:6]`` body angular
+      velocity). Pinocchio's JointModelFreeFlyer uses the body frame for both: v_lin_pin =
+      R^T v_lin (see ``tests/test_jaxkin/test_free_joints.py`` for the mapping).
 
     Args:
-        kind: "revolute" or "prismatic".
-        axis: unit 3-vector, in the joint frame.
+        kind: one of :data:`JOINT_KINDS`.
+        axis: unit 3-vector, in the joint frame (revolute, prismatic); ignored (may be None)
+            for "ball" and "free".
         parent: index of the parent body (-1 = world); must be smaller than this joint's index.
         origin: (3,) m, the joint frame's origin in the parent body's frame at q = 0.
         rotation: (3, 3) or None (identity), the joint frame's orientation in the parent frame.
@@ -45,7 +63,7 @@ class Joint:
     """
 
     kind: str
-    axis: Sequence[float]
+    axis: Sequence[float] | None = None
     parent: int = -1
     origin: Sequence[float] = (0.0, 0.0, 0.0)
     rotation: object = None
@@ -69,9 +87,15 @@ class Model:
     """A kinematic tree; body i moves with joint i. Build with :meth:`Model.from_tree`.
 
     Leaves (arrays): ``axis (nb, 3)``, ``origin (nb, 3)``, ``rotation (nb, 3, 3)``, ``mass (nb,)``,
-    ``com (nb, 3)``, ``inertia (nb, 3, 3)``, ``gravity (3,)``.
+    ``com (nb, 3)``, ``inertia (nb, 3, 3)``, ``gravity (3,)``, ``armature`` (None or (nv,):
+    rotor inertia per velocity coordinate, kg m^2 or kg, added to the mass matrix's diagonal
+    and to the torques as armature * qdd, as MuJoCo's ``dof_armature``).
     Static: ``parents``, ``kinds``, ``axis_code`` (0/1/2 = x/y/z, -1 generic), ``axis_sign``,
     ``rot_identity``, ``massless``, ``names``.
+
+    Body i's coordinates are ``q[q_slice[i][0]:q_slice[i][1]]`` and its velocities
+    ``v[v_slice[i][0]:v_slice[i][1]]`` (contiguous, in body order, as MuJoCo's qpos/qvel); a
+    model of revolute and prismatic joints only has nq = nv = nb and q_slice[i] = (i, i + 1).
     """
 
     axis: jax.Array
@@ -81,6 +105,7 @@ class Model:
     com: jax.Array
     inertia: jax.Array
     gravity: jax.Array
+    armature: jax.Array | None = None
     parents: tuple = dataclasses.field(metadata=dict(static=True), default=())
     kinds: tuple = dataclasses.field(metadata=dict(static=True), default=())
     axis_code: tuple = dataclasses.field(metadata=dict(static=True), default=())
@@ -93,6 +118,39 @@ class Model:
     def nb(self) -> int:
         """Number of bodies (= joints = coordinates)."""
         return len(self.parents)
+
+    @property
+    def simple(self) -> bool:
+        """True when every joint is revolute or prismatic (one coordinate per body)."""
+        return all(k in ("revolute", "prismatic") for k in self.kinds)
+
+    @property
+    def nq(self) -> int:
+        """Number of configuration coordinates (quaternions count 4)."""
+        return sum(JOINT_NQ[k] for k in self.kinds)
+
+    @property
+    def nv(self) -> int:
+        """Number of velocity coordinates (degrees of freedom)."""
+        return sum(JOINT_NV[k] for k in self.kinds)
+
+    @property
+    def q_slice(self) -> tuple:
+        """(start, stop) of each body's coordinates in q."""
+        out, a = [], 0
+        for k in self.kinds:
+            out.append((a, a + JOINT_NQ[k]))
+            a += JOINT_NQ[k]
+        return tuple(out)
+
+    @property
+    def v_slice(self) -> tuple:
+        """(start, stop) of each body's velocities in v (and of its torques)."""
+        out, a = [], 0
+        for k in self.kinds:
+            out.append((a, a + JOINT_NV[k]))
+            a += JOINT_NV[k]
+        return tuple(out)
 
     @property
     def children(self) -> tuple:
@@ -119,6 +177,7 @@ class Model:
         gravity=(0.0, 0.0, -9.81),
         dtype=None,
         exploit_structure: bool = True,
+        armature=None,
     ) -> Model:
         """Build a Model from joints and bodies (body i moves with joint i).
 
@@ -129,6 +188,8 @@ class Model:
             dtype: float dtype of the leaves (default: JAX's default float).
             exploit_structure: fold coordinate axes, identity placements and zero masses at
                 build time (see the module docstring).
+            armature: None or (nv,) rotor inertias (kg m^2 or kg) per velocity coordinate,
+                added to the mass matrix's diagonal (MuJoCo's ``dof_armature``).
         Raises:
             ValueError: mismatched lengths, a bad parent index, an unknown joint kind, a
                 non-unit axis, a negative mass, a non-symmetric or non-PSD inertia, bad shapes.
@@ -154,11 +215,14 @@ class Model:
                 raise ValueError(
                     f"joints[{i}].parent must be -1 (world) or an earlier body index < {i}, got {p}"
                 )
-            ax = jnp.asarray(jt.axis, dtype=dtype)
+            multi = jt.kind in ("ball", "free")
+            if jt.axis is None and not multi:
+                raise ValueError(f"joints[{i}].axis is required for a {jt.kind} joint")
+            ax = jnp.zeros(3, dtype) if multi else jnp.asarray(jt.axis, dtype=dtype)
             if ax.shape != (3,):
                 raise ValueError(f"joints[{i}].axis must have shape (3,), got {ax.shape}")
             code, sign = -1, 1
-            axc = concrete(jt.axis)
+            axc = None if multi else concrete(jt.axis)
             if axc is not None:
                 axc = axc.astype(float)
                 if abs(np.linalg.norm(axc) - 1.0) > 1e-6:
@@ -236,6 +300,17 @@ class Model:
         g = jnp.asarray(gravity, dtype=dtype)
         if g.shape != (3,):
             raise ValueError(f"gravity must have shape (3,), got {g.shape}")
+        nv = sum(JOINT_NV[k] for k in kinds)
+        arm = None
+        if armature is not None:
+            arm = jnp.asarray(armature, dtype=dtype)
+            if arm.shape != (nv,):
+                raise ValueError(f"armature must have shape (nv,) = ({nv},), got {arm.shape}")
+            ac = concrete(armature)
+            if ac is not None and (
+                np.any(np.asarray(ac, float) < 0) or not np.all(np.isfinite(ac))
+            ):
+                raise ValueError("armature must be finite and >= 0")
         return Model(
             axis=jnp.stack(axes),
             origin=jnp.stack(origins),
@@ -244,6 +319,7 @@ class Model:
             com=jnp.stack(coms),
             inertia=jnp.stack(inertias),
             gravity=g,
+            armature=arm,
             parents=tuple(parents),
             kinds=tuple(kinds),
             axis_code=tuple(codes),
@@ -258,12 +334,28 @@ class Model:
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
 
 
-def check_q(model: Model, x, name: str = "q"):
-    """x as an array of shape (nb,); ValueError naming ``name`` otherwise."""
+def check_q(model: Model, x, name: str = "q", coords: bool | None = None):
+    """x as an array of shape (nq,) (= (nb,) without ball/free joints); ValueError naming
+    ``name`` otherwise. For a velocity-like argument of a model with ball/free joints use
+    :func:`check_v` (``coords``: True for a configuration, default ``name == "q"``)."""
     x = jnp.asarray(x)
-    if x.shape != (model.nb,):
+    coords = name == "q" if coords is None else coords
+    n = model.nq if coords else model.nv
+    if x.shape != (n,):
+        what = "nq" if coords else "nv"
         raise ValueError(
-            f"{name} must have shape ({model.nb},) for this model (no batch axis: use jax.vmap), "
-            f"got {x.shape}"
+            f"{name} must have shape ({what},) = ({n},) for this model (no batch axis: use "
+            f"jax.vmap), got {x.shape}"
+        )
+    return x
+
+
+def check_v(model: Model, x, name: str = "qd"):
+    """x as an array of shape (nv,); ValueError naming ``name`` otherwise."""
+    x = jnp.asarray(x)
+    if x.shape != (model.nv,):
+        raise ValueError(
+            f"{name} must have shape (nv,) = ({model.nv},) for this model (no batch axis: use "
+            f"jax.vmap), got {x.shape}"
         )
     return x
