@@ -329,6 +329,38 @@ class Model:
             names=tuple(names),
         )
 
+    @staticmethod
+    def from_mjcf(source, dtype=None, exploit_structure: bool = True, strict: bool = False):
+        """A Model from an MJCF file, an MJCF string or a ``mujoco.MjModel``, compiled by MuJoCo.
+
+        The Model keeps MuJoCo's qpos/qvel layout and conventions (``MjData.qpos``, ``qvel``,
+        ``qacc`` pass to :func:`jaxkin.rnea` unchanged; its torques equal ``qfrc_inverse`` with
+        passive forces and constraints disabled, see :func:`jaxkin.io.mjcf.rigid_body_only`).
+        Joint names are kept (``model.names``); :func:`jaxkin.io.mjcf.load` also returns where
+        each MuJoCo body sits. See :mod:`jaxkin.io.mjcf` for the mapping, and for the elements
+        that are ignored with a warning (tendons, equality constraints, actuators with
+        activation dynamics, gravity compensation, fluid forces) or refused (flexes).
+
+        Args:
+            source: path (.xml) or XML string or ``mujoco.MjModel``.
+            dtype: float dtype of the leaves; exploit_structure: as in :meth:`from_tree`.
+            strict: raise ValueError instead of warning for an ignored element.
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: a malformed file (MuJoCo's message, with the file name), an element
+                that cannot be represented.
+        """
+        from jaxkin.io.mjcf import from_mjcf
+
+        return from_mjcf(source, dtype=dtype, exploit_structure=exploit_structure, strict=strict)
+
+    @staticmethod
+    def from_urdf(path, dtype=None, exploit_structure: bool = True, strict: bool = False):
+        """A Model from a URDF file, compiled by MuJoCo's URDF parser (as :meth:`from_mjcf`)."""
+        from jaxkin.io.mjcf import from_urdf
+
+        return from_urdf(path, dtype=dtype, exploit_structure=exploit_structure, strict=strict)
+
     def astype(self, dtype) -> Model:
         """The same model with every leaf cast to ``dtype``."""
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
