@@ -550,6 +550,10 @@ def rnea(
     Raises:
         ValueError: shapes that do not match the model, a non-positive chunk.
     """
+    if not model.simple:  # ball/free joints: the general path, vmapped
+        from jaxkin.dynamics import rnea as _rnea_one
+
+        return jax.vmap(lambda q, qd, qdd, f: _rnea_one(model, q, qd, qdd, f))(Q, QD, QDD, f_ext)
     nb = model.nb
     Q, QD, QDD = (jnp.asarray(x) for x in (Q, QD, QDD))
     dtype = jnp.result_type(Q, QD, QDD)
