@@ -63,7 +63,8 @@ def random_state(model, seed):
 
 @pytest.fixture(scope="module")
 def tree():
-    return random_tree(3)
+    # small (compile time): a free root, a ball below it, a revolute below the ball
+    return random_tree(3, ("free", "ball", "revolute"))
 
 
 @pytest.fixture(scope="module")
@@ -268,9 +269,9 @@ def test_gradients_finite_at_identity_quaternion(tree):
 
 
 def test_jit_vmap_one_trace_and_float32(tree):
-    keys = jax.random.split(jax.random.PRNGKey(0), 4)
+    keys = jax.random.split(jax.random.PRNGKey(0), 3)
     Q = jax.vmap(lambda k: jk.random_configuration(tree, k))(keys)
-    V = np.random.default_rng(1).normal(size=(4, tree.nv))
+    V = np.random.default_rng(1).normal(size=(3, tree.nv))
     out = check_jit_vmap(lambda q, v: jk.rnea(tree, q, v, v), (Q, V), (0, 0), atol=1e-10)
     m32 = tree.astype(jnp.float32)
     out32 = jax.vmap(lambda q, v: jk.rnea(m32, q, v, v))(Q.astype(np.float32), V.astype(np.float32))
