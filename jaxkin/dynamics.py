@@ -36,6 +36,7 @@ from jaxkin.kinematics import (
     motion_axis,
     motion_step,
     motion_subspace,
+    multi_joint_frame,
 )
 from jaxkin.model import Model, check_q, check_v
 from jaxkin.spatial import skew
@@ -134,8 +135,10 @@ UNROLL_MAX_BODIES = 6
 
 def _transmitted(model: Model, q, qd, qdd, f_ext):
     """Inward pass: the wrench each joint transmits (about the world origin) and S, p."""
-    if model.simple and model.nb > UNROLL_MAX_BODIES:
-        return _transmitted_scan(model, q, qd, qdd, f_ext)
+    if model.nb > UNROLL_MAX_BODIES:
+        if model.simple:
+            return _transmitted_scan(model, q, qd, qdd, f_ext)
+        return _transmitted_mixed(model, q, qd, qdd, f_ext)
     R, p, _, S, V, A = body_motion(model, q, qd, qdd, _base_acceleration(model))
     f_ext = _check_fext(model, f_ext, R.dtype)
     f = []
@@ -191,25 +194,129 @@ def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
         jnp.zeros((nb, 6), dt) if f_ext is None else f_ext,
     )
 
-    def outward(carry, x):
-        Rs, ps, Vs, As = carry
-        i, k, is_rev, axis, origin, rotation, m, com, inertia, qi, qdi, qddi, fx = x
-        R, p, s = joint_frame(Rs[k], ps[k], rotation, origin, axis, qi, is_rev)
-        S = motion_axis(p, s, is_rev)
-        V, A = motion_step(S, qdi, qddi, Vs[k], As[k])
-        f = body_force(*world_inertia(m, com, inertia, R, p), V, A) - fx
-        carry = (Rs.at[i].set(R), ps.at[i].set(p), Vs.at[i].set(V), As.at[i].set(A))
-        return carry, (S, p, f)
-
-    _, (S, p, f) = jax.lax.scan(outward, carry0, xs)
-
-    def inward(F, x):
-        i, k = x
-        return F.at[k].set(_inward_step(F[k], F[i])), None
-
+    _, (S, p, f) = jax.lax.scan(_scan_outward, carry0, xs)
     F0 = jnp.concatenate([f, jnp.zeros((1, 6), dt)])
-    F, _ = jax.lax.scan(inward, F0, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
+    F, _ = jax.lax.scan(_scan_inward, F0, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
     return F[:nb], S, p
+
+
+def _scan_outward(carry, x):
+    """One scan step of the outward pass for a one-coordinate body (kind traced)."""
+    Rs, ps, Vs, As = carry
+    i, k, is_rev, axis, origin, rotation, m, com, inertia, qi, qdi, qddi, fx = x
+    R, p, s = joint_frame(Rs[k], ps[k], rotation, origin, axis, qi, is_rev)
+    S = motion_axis(p, s, is_rev)
+    V, A = motion_step(S, qdi, qddi, Vs[k], As[k])
+    f = body_force(*world_inertia(m, com, inertia, R, p), V, A) - fx
+    carry = (Rs.at[i].set(R), ps.at[i].set(p), Vs.at[i].set(V), As.at[i].set(A))
+    return carry, (S, p, f)
+
+
+def _scan_inward(F, x):
+    """One scan step of the inward pass: f_k += f_i (slot k = nb is the world)."""
+    i, k = x
+    return F.at[k].set(_inward_step(F[k], F[i])), None
+
+
+def _segments(model: Model):
+    """Body order cut into runs of one-coordinate bodies and single ball/free bodies."""
+    segs = []
+    for i, kind in enumerate(model.kinds):
+        one = kind in ("revolute", "prismatic")
+        if one and segs and segs[-1][0] == "run":
+            segs[-1][1].append(i)
+        else:
+            segs.append(("run" if one else kind, [i]))
+    return segs
+
+
+def _transmitted_mixed(model: Model, q, qd, qdd, f_ext):
+    """_transmitted for a large model with ball/free joints: each run of one-coordinate bodies
+    is a lax.scan (the steps of :func:`_transmitted_scan`), each ball/free body one unrolled
+    step between them (:func:`jaxkin.kinematics.multi_joint_frame`, the free joint's S-dot term
+    of :func:`jaxkin.kinematics.body_motion`), all on one slot carry; then one inward scan.
+
+    Returns:
+        (f (nb, 6), S list of (6, nv_i), p (nb, 3)), as :func:`_transmitted`.
+    """
+    q = check_q(model, q)
+    qd = check_v(model, qd, "qd")
+    qdd = check_v(model, qdd, "qdd")
+    nb = model.nb
+    dt = jnp.result_type(q.dtype, model.origin.dtype)
+    f_ext = _check_fext(model, f_ext, dt)
+    q, qd, qdd = q.astype(dt), qd.astype(dt), qdd.astype(dt)
+    parent = np.array([nb if k < 0 else k for k in model.parents], dtype=np.int32)
+    rev = np.array([k == "revolute" for k in model.kinds], dtype=bool)
+    fx_all = jnp.zeros((nb, 6), dt) if f_ext is None else f_ext
+    carry = (
+        jnp.broadcast_to(jnp.eye(3, dtype=dt), (nb + 1, 3, 3)),
+        jnp.zeros((nb + 1, 3), dt),
+        jnp.zeros((nb + 1, 6), dt),
+        jnp.broadcast_to(_base_acceleration(model).astype(dt), (nb + 1, 6)),
+    )
+    F0 = jnp.zeros((nb + 1, 6), dt)
+    S_all = [None] * nb
+    for kind, idx in _segments(model):
+        ix = np.asarray(idx)
+        if kind == "run":
+            qi = np.array([model.q_slice[i][0] for i in idx])
+            vi = np.array([model.v_slice[i][0] for i in idx])
+            xs = (
+                jnp.asarray(ix),
+                jnp.asarray(parent[ix]),
+                jnp.asarray(rev[ix]),
+                model.axis[ix].astype(dt),
+                model.origin[ix].astype(dt),
+                model.rotation[ix].astype(dt),
+                model.mass[ix].astype(dt),
+                model.com[ix].astype(dt),
+                model.inertia[ix].astype(dt),
+                q[qi],
+                qd[vi],
+                qdd[vi],
+                fx_all[ix],
+            )
+            carry, (S, _, f) = jax.lax.scan(_scan_outward, carry, xs)
+            F0 = F0.at[ix].set(f)
+            for j, i in enumerate(idx):
+                S_all[i] = S[j][:, None]
+            continue
+        i = idx[0]
+        k = int(parent[i])
+        Rs, ps, Vs, As = carry
+        a, b = model.q_slice[i]
+        va, vb = model.v_slice[i]
+        R, p, S = multi_joint_frame(
+            kind, Rs[k], ps[k], model.rotation[i].astype(dt), model.origin[i].astype(dt), q[a:b]
+        )
+        vJ = S @ qd[va:vb]
+        V = Vs[k] + vJ
+        if kind == "free":
+            vlin = S[:, :3] @ qd[va : va + 3]
+            c = _crm(V, vJ - vlin) + _crm(Vs[k], vlin)
+        else:
+            c = _crm(V, vJ)
+        A = As[k] + S @ qdd[va:vb] + c
+        f = -fx_all[i]
+        if not model.massless[i]:
+            mi = model.mass[i].astype(dt)
+            f = f + body_force(
+                *world_inertia(mi, model.com[i].astype(dt), model.inertia[i].astype(dt), R, p),
+                V,
+                A,
+            )
+        F0 = F0.at[i].set(f)
+        S_all[i] = S
+        carry = (Rs.at[i].set(R), ps.at[i].set(p), Vs.at[i].set(V), As.at[i].set(A))
+    F, _ = jax.lax.scan(_scan_inward, F0, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
+    return F[:nb], S_all, carry[1][:nb]
+
+
+def _crm(V, M):
+    """V x M for spatial motion vectors [angular; linear]."""
+    w, v = V[:3], V[3:]
+    return jnp.concatenate([jnp.cross(w, M[:3]), jnp.cross(w, M[3:]) + jnp.cross(v, M[:3])])
 
 
 def rnea(model: Model, q, qd, qdd, f_ext=None):

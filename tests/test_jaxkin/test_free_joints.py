@@ -317,3 +317,50 @@ def test_bad_inputs(tree):
                 [jk.Joint("free", origin=(1.0, 0, 0))], [jk.Body(1.0, inertia=(1, 1, 1))]
             )
         )
+
+
+LARGE_KINDS = ("free", "revolute", "revolute", "ball", "prismatic", "revolute", "ball", "revolute")
+
+
+def test_large_tree_scan_path_matches_mujoco():
+    """Above UNROLL_MAX_BODIES a model with ball/free joints runs as scans over its runs of
+    one-coordinate bodies with the ball/free bodies between them: same torques as MuJoCo."""
+    from jaxkin import dynamics
+
+    model = random_tree(21, LARGE_KINDS)
+    assert model.nb > dynamics.UNROLL_MAX_BODIES
+    mm, d = mujoco_of(model)
+    q, v, a = random_state(model, 21)
+    d.qpos[:], d.qvel[:], d.qacc[:] = q, v, a
+    mujoco.mj_inverse(mm, d)
+    tau, W = jax.jit(lambda q, v, a: (jk.rnea(model, q, v, a), jk.joint_wrenches(model, q, v, a)))(
+        q, v, a
+    )
+    assert_close(tau, d.qfrc_inverse, TOL_MJ, what="scan path vs mj_inverse")
+    # the free root transmits the whole wrench: force (world) and moment (body frame)
+    R0 = np.asarray(jk.forward_kinematics(model, q)[0][0])
+    assert_close(W[0, 3:], tau[:3], 1e-10)
+    assert_close(R0.T @ W[0, :3], tau[3:6], 1e-10)
+
+
+@pytest.mark.slow
+def test_large_tree_scan_path_external_forces():
+    """The external forces enter as -sum_i J_i^T f_i (J_i body i's Jacobian at the world
+    origin)."""
+    model = random_tree(21, LARGE_KINDS)
+    q, v, a = random_state(model, 21)
+    f_ext = np.random.default_rng(21).normal(size=(model.nb, 6))
+
+    @jax.jit
+    def run(q, v, a, f):
+        tau, tau_f = jk.rnea(model, q, v, a), jk.rnea(model, q, v, a, f)
+        _, p = jk.forward_kinematics(model, q)
+        gen = 0.0
+        for i in range(model.nb):
+            J = jk.body_jacobian(model, q, i)
+            Jv_origin = J[3:] + jnp.cross(p[i], J[:3], axis=0)  # v_O = v_p - w x p
+            gen = gen + J[:3].T @ f[i, :3] + Jv_origin.T @ f[i, 3:]
+        return tau, tau_f, gen
+
+    tau, tau_f, gen = run(q, v, a, f_ext)
+    assert_close(tau_f, tau - gen, 1e-10, what="external forces")
