@@ -456,7 +456,8 @@ def forward_dynamics(model: Model, q, qd, tau, f_ext=None):
 
 
 def kinetic_energy(model: Model, q, qd):
-    """Kinetic energy (J) summed over bodies, from the body velocities."""
+    """Kinetic energy (J) summed over bodies, from the body velocities (qd: (nv,)). The
+    armature's rotor energy 0.5 sum(armature qd^2) is not included."""
     R, p, _, _, V, _ = body_motion(model, q, qd)
     T = jnp.zeros((), R.dtype)
     for i in range(model.nb):

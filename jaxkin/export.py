@@ -58,7 +58,13 @@ def to_mjcf(model: Model, name: str = "model", timestep: float = 0.001) -> str:
         The MJCF document as a string.
     Raises:
         ValueError: ``model`` has a massless body (zero mass and inertia) that has no child or
-            several children (MuJoCo cannot represent it and it cannot be merged).
+            several children (MuJoCo cannot represent it and it cannot be merged); a free joint
+            that is not a root with zero origin and identity rotation (MuJoCo's free-joint qpos
+            is the world pose); a ball joint merged into a body of another orientation; per-dof
+            armature values that differ within one joint (MuJoCo has one per joint).
+
+    Ball and free joints are written as MuJoCo ``ball`` / ``free`` joints (the same qpos/qvel
+    conventions, see :class:`jaxkin.Joint`); the model's ``armature`` is written per joint.
     """
     nb = model.nb
     axis = np.asarray(model.axis, float)

@@ -1,5 +1,10 @@
 """Kinematic trees: ``Joint``, ``Body`` and the ``Model`` pytree.
 
+Joint kinds: "revolute" and "prismatic" (one coordinate), "ball" (unit quaternion, nq = 4,
+nv = 3) and "free" (position and quaternion, nq = 7, nv = 6), with MuJoCo's qpos/qvel
+conventions (see :class:`Joint`). ``Model.from_mjcf`` / ``from_urdf`` read a file through
+MuJoCo's compiler (:mod:`jaxkin.io.mjcf`).
+
 A Model keeps its topology (parents, joint kinds, which joints have a coordinate axis, which
 bodies are massless) as static Python data, hashed into the compiled program, and every number
 (axes, placements, masses, inertias, gravity) as an array leaf, so that ``jax.vmap`` sweeps
