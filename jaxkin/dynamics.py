@@ -8,6 +8,14 @@ L = m (v_O + omega x c), H_O = I_c omega + c x L, and f = I a + v x* h.
 
 Force/wrench convention: [moment; force]; moments about the world origin unless stated.
 
+Ball and free joints: a body's joint has a motion subspace S_i (6, nv_i) (see
+:func:`jaxkin.kinematics.multi_joint_frame`); its torques are S_i^T f_i and the mass-matrix
+block between bodies i and j (j an ancestor of i) is S_j^T I^c_i S_i, the same recursion.
+Velocities, accelerations and torques are (nv,) vectors in MuJoCo's qvel layout; a free joint's
+first three torques are the world-frame force on the body, the last three the body-frame
+moment about its origin (MuJoCo's ``qfrc_inverse``). A model's ``armature`` (nv,) adds
+armature * qdd to the torques and armature to M's diagonal, as MuJoCo's ``dof_armature``.
+
 References:
     R. Featherstone, Rigid Body Dynamics Algorithms (2008), ch. 5-6 (RNEA, CRBA).
     J. J. Craig, Introduction to Robotics (2005), sec. 6.5 (iterative Newton-Euler).
@@ -21,14 +29,16 @@ import jax.scipy.linalg as jsl
 import numpy as np
 
 from jaxkin.kinematics import (
+    body_frames,
     body_motion,
     joint_frame,
     joint_frames,
     motion_axis,
     motion_step,
     motion_subspace,
+    multi_joint_frame,
 )
-from jaxkin.model import Model, check_q
+from jaxkin.model import Model, check_q, check_v
 from jaxkin.spatial import skew
 
 __all__ = [
@@ -126,7 +136,9 @@ UNROLL_MAX_BODIES = 6
 def _transmitted(model: Model, q, qd, qdd, f_ext):
     """Inward pass: the wrench each joint transmits (about the world origin) and S, p."""
     if model.nb > UNROLL_MAX_BODIES:
-        return _transmitted_scan(model, q, qd, qdd, f_ext)
+        if model.simple:
+            return _transmitted_scan(model, q, qd, qdd, f_ext)
+        return _transmitted_mixed(model, q, qd, qdd, f_ext)
     R, p, _, S, V, A = body_motion(model, q, qd, qdd, _base_acceleration(model))
     f_ext = _check_fext(model, f_ext, R.dtype)
     f = []
@@ -182,25 +194,129 @@ def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
         jnp.zeros((nb, 6), dt) if f_ext is None else f_ext,
     )
 
-    def outward(carry, x):
-        Rs, ps, Vs, As = carry
-        i, k, is_rev, axis, origin, rotation, m, com, inertia, qi, qdi, qddi, fx = x
-        R, p, s = joint_frame(Rs[k], ps[k], rotation, origin, axis, qi, is_rev)
-        S = motion_axis(p, s, is_rev)
-        V, A = motion_step(S, qdi, qddi, Vs[k], As[k])
-        f = body_force(*world_inertia(m, com, inertia, R, p), V, A) - fx
-        carry = (Rs.at[i].set(R), ps.at[i].set(p), Vs.at[i].set(V), As.at[i].set(A))
-        return carry, (S, p, f)
-
-    _, (S, p, f) = jax.lax.scan(outward, carry0, xs)
-
-    def inward(F, x):
-        i, k = x
-        return F.at[k].set(_inward_step(F[k], F[i])), None
-
+    _, (S, p, f) = jax.lax.scan(_scan_outward, carry0, xs)
     F0 = jnp.concatenate([f, jnp.zeros((1, 6), dt)])
-    F, _ = jax.lax.scan(inward, F0, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
+    F, _ = jax.lax.scan(_scan_inward, F0, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
     return F[:nb], S, p
+
+
+def _scan_outward(carry, x):
+    """One scan step of the outward pass for a one-coordinate body (kind traced)."""
+    Rs, ps, Vs, As = carry
+    i, k, is_rev, axis, origin, rotation, m, com, inertia, qi, qdi, qddi, fx = x
+    R, p, s = joint_frame(Rs[k], ps[k], rotation, origin, axis, qi, is_rev)
+    S = motion_axis(p, s, is_rev)
+    V, A = motion_step(S, qdi, qddi, Vs[k], As[k])
+    f = body_force(*world_inertia(m, com, inertia, R, p), V, A) - fx
+    carry = (Rs.at[i].set(R), ps.at[i].set(p), Vs.at[i].set(V), As.at[i].set(A))
+    return carry, (S, p, f)
+
+
+def _scan_inward(F, x):
+    """One scan step of the inward pass: f_k += f_i (slot k = nb is the world)."""
+    i, k = x
+    return F.at[k].set(_inward_step(F[k], F[i])), None
+
+
+def _segments(model: Model):
+    """Body order cut into runs of one-coordinate bodies and single ball/free bodies."""
+    segs = []
+    for i, kind in enumerate(model.kinds):
+        one = kind in ("revolute", "prismatic")
+        if one and segs and segs[-1][0] == "run":
+            segs[-1][1].append(i)
+        else:
+            segs.append(("run" if one else kind, [i]))
+    return segs
+
+
+def _transmitted_mixed(model: Model, q, qd, qdd, f_ext):
+    """_transmitted for a large model with ball/free joints: each run of one-coordinate bodies
+    is a lax.scan (the steps of :func:`_transmitted_scan`), each ball/free body one unrolled
+    step between them (:func:`jaxkin.kinematics.multi_joint_frame`, the free joint's S-dot term
+    of :func:`jaxkin.kinematics.body_motion`), all on one slot carry; then one inward scan.
+
+    Returns:
+        (f (nb, 6), S list of (6, nv_i), p (nb, 3)), as :func:`_transmitted`.
+    """
+    q = check_q(model, q)
+    qd = check_v(model, qd, "qd")
+    qdd = check_v(model, qdd, "qdd")
+    nb = model.nb
+    dt = jnp.result_type(q.dtype, model.origin.dtype)
+    f_ext = _check_fext(model, f_ext, dt)
+    q, qd, qdd = q.astype(dt), qd.astype(dt), qdd.astype(dt)
+    parent = np.array([nb if k < 0 else k for k in model.parents], dtype=np.int32)
+    rev = np.array([k == "revolute" for k in model.kinds], dtype=bool)
+    fx_all = jnp.zeros((nb, 6), dt) if f_ext is None else f_ext
+    carry = (
+        jnp.broadcast_to(jnp.eye(3, dtype=dt), (nb + 1, 3, 3)),
+        jnp.zeros((nb + 1, 3), dt),
+        jnp.zeros((nb + 1, 6), dt),
+        jnp.broadcast_to(_base_acceleration(model).astype(dt), (nb + 1, 6)),
+    )
+    F0 = jnp.zeros((nb + 1, 6), dt)
+    S_all = [None] * nb
+    for kind, idx in _segments(model):
+        ix = np.asarray(idx)
+        if kind == "run":
+            qi = np.array([model.q_slice[i][0] for i in idx])
+            vi = np.array([model.v_slice[i][0] for i in idx])
+            xs = (
+                jnp.asarray(ix),
+                jnp.asarray(parent[ix]),
+                jnp.asarray(rev[ix]),
+                model.axis[ix].astype(dt),
+                model.origin[ix].astype(dt),
+                model.rotation[ix].astype(dt),
+                model.mass[ix].astype(dt),
+                model.com[ix].astype(dt),
+                model.inertia[ix].astype(dt),
+                q[qi],
+                qd[vi],
+                qdd[vi],
+                fx_all[ix],
+            )
+            carry, (S, _, f) = jax.lax.scan(_scan_outward, carry, xs)
+            F0 = F0.at[ix].set(f)
+            for j, i in enumerate(idx):
+                S_all[i] = S[j][:, None]
+            continue
+        i = idx[0]
+        k = int(parent[i])
+        Rs, ps, Vs, As = carry
+        a, b = model.q_slice[i]
+        va, vb = model.v_slice[i]
+        R, p, S = multi_joint_frame(
+            kind, Rs[k], ps[k], model.rotation[i].astype(dt), model.origin[i].astype(dt), q[a:b]
+        )
+        vJ = S @ qd[va:vb]
+        V = Vs[k] + vJ
+        if kind == "free":
+            vlin = S[:, :3] @ qd[va : va + 3]
+            c = _crm(V, vJ - vlin) + _crm(Vs[k], vlin)
+        else:
+            c = _crm(V, vJ)
+        A = As[k] + S @ qdd[va:vb] + c
+        f = -fx_all[i]
+        if not model.massless[i]:
+            mi = model.mass[i].astype(dt)
+            f = f + body_force(
+                *world_inertia(mi, model.com[i].astype(dt), model.inertia[i].astype(dt), R, p),
+                V,
+                A,
+            )
+        F0 = F0.at[i].set(f)
+        S_all[i] = S
+        carry = (Rs.at[i].set(R), ps.at[i].set(p), Vs.at[i].set(V), As.at[i].set(A))
+    F, _ = jax.lax.scan(_scan_inward, F0, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
+    return F[:nb], S_all, carry[1][:nb]
+
+
+def _crm(V, M):
+    """V x M for spatial motion vectors [angular; linear]."""
+    w, v = V[:3], V[3:]
+    return jnp.concatenate([jnp.cross(w, M[:3]), jnp.cross(w, M[3:]) + jnp.cross(v, M[:3])])
 
 
 def rnea(model: Model, q, qd, qdd, f_ext=None):
@@ -208,14 +324,22 @@ def rnea(model: Model, q, qd, qdd, f_ext=None):
 
     Args:
         model: the tree.
-        q, qd, qdd: (nb,) joint positions, velocities, accelerations (rad, m; per s, per s^2).
+        q: (nq,) joint positions (rad, m; quaternions (w, x, y, z) for ball/free joints).
+        qd, qdd: (nv,) joint velocities and accelerations (per s, per s^2; see
+            :class:`jaxkin.Joint` for the ball/free conventions).
         f_ext: optional (nb, 6) external spatial forces on each body, [moment; force], world
             coordinates, moment about the world origin (N m, N).
     Returns:
-        tau (nb,): joint torques (N m) / forces (N).
+        tau (nv,): joint torques (N m) / forces (N) (+ armature * qdd when the model has one).
     """
     f, S, _ = _transmitted(model, q, qd, qdd, f_ext)
-    return jnp.sum(S * f, axis=1)
+    if model.simple:
+        tau = jnp.sum(S * f, axis=1)
+    else:
+        tau = jnp.concatenate([S[i].T @ f[i] for i in range(model.nb)])
+    if model.armature is not None:
+        tau = tau + model.armature.astype(tau.dtype) * jnp.asarray(qdd, tau.dtype)
+    return tau
 
 
 def joint_wrenches(model: Model, q, qd, qdd, f_ext=None):
@@ -234,14 +358,9 @@ def joint_wrenches(model: Model, q, qd, qdd, f_ext=None):
 def spatial_inertias(model: Model, q):
     """World-frame 6x6 spatial inertia of every body about the world origin, (nb, 6, 6)."""
     R, p = joint_frames(model, q)[:2]
-    out = []
-    for i in range(model.nb):
-        m, c, Ic = _body_inertia_world(model, R, p, i)
-        cx = skew(c)
-        top = jnp.concatenate([Ic + m * cx @ cx.T, m * cx], axis=1)
-        bot = jnp.concatenate([m * cx.T, m * jnp.eye(3, dtype=R.dtype)], axis=1)
-        out.append(jnp.concatenate([top, bot], axis=0))
-    return jnp.stack(out)
+    return jnp.stack(
+        [_spatial_inertia(*_body_inertia_world(model, R, p, i)) for i in range(model.nb)]
+    )
 
 
 def mass_matrix(model: Model, q):
@@ -251,8 +370,49 @@ def mass_matrix(model: Model, q):
         model: the tree.
         q: (nb,) joint coordinates.
     Returns:
-        M (nb, nb), symmetric positive definite when every joint moves mass.
+        M (nv, nv), symmetric positive definite when every joint moves mass (+ the armature
+        on the diagonal when the model has one).
     """
+    if not model.simple:
+        M = _mass_matrix_general(model, q)
+    else:
+        M = _mass_matrix_simple(model, q)
+    if model.armature is not None:
+        M = M + jnp.diag(model.armature.astype(M.dtype))
+    return M
+
+
+def _mass_matrix_general(model: Model, q):
+    """CRBA with block columns: M[v_j, v_i] = S_j^T I^c_i S_i for j an ancestor of i."""
+    Rs, ps, _, S = body_frames(model, q)
+    R, p = jnp.stack(Rs), jnp.stack(ps)
+    I = [_spatial_inertia(*_body_inertia_world(model, R, p, i)) for i in range(model.nb)]
+    nb = model.nb
+    for i in reversed(range(nb)):
+        k = model.parents[i]
+        if k >= 0:
+            I[k] = I[k] + I[i]
+    nvs = [S[i].shape[1] for i in range(nb)]
+    blocks = [[jnp.zeros((nvs[i], nvs[j]), R.dtype) for j in range(nb)] for i in range(nb)]
+    for i in range(nb):
+        F = I[i] @ S[i]
+        for j in model.ancestors(i):
+            Bji = S[j].T @ F
+            blocks[j][i] = Bji
+            if j != i:
+                blocks[i][j] = Bji.T
+    return jnp.block(blocks)
+
+
+def _spatial_inertia(m, c, Ic):
+    """6x6 spatial inertia about the world origin of a body (m, world COM c, I_c)."""
+    cx = skew(c)
+    top = jnp.concatenate([Ic + m * cx @ cx.T, m * cx], axis=1)
+    bot = jnp.concatenate([m * cx.T, m * jnp.eye(3, dtype=c.dtype)], axis=1)
+    return jnp.concatenate([top, bot], axis=0)
+
+
+def _mass_matrix_simple(model: Model, q):
     q = check_q(model, q)
     R, p, s = joint_frames(model, q)
     S = motion_subspace(model, p, s)
@@ -274,13 +434,17 @@ def mass_matrix(model: Model, q):
 
 def gravity_torques(model: Model, q):
     """g(q) = rnea(q, 0, 0): the torques that hold the tree still against gravity."""
-    z = jnp.zeros_like(check_q(model, q))
+    q = check_q(model, q)
+    if model.simple:
+        z = jnp.zeros_like(q)
+    else:
+        z = jnp.zeros(model.nv, jnp.result_type(q.dtype, model.origin.dtype))
     return rnea(model, q, z, z)
 
 
 def bias_torques(model: Model, q, qd):
     """C(q, qd) qd + g(q) = rnea(q, qd, 0)."""
-    return rnea(model, q, qd, jnp.zeros_like(check_q(model, qd, "qd")))
+    return rnea(model, q, qd, jnp.zeros_like(check_v(model, qd, "qd")))
 
 
 def forward_dynamics(model: Model, q, qd, tau, f_ext=None):
@@ -292,7 +456,8 @@ def forward_dynamics(model: Model, q, qd, tau, f_ext=None):
 
 
 def kinetic_energy(model: Model, q, qd):
-    """Kinetic energy (J) summed over bodies, from the body velocities."""
+    """Kinetic energy (J) summed over bodies, from the body velocities (qd: (nv,)). The
+    armature's rotor energy 0.5 sum(armature qd^2) is not included."""
     R, p, _, _, V, _ = body_motion(model, q, qd)
     T = jnp.zeros((), R.dtype)
     for i in range(model.nb):
