@@ -12,10 +12,16 @@ here; or of a batch with ``batched=True``) chunk by chunk:
   whose host callback may raise should run on one device: an exception on one host device
   leaves the other waiting in XLA's collectives);
 - **bounded memory**: one chunk in flight per worker, results streamed to disk;
-- **resumable**: with ``out_dir`` every finished chunk is written atomically as
-  ``chunk_<k>.npz`` (outputs if ``keep=True`` and the reduction partials) beside a
-  ``manifest.json``; a rerun with the same space, chunk size and function name skips the chunks
-  already on disk, so an interrupted sweep loses and redoes nothing;
+- **resumable, fault tolerant**: with ``out_dir`` every finished chunk is written atomically
+  (temporary file + ``os.replace``) as ``chunk_<k>.npz`` (outputs if ``keep=True`` and the
+  reduction partials; byte-deterministic) and then recorded with its SHA-256 in
+  ``manifest.json`` (also replaced atomically). A rerun with the same space, chunk size and
+  function name skips the recorded chunks whose checksum matches and recomputes the others
+  (truncated, corrupted, missing, or written but not yet recorded when the process was killed),
+  so an interrupted sweep loses nothing and the results are bit-identical to an uninterrupted
+  run. A write error (disk full) stops the sweep with an ``OSError`` naming the chunk and keeps
+  every finished chunk. An exclusive lock (``fcntl.flock`` on ``sweep.lock``, released by the
+  OS when the process dies) refuses a second sweep on the same folder (:class:`SweepLockedError`);
 - **streamed reductions**: per output leaf and per element, count of finite values, min, max,
   mean (float64 sums), and percentiles from a mergeable log-bucket sketch (DDSketch-style:
   bucket k holds (g^(k-1), g^k] for |x|, g = (1 + a) / (1 - a), separately for each sign, plus
@@ -35,11 +41,14 @@ from __future__ import annotations
 
 import abc
 import dataclasses
+import errno
 import hashlib
+import io
 import json
 import math
 import os
 import sys
+import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -55,10 +64,16 @@ __all__ = [
     "run",
     "load_outputs",
     "percentiles_from_sketch",
+    "SweepLockedError",
 ]
 
 MANIFEST = "manifest.json"
+LOCK = "sweep.lock"
 FORMAT_VERSION = 1
+
+
+class SweepLockedError(RuntimeError):
+    """Another sweep (another process or another open handle) holds the lock of ``out_dir``."""
 
 
 # ----------------------------------------------------------------------------- spaces
@@ -407,16 +422,112 @@ def _chunk_task(fn, batched, space, start, stop, size):
 # ----------------------------------------------------------------------------- files
 
 
-def _atomic_savez(path: Path, arrays: dict):
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+_TMP = ".tmp"  # suffix of the temporary files (removed by the next run that takes the lock)
+_EPOCH = (
+    1980,
+    1,
+    1,
+    0,
+    0,
+    0,
+)  # fixed zip member time: a chunk file's bytes depend on its data only
+
+
+def _npz_bytes(arrays: dict) -> bytes:
+    """An uncompressed ``.npz`` (as ``np.savez`` writes) with fixed member times: deterministic."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as zf:
+        for key, val in arrays.items():
+            info = zipfile.ZipInfo(key + ".npy", date_time=_EPOCH)
+            with zf.open(info, "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, np.asanyarray(val), allow_pickle=False)
+    return buf.getvalue()
+
+
+def _write_bytes_atomic(path: Path, data: bytes):
+    """Write ``data`` to ``path`` atomically: a temporary file beside it, then ``os.replace``.
+
+    A kill at any moment leaves either the old file or the new one (and maybe a stale temporary
+    file); an ``OSError`` (disk full) removes the temporary file and propagates.
+    """
+    tmp = path.with_name(path.name + _TMP)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def _file_sha256(path: Path) -> str | None:
+    """SHA-256 of the file's bytes, or None when it cannot be read."""
+    try:
+        return _sha256(path.read_bytes())
+    except OSError:
+        return None
 
 
 def _atomic_json(path: Path, obj):
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=1, sort_keys=True))
-    os.replace(tmp, path)
+    _write_bytes_atomic(path, json.dumps(obj, indent=1, sort_keys=True).encode())
+
+
+def _read_manifest(out_path: Path) -> dict | None:
+    """The manifest of ``out_path`` (None if absent); ``ValueError`` naming it if unreadable."""
+    mp = out_path / MANIFEST
+    if not mp.exists():
+        return None
+    try:
+        man = json.loads(mp.read_text())
+        if not isinstance(man, dict) or not isinstance(man.get("spec"), dict):
+            raise ValueError("no 'spec' table")
+    except (ValueError, UnicodeDecodeError) as e:
+        raise ValueError(
+            f"out_dir {out_path}: {MANIFEST} is damaged ({e}); delete the folder to start over"
+        ) from None
+    return man
+
+
+class _Lock:
+    """An exclusive, non-blocking ``flock`` on ``out_dir/sweep.lock`` (no-op without fcntl)."""
+
+    def __init__(self, out_path: Path):
+        self.path = out_path / LOCK
+        self.fh = None
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock
+            return
+        fh = open(self.path, "a+")
+        try:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as e:
+            fh.seek(0)
+            holder = fh.read().strip() or "unknown"
+            fh.close()
+            if e.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                raise SweepLockedError(
+                    f"out_dir {out_path} is in use by another sweep (lock {self.path} held by "
+                    f"pid {holder}); wait for it to finish or use another out_dir"
+                ) from None
+            raise
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        self.fh = fh
+
+    def release(self):
+        if self.fh is not None:
+            self.fh.close()  # closing the last descriptor releases the flock
+            self.fh = None
 
 
 def _chunk_path(out_dir: Path, k: int) -> Path:
@@ -434,6 +545,9 @@ class SweepResult:
         computed: chunks computed in this call (the others were on disk).
         out_dir: where the chunks are (None: in memory).
         outputs: the outputs as one pytree (only when ``keep`` and no ``out_dir``).
+        recomputed: chunks found on disk but damaged (checksum mismatch, unreadable) or not yet
+            recorded in the manifest (the process was killed between the two writes); they were
+            computed again (a subset of ``computed``).
     """
 
     reductions: dict
@@ -444,16 +558,27 @@ class SweepResult:
     computed: list
     out_dir: Path | None = None
     outputs: object = None
+    recomputed: list = dataclasses.field(default_factory=list)
 
 
 def load_outputs(out_dir, names: Sequence[str] | None = None) -> dict:
     """Concatenate the kept outputs of a finished sweep: {name: (n, ...) array} (fits in memory?)."""
     out_dir = Path(out_dir)
-    man = json.loads((out_dir / MANIFEST).read_text())
+    man = _read_manifest(out_dir)
+    if man is None:
+        raise ValueError(f"out_dir {out_dir} holds no {MANIFEST} (not a sweep folder)")
     names = list(names or man["names"])
+    sums = man.get("chunks", {})
     parts: dict = {k: [] for k in names}
     for k in range(man["spec"]["n_chunks"]):
-        with np.load(_chunk_path(out_dir, k)) as z:
+        path = _chunk_path(out_dir, k)
+        data = path.read_bytes() if path.exists() else None
+        if data is None or (str(k) in sums and _sha256(data) != sums[str(k)]):
+            raise ValueError(
+                f"sweep chunk {path} is missing or damaged (checksum mismatch); rerun the sweep "
+                "with the same arguments to recompute it"
+            )
+        with np.load(io.BytesIO(data)) as z:
             for nm in names:
                 parts[nm].append(z[f"out/{nm}"])
     return {nm: np.concatenate(v) for nm, v in parts.items()}
@@ -523,22 +648,58 @@ def _plan_chunks(space, chunk, name, keep, percentiles, rel_accuracy) -> _Plan:
     return _Plan(spec=spec, bounds=bounds, csize=min(chunk, n))
 
 
-def _scan_resume(out_path: Path | None, plan: _Plan):
-    """(manifest or None, chunks already on disk) of ``out_path``; refuse a different sweep."""
-    if out_path is None:
-        return None, set()
-    out_path.mkdir(parents=True, exist_ok=True)
-    man = None
-    mp = out_path / MANIFEST
-    if mp.exists():
-        man = json.loads(mp.read_text())
-        if man.get("spec") != plan.spec:
-            raise ValueError(
-                f"out_dir {out_path} holds a different sweep (manifest spec {man.get('spec')}); "
-                "use a new out_dir or delete it"
+def _chunk_ok(path: Path, names, keep) -> bool:
+    """A chunk file of a legacy manifest (no checksums) loads and holds every expected array."""
+    try:
+        with np.load(path) as z:
+            need = {f"red/{nm}/count" for nm in names} | (
+                {f"out/{nm}" for nm in names} if keep else set()
             )
-    done = {k for k in range(plan.n_chunks) if _chunk_path(out_path, k).exists()}
-    return man, done
+            if not need <= set(z.files):
+                return False
+            for key in z.files:
+                _ = z[key]  # reads the member: a truncated or corrupted file raises here
+        return True
+    except Exception:
+        return False
+
+
+def _scan_resume(out_path: Path | None, plan: _Plan):
+    """(manifest or None, chunks verified on disk, chunks on disk but damaged or unrecorded).
+
+    Refuses a folder holding a different sweep. A chunk counts as done when the manifest records
+    it and the file's SHA-256 matches; the others are recomputed.
+    """
+    if out_path is None:
+        return None, set(), set()
+    for tmp in out_path.glob("*" + _TMP):  # left by a killed run (we hold the lock)
+        tmp.unlink()
+    man = _read_manifest(out_path)
+    if man is not None and man.get("spec") != plan.spec:
+        raise ValueError(
+            f"out_dir {out_path} holds a different sweep (manifest spec {man.get('spec')}); "
+            "use a new out_dir or delete it"
+        )
+    on_disk = {k for k in range(plan.n_chunks) if _chunk_path(out_path, k).exists()}
+    if man is None or "names" not in man:
+        return None, set(), on_disk
+    if "chunks" not in man:  # a manifest written before checksums: adopt the chunks that load
+        man["chunks"] = {}
+        for k in sorted(on_disk):
+            path = _chunk_path(out_path, k)
+            if _chunk_ok(path, man["names"], plan.spec["keep"]):
+                man["chunks"][str(k)] = _file_sha256(path)
+    sums = man["chunks"]
+    done = {
+        k
+        for k in on_disk
+        if str(k) in sums and _file_sha256(_chunk_path(out_path, k)) == sums[str(k)]
+    }
+    for k in list(sums):  # forget the damaged ones: a kill before their rewrite keeps them out
+        if int(k) not in done:
+            del sums[k]
+    bad = on_disk - done
+    return man, done, bad
 
 
 class _Store:
@@ -554,6 +715,7 @@ class _Store:
         self.gamma = _sketch_gamma(float(rel_accuracy))
         self.names: list | None = man["names"] if man else None
         self.sketched: dict | None = man.get("sketched") if man else None
+        self.sums: dict = dict(man["chunks"]) if man else {}
         self.partials: dict[int, dict] = {}
         self.kept: dict[int, dict] = {}
         self.computed: list[int] = []
@@ -567,10 +729,34 @@ class _Store:
             for nm, x in zip(self.names, leaves)
         }
         if self.out_path is not None:
-            _atomic_json(
-                self.out_path / MANIFEST,
-                {"spec": self.plan.spec, "names": self.names, "sketched": self.sketched},
-            )
+            self._write_manifest()
+
+    def _write_manifest(self):
+        man = {
+            "spec": self.plan.spec,
+            "names": self.names,
+            "sketched": self.sketched,
+            "chunks": self.sums,
+        }
+        _atomic_json(self.out_path / MANIFEST, man)
+
+    def _write_chunk(self, k, arrays):
+        """Chunk file, then its checksum in the manifest (each atomic); OSError names the chunk."""
+        path = _chunk_path(self.out_path, k)
+        try:
+            data = _npz_bytes(arrays)
+            _write_bytes_atomic(path, data)
+            self.sums[str(k)] = _sha256(data)
+            self._write_manifest()
+        except OSError as e:
+            self.sums.pop(str(k), None)
+            kept = len(self.sums)
+            raise OSError(
+                e.errno,
+                f"sweep {self.plan.spec['fn']!r}: could not write chunk {k} ({path}): "
+                f"{e.strerror or e}; the {kept} finished chunks in {self.out_path} are kept "
+                "and a rerun with the same arguments resumes from them",
+            ) from e
 
     def finish(self, k, outputs):
         """Reduce chunk ``k``, store it (an atomic ``chunk_<k>.npz`` or memory), tick."""
@@ -587,7 +773,7 @@ class _Store:
             if self.keep:
                 for nm, x in zip(self.names, leaves):
                     arrays[f"out/{nm}"] = x
-            _atomic_savez(_chunk_path(self.out_path, k), arrays)
+            self._write_chunk(k, arrays)
         else:
             self.partials[k] = p
             if self.keep:
@@ -611,12 +797,10 @@ class _Store:
             }
 
 
-def _compute_first(fn, batched, space, plan, pool, devices, store, done, todo):
+def _compute_first(fn, batched, space, plan, pool, devices, store, todo):
     """Compute chunk 0 (it fixes the output names) unless a manifest names them; the rest of todo."""
     if store.names is not None:
         return todo
-    if 0 in done:
-        raise ValueError(f"out_dir {store.out_path}: chunk 0 exists but the manifest has no names")
     s0, e0 = plan.bounds[0]
     if pool is None:
         out0 = _to_numpy(
@@ -731,25 +915,40 @@ def run(
         :class:`SweepResult`.
     Raises:
         ValueError: a bad chunk/percentile/rel_accuracy, or an ``out_dir`` holding a different
-            sweep.
+            sweep or a damaged manifest.
+        SweepLockedError: another sweep holds ``out_dir``'s lock.
+        OSError: a chunk or the manifest could not be written (e.g. disk full); the message
+            names the chunk, and every finished chunk stays on disk for a rerun.
     """
     _check_arguments(chunk, percentiles, rel_accuracy)
+    if not isinstance(space, Space):
+        raise ValueError(
+            f"space must be a sweep.Grid, Sample, Points or Product, got {type(space).__name__}"
+        )
     name = name or getattr(fn, "__qualname__", type(fn).__name__)
     plan = _plan_chunks(space, chunk, name, keep, percentiles, rel_accuracy)
     out_path = None if out_dir is None else Path(out_dir)
-    man, done = _scan_resume(out_path, plan)
-    pool = executor.get_executor() if hasattr(executor, "get_executor") else executor
-    bar = _progress(plan.n_chunks, len(done), progress, desc=f"sweep {name}")
-    store = _Store(plan, out_path, man, keep, percentiles, rel_accuracy, bar)
-    todo = [k for k in range(plan.n_chunks) if k not in done]
-    todo = _compute_first(fn, batched, space, plan, pool, devices, store, done, todo)
-    if pool is None:
-        _compute_local(fn, batched, space, plan, devices, store, todo)
-    else:
-        _compute_executor(fn, batched, space, plan, pool, max_in_flight, store, todo)
-    if bar is not None:
-        bar.close()
-    reductions, outputs = _reduce(store, plan, percentiles, rel_accuracy)
+    lock = None
+    if out_path is not None:
+        out_path.mkdir(parents=True, exist_ok=True)
+        lock = _Lock(out_path)
+    try:
+        man, done, bad = _scan_resume(out_path, plan)
+        pool = executor.get_executor() if hasattr(executor, "get_executor") else executor
+        bar = _progress(plan.n_chunks, len(done), progress, desc=f"sweep {name}")
+        store = _Store(plan, out_path, man, keep, percentiles, rel_accuracy, bar)
+        todo = [k for k in range(plan.n_chunks) if k not in done]
+        todo = _compute_first(fn, batched, space, plan, pool, devices, store, todo)
+        if pool is None:
+            _compute_local(fn, batched, space, plan, devices, store, todo)
+        else:
+            _compute_executor(fn, batched, space, plan, pool, max_in_flight, store, todo)
+        if bar is not None:
+            bar.close()
+        reductions, outputs = _reduce(store, plan, percentiles, rel_accuracy)
+    finally:
+        if lock is not None:
+            lock.release()
     return SweepResult(
         reductions=reductions,
         names=list(store.names),
@@ -759,4 +958,5 @@ def run(
         computed=sorted(store.computed),
         out_dir=out_path,
         outputs=outputs,
+        recomputed=sorted(bad),
     )
