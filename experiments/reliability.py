@@ -135,56 +135,86 @@ def _chunk_bytes(folder: Path) -> dict:
     return {p.name: p.read_bytes() for p in sorted(folder.glob("chunk_*.npz"))}
 
 
-def kill_campaign(folder, plan, seed=0, timeout_s=120.0) -> dict:
-    """Kill child sweeps in ``folder`` following ``plan``, then resume in this process.
+def _finished(folder: Path) -> bool:
+    try:
+        man = json.loads((folder / "manifest.json").read_text())
+        return len(man.get("chunks", {})) == man["spec"]["n_chunks"]
+    except (OSError, ValueError, KeyError):
+        return False
+
+
+def kill_campaign(work, plan, ref_dir=None, seed=0, timeout_s=120.0) -> dict:
+    """Kill child sweeps following ``plan``, resuming each folder until its sweep is complete.
+
+    A *round* is one folder: children are started and killed in it one after the other (each
+    resumes what the previous left), until a child finishes or the sweep is complete; then this
+    process resumes it once more (recomputing what the last kill left damaged) and, with
+    ``ref_dir``, compares its chunk files with the uninterrupted run's. The next kill starts a
+    new round.
 
     Args:
-        folder: an empty folder (the sweep's ``out_dir``).
+        work: an empty folder; round r uses ``work/round_<r>``.
         plan: a list of (mode, n): a deterministic kill mode of :func:`child_main` with its N,
-            or ("random", 0): the parent kills a ``run`` child after a random delay (0 to 1.5
-            times the last child's sweep time after its ``start`` line).
+            or ("random", 0): the parent kills a ``run`` child after a random delay (uniform in
+            0 to the longest sweep time of a child seen so far, 1 s at first, after its
+            ``start`` line). Every entry is retried (at most 3 times) until its kill hits a
+            running child, so the kill count is ``len(plan)`` unless a child keeps finishing.
+        ref_dir: the uninterrupted run's folder (None: no comparison).
         seed: for the random delays.
-        timeout_s: per child.
+        timeout_s: per child (a hang raises).
     Returns:
-        {"kills": kills that hit a running child, "finished_early": children that finished
-        before their kill, "recomputed": chunks recomputed over all resumes, "computed_final":
-        chunks the final in-process resume computed, "result": the final SweepResult}.
+        {"kills", "finished_early" (children that finished before their kill), "rounds",
+        "recomputed" (chunks recomputed over all resumes), "lost" (chunk files differing from
+        the reference, over all rounds), "result" (the last round's SweepResult), "folders"}.
     """
-    folder = Path(folder)
+    work = Path(work)
     rng = np.random.default_rng(seed)
-    kills, early, recomputed, span = 0, 0, 0, 1.0
+    tally = {"kills": 0, "finished_early": 0, "rounds": 0, "recomputed": 0, "lost": 0}
+    folders, span, result = [], 1.0, None
+
+    def close_round(folder):
+        nonlocal result
+        result = run_sweep(folder)
+        tally["recomputed"] += len(result.recomputed)
+        tally["rounds"] += 1
+        if ref_dir is not None:
+            tally["lost"] += compare_with_reference(folder, ref_dir)
+
+    folder = None
     for mode, n in plan:
-        child = _spawn(folder, "run" if mode == "random" else mode, n)
-        line = child.stdout.readline()  # "start" (or "" if it died while starting)
-        t0 = time.monotonic()
-        if mode == "random" and line.startswith("start"):
-            time.sleep(float(rng.uniform(0.0, 1.5 * span)))
-            child.send_signal(signal.SIGKILL)
-        try:
-            rest, err = child.communicate(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            child.kill()
-            child.communicate()
-            raise RuntimeError(f"child sweep ({mode}, {n}) hung for {timeout_s} s") from None
-        if child.returncode == -signal.SIGKILL:
-            kills += 1
-        elif child.returncode == 0:
-            early += 1
-            span = max(0.2, time.monotonic() - t0)
-            info = json.loads(rest.strip().splitlines()[-1])
-            recomputed += len(info["recomputed"])
-        else:
-            raise RuntimeError(f"child sweep ({mode}, {n}) failed ({child.returncode}):\n{err}")
-        # the next child (or the final resume) recomputes what this one left damaged
-    final = run_sweep(folder)
-    recomputed += len(final.recomputed)
-    return {
-        "kills": kills,
-        "finished_early": early,
-        "recomputed": recomputed,
-        "computed_final": final.computed,
-        "result": final,
-    }
+        for _attempt in range(3):
+            if folder is None:
+                folder = work / f"round_{len(folders):03d}"
+                folders.append(folder)
+            child = _spawn(folder, "run" if mode == "random" else mode, n)
+            line = child.stdout.readline()  # "start" (or "" if it died while starting)
+            t0 = time.monotonic()
+            if mode == "random" and line.startswith("start"):
+                time.sleep(float(rng.uniform(0.0, span)))
+                child.send_signal(signal.SIGKILL)
+            try:
+                rest, err = child.communicate(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.communicate()
+                raise RuntimeError(f"child sweep ({mode}, {n}) hung for {timeout_s} s") from None
+            killed = child.returncode == -signal.SIGKILL
+            if killed:
+                tally["kills"] += 1
+            elif child.returncode == 0:
+                tally["finished_early"] += 1
+                span = max(span, time.monotonic() - t0)
+                tally["recomputed"] += len(json.loads(rest.strip().splitlines()[-1])["recomputed"])
+            else:
+                raise RuntimeError(f"child sweep ({mode}, {n}) failed ({child.returncode}):\n{err}")
+            if not killed or _finished(folder):
+                close_round(folder)
+                folder = None
+            if killed:
+                break
+    if folder is not None:
+        close_round(folder)
+    return {**tally, "result": result, "folders": folders}
 
 
 def compare_with_reference(folder, ref_folder) -> int:
@@ -209,8 +239,8 @@ def sweep_figures(n_kills: int, seed: int, work: Path) -> dict:
     ref_dir, dir_ = work / "reference", work / "killed"
     ref = run_sweep(ref_dir)
     t0 = time.perf_counter()
-    got = kill_campaign(dir_, default_plan(n_kills, seed), seed=seed)
-    lost = compare_with_reference(dir_, ref_dir)
+    got = kill_campaign(dir_, default_plan(n_kills, seed), ref_dir=ref_dir, seed=seed)
+    lost = got["lost"]
     same = all(
         np.array_equal(got["result"].reductions[nm][k], v, equal_nan=True)
         for nm in ref.names
@@ -218,6 +248,7 @@ def sweep_figures(n_kills: int, seed: int, work: Path) -> dict:
     )
     return {
         "kill_points": got["kills"],
+        "rounds": got["rounds"],
         "children_finished_before_kill": got["finished_early"],
         "chunks_recomputed": got["recomputed"],
         "chunks": ref.n_chunks,

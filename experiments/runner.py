@@ -16,8 +16,17 @@ registered with the :func:`study` decorator::
 The config file ``experiments/configs/<study>.toml`` names the study (``study = "my_study"``),
 may override any field at top level, and has a ``[smoke]`` table of overrides for CI-sized runs.
 An unknown key, a value of the wrong type, or a value that the config's ``validate()`` rejects
-stops the run with a ``ValueError`` naming it. Besides ``summary.json`` a study writes CSV tables,
-PNG figures and optionally ``notes.md`` (a Markdown fragment the report includes verbatim).
+stops the run with a ``ValueError`` naming it (its key path, e.g. ``smoke.n_steps``). Besides
+``summary.json`` a study writes CSV tables, PNG figures and optionally ``notes.md`` (a Markdown
+fragment the report includes verbatim).
+
+Every file the runner writes (``summary.json``, CSV, PNG, ``config.toml``, ``REPORT.md``,
+``timings.json``) is written atomically (a temporary file beside it, then ``os.replace``; see
+:func:`write_text`, which studies use for ``notes.md``), and :func:`run_study` removes a study's
+old ``summary.json`` before it runs and writes the new one last: ``summary.json`` is the marker
+of a finished run, so an interrupted run never leaves a half-written or stale summary (and the
+report skips a folder without one). An unwritable output folder stops the run with a one-line
+``ValueError`` naming the folder.
 """
 
 from __future__ import annotations
@@ -26,6 +35,7 @@ import dataclasses
 import importlib
 import json
 import math
+import os
 import sys
 import time
 import tomllib
@@ -87,10 +97,21 @@ def _check_type(name: str, value, typ):
     if typ is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ValueError(f"config key {name!r} must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"config key {name!r} must be a finite number, got {value!r}")
         return float(value)
     if typ is str:
         if not isinstance(value, str):
             raise ValueError(f"config key {name!r} must be a string, got {value!r}")
+        return value
+    if typ is dict or origin is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"config key {name!r} must be a table, got {value!r}")
+        return value
+    if origin is typing.Literal:
+        allowed = typing.get_args(typ)
+        if value not in allowed or type(value) is not type(allowed[0]):
+            raise ValueError(f"config key {name!r} must be one of {allowed!r}, got {value!r}")
         return value
     if origin in (tuple, list):
         if not isinstance(value, list | tuple):
@@ -110,17 +131,25 @@ def _check_type(name: str, value, typ):
     return value
 
 
-def make_config(config_cls: type, overrides: dict, where: str = "config"):
-    """Build ``config_cls`` from ``overrides``; unknown keys and bad values raise ValueError."""
+def make_config(config_cls: type, overrides: dict, where: str = "config", paths=None):
+    """Build ``config_cls`` from ``overrides``; unknown keys and bad values raise ValueError.
+
+    ``paths`` maps a key to the key path named in the error (e.g. ``smoke.n``; default the key).
+    """
     hints = typing.get_type_hints(config_cls)
     fields = {f.name for f in dataclasses.fields(config_cls)}
+    paths = paths or {}
     kwargs = {}
     for key, value in overrides.items():
         if key not in fields:
             raise ValueError(
-                f"{where}: unknown config key {key!r}; allowed: {', '.join(sorted(fields))}"
+                f"{where}: unknown config key {paths.get(key, key)!r}; "
+                f"allowed: {', '.join(sorted(fields))}"
             )
-        kwargs[key] = _check_type(key, value, hints[key])
+        try:
+            kwargs[key] = _check_type(paths.get(key, key), value, hints[key])
+        except ValueError as e:
+            raise ValueError(f"{where}: {e}") from None
     cfg = config_cls(**kwargs)
     validate = getattr(cfg, "validate", None)
     if callable(validate):
@@ -137,8 +166,14 @@ def config_path(name_or_path: str) -> Path | None:
 
 
 def read_toml(path: Path) -> dict:
-    with open(path, "rb") as f:
-        return tomllib.load(f)
+    """The TOML file's table; ``ValueError`` naming the file (and line) if it does not parse."""
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ValueError(f"{path}: not valid TOML (not UTF-8 at byte {e.start})") from None
 
 
 def list_studies() -> list[str]:
@@ -176,6 +211,13 @@ def load(name_or_path: str, smoke: bool = False, overrides: dict | None = None):
         name = raw.get("study")
         if name is None:
             raise ValueError(f"{path}: missing top-level key 'study'")
+        if not isinstance(name, str):
+            raise ValueError(f"{path}: key 'study' must be a string, got {name!r}")
+        for key in ("smoke",):
+            if not isinstance(raw.get(key, {}), dict):
+                raise ValueError(f"{path}: [{key}] must be a table, got {raw[key]!r}")
+        if not isinstance(raw.get("module", ""), str):
+            raise ValueError(f"{path}: key 'module' must be a string, got {raw['module']!r}")
         # a user file may override a shipped config: start from the shipped one
         shipped = CONFIG_DIR / f"{name}.toml"
         if shipped.exists() and shipped.resolve() != path.resolve():
@@ -186,14 +228,18 @@ def load(name_or_path: str, smoke: bool = False, overrides: dict | None = None):
         name = name_or_path
     config_cls, fn = _import_study(name, raw.get("module"))
     values = {k: v for k, v in raw.items() if k not in RESERVED_KEYS}
+    paths = {}
     if smoke:
         smoke_tbl = raw.get("smoke", {})
         if not isinstance(smoke_tbl, dict):
             raise ValueError(f"config of {name!r}: [smoke] must be a table")
         values.update(smoke_tbl)
+        paths.update({k: f"smoke.{k}" for k in smoke_tbl})
     if overrides:
         values.update(overrides)
-    cfg = make_config(config_cls, values, where=f"config of study {name!r}")
+        paths.update({k: k for k in overrides})
+    where = f"config of study {name!r}" + (f" ({path})" if path is not None else "")
+    cfg = make_config(config_cls, values, where=where, paths=paths)
     return name, cfg, fn, raw
 
 
@@ -219,12 +265,33 @@ def _jsonable(v):
     return v
 
 
-def write_summary(out: Path, summary: dict) -> Path:
-    """Write ``summary.json``: a flat object of named scalars (non-finite values become null)."""
-    out.mkdir(parents=True, exist_ok=True)
-    path = out / "summary.json"
-    path.write_text(json.dumps(_jsonable(summary), indent=2, sort_keys=True) + "\n")
+def _tmp_name(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+def _replace_from_tmp(path: Path, write) -> Path:
+    """``write(tmp)`` then ``os.replace(tmp, path)``: readers see the old file or the new one."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _tmp_name(path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return path
+
+
+def write_text(path: Path, text: str) -> Path:
+    """Write a text file atomically (a temporary file beside it, then ``os.replace``)."""
+    return _replace_from_tmp(path, lambda tmp: tmp.write_text(text))
+
+
+def write_summary(out: Path, summary: dict) -> Path:
+    """Write ``summary.json`` atomically: a flat object of named scalars (non-finite: null)."""
+    text = json.dumps(_jsonable(summary), indent=2, sort_keys=True) + "\n"
+    return write_text(Path(out) / "summary.json", text)
 
 
 def write_csv(path: Path, columns: dict[str, Iterable], fmt: str = "%.10g") -> Path:
@@ -234,11 +301,14 @@ def write_csv(path: Path, columns: dict[str, Iterable], fmt: str = "%.10g") -> P
     n = {a.shape[0] for a in arrays}
     if len(n) != 1:
         raise ValueError(f"columns of {path.name} differ in length: {[a.shape for a in arrays]}")
-    path.parent.mkdir(parents=True, exist_ok=True)
     if all(a.dtype.kind in "biuf" for a in arrays):
         data = np.column_stack([a.astype(float) for a in arrays])
-        np.savetxt(path, data, delimiter=",", header=",".join(names), comments="", fmt=fmt)
-        return path
+        return _replace_from_tmp(
+            path,
+            lambda tmp: np.savetxt(
+                tmp, data, delimiter=",", header=",".join(names), comments="", fmt=fmt
+            ),
+        )
 
     # text columns (labels) beside numbers: one formatted row at a time
     def cell(v):
@@ -247,8 +317,7 @@ def write_csv(path: Path, columns: dict[str, Iterable], fmt: str = "%.10g") -> P
         return fmt % float(v)
 
     lines = [",".join(names)] + [",".join(cell(a[i]) for a in arrays) for i in range(n.pop())]
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_text(path, "\n".join(lines) + "\n")
 
 
 def write_config(out: Path, name: str, cfg) -> Path:
@@ -259,19 +328,19 @@ def write_config(out: Path, name: str, cfg) -> Path:
         if v is None:
             continue
         d[k] = list(v) if isinstance(v, tuple) else v
-    path = out / "config.toml"
-    path.write_text(tomli_w.dumps(d))
-    return path
+    return write_text(out / "config.toml", tomli_w.dumps(d))
 
 
 def figure(path: Path, fig) -> Path:
     """Save a matplotlib figure as PNG and close it."""
     import matplotlib.pyplot as plt
 
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
-    return path
+    try:
+        return _replace_from_tmp(
+            path, lambda tmp: fig.savefig(tmp, dpi=110, bbox_inches="tight", format="png")
+        )
+    finally:
+        plt.close(fig)
 
 
 def progress(iterable, desc: str = "", total: int | None = None, **kw):
@@ -281,10 +350,30 @@ def progress(iterable, desc: str = "", total: int | None = None, **kw):
     return tqdm(iterable, desc=desc, total=total, file=sys.stderr, leave=False, **kw)
 
 
+def check_writable(folder: Path) -> Path:
+    """Create ``folder`` and a probe file in it; ``ValueError`` naming the folder if it fails."""
+    folder = Path(folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = _tmp_name(folder / "write_probe")
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as e:
+        raise ValueError(
+            f"output folder {folder} is not writable ({e.strerror or e}); pick another --out"
+        ) from None
+    return folder
+
+
 def run_study(name_or_path: str, out_root: Path, smoke: bool = False, overrides=None) -> dict:
+    """Load the config, run the study in ``out_root/<study>``, write its summary last.
+
+    Raises:
+        ValueError: a bad config (naming the key path) or an unwritable output folder.
+    """
     name, cfg, fn, _ = load(name_or_path, smoke=smoke, overrides=overrides)
-    out = Path(out_root) / name
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_writable(Path(out_root) / name)
+    (out / "summary.json").unlink(missing_ok=True)  # the marker of a finished run: written last
     write_config(out, name, cfg)
     t0 = time.perf_counter()
     print(f"[{name}] running{' (smoke)' if smoke else ''} -> {out}", file=sys.stderr, flush=True)
@@ -316,11 +405,7 @@ def read_timings(out_root: Path) -> dict:
 def record_timing(out_root: Path, name: str, smoke: bool, seconds: float) -> None:
     d = read_timings(out_root)
     d.setdefault("smoke" if smoke else "full", {})[name] = round(float(seconds), 1)
-    p = Path(out_root) / TIMINGS
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_suffix(".tmp")
-    tmp.write_text(json.dumps(d, indent=2, sort_keys=True) + "\n")
-    tmp.replace(p)
+    write_text(Path(out_root) / TIMINGS, json.dumps(d, indent=2, sort_keys=True) + "\n")
 
 
 def expected_seconds(name_or_path: str, out_root: Path, smoke: bool) -> tuple[float | None, str]:
@@ -336,7 +421,10 @@ def expected_seconds(name_or_path: str, out_root: Path, smoke: bool) -> tuple[fl
     if last is not None:
         return float(last), "last run here"
     if not smoke and raw.get("expected_s") is not None:
-        return float(raw["expected_s"]), "measured on 2 cores"
+        exp = raw["expected_s"]
+        if isinstance(exp, bool) or not isinstance(exp, int | float) or not exp >= 0:
+            raise ValueError(f"{path}: key 'expected_s' must be a number >= 0, got {exp!r}")
+        return float(exp), "measured on 2 cores"
     return None, ""
 
 
@@ -447,6 +535,4 @@ def write_report(out_root: Path) -> Path:
         csvs = sorted(p.name for p in d.glob("*.csv"))
         if csvs:
             lines += ["Tables: " + ", ".join(f"[{c}]({d.name}/{c})" for c in csvs), ""]
-    path = out_root / "REPORT.md"
-    path.write_text("\n".join(lines) + "\n")
-    return path
+    return write_text(out_root / "REPORT.md", "\n".join(lines) + "\n")

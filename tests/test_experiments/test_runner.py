@@ -140,3 +140,64 @@ def test_compare_summaries_and_runs(tmp_path):
         text=True,
     )
     assert r.returncode == 1 and "st: 2 differ" in r.stdout
+
+
+def test_writes_are_atomic_and_an_interrupted_run_leaves_no_summary(tmp_path, monkeypatch):
+    out = tmp_path / "s"
+    runner.write_summary(out, {"a": 1.0})
+    runner.write_csv(out / "t.csv", {"a": [1.0, 2.0]})
+
+    def boom(src, dst):
+        raise KeyboardInterrupt  # interrupted between the temporary write and the rename
+
+    monkeypatch.setattr(runner.os, "replace", boom)
+    for write in (
+        lambda: runner.write_summary(out, {"a": 2.0}),
+        lambda: runner.write_csv(out / "t.csv", {"a": [3.0, 4.0]}),
+        lambda: runner.write_text(out / "notes.md", "x"),
+    ):
+        with pytest.raises(KeyboardInterrupt):
+            write()
+    monkeypatch.undo()
+    assert json.loads((out / "summary.json").read_text()) == {"a": 1.0}  # the old file, whole
+    assert (out / "t.csv").read_text().splitlines() == ["a", "1", "2"]
+    assert sorted(p.name for p in out.iterdir()) == ["summary.json", "t.csv"]  # no temporaries
+
+    # a study interrupted after a finished run: its old summary is gone, the report skips it
+    calls = {"n": 0}
+
+    @runner.study("tmp_interrupted_study", _Cfg)
+    def run(cfg, out: Path):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        return {"x": 1}
+
+    cfg_file = tmp_path / "i.toml"
+    cfg_file.write_text('study = "tmp_interrupted_study"\n')
+    runner.run_study(str(cfg_file), tmp_path / "res")
+    assert (tmp_path / "res" / "tmp_interrupted_study" / "summary.json").exists()
+    with pytest.raises(KeyboardInterrupt):
+        runner.run_study(str(cfg_file), tmp_path / "res")
+    assert not (tmp_path / "res" / "tmp_interrupted_study" / "summary.json").exists()
+    assert "tmp_interrupted_study" not in runner.write_report(tmp_path / "res").read_text()
+
+
+def test_config_errors_name_the_key_path_and_file(tmp_path):
+    _register_tmp_study()
+    f = tmp_path / "c.toml"
+    f.write_text('study = "tmp_runner_study"\n[smoke]\nnn = 1\n')
+    with pytest.raises(ValueError, match="unknown config key 'smoke.nn'"):
+        runner.load(str(f), smoke=True)
+    f.write_text('study = "tmp_runner_study"\n[smoke]\ncutoffs = [1.0, "a"]\n')
+    with pytest.raises(ValueError, match=r"'smoke.cutoffs\[1\]' must be a number"):
+        runner.load(str(f), smoke=True)
+    f.write_text('study = "tmp_runner_study"\nfc_hz = nan\n')
+    with pytest.raises(ValueError, match="'fc_hz' must be a finite number"):
+        runner.load(str(f))
+    f.write_text('study = "tmp_runner_study"\nsmoke = 3\n')
+    with pytest.raises(ValueError, match=r"\[smoke\] must be a table"):
+        runner.load(str(f))
+    f.write_text('study = "tmp_runner_study"\nn = = 2\n')
+    with pytest.raises(ValueError, match=r"c.toml: not valid TOML: .*line 2"):
+        runner.load(str(f))

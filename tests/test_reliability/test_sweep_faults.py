@@ -43,11 +43,12 @@ def test_sigkill_during_chunk_write_and_before_manifest_update(tmp_path, referen
     # child 1: SIGKILL with half of chunk 3's temporary file written (chunks 0-2 finished);
     # child 2 resumes at chunk 3 and is killed after chunk 4's file is in place but before its
     # checksum is in the manifest; the final resume must recompute chunk 4, nothing else
-    got = rel.kill_campaign(tmp_path, [("chunk-write", 4), ("between", 2)])
-    assert got["kills"] == 2 and got["finished_early"] == 0
+    got = rel.kill_campaign(tmp_path, [("chunk-write", 4), ("between", 2)], ref_dir=reference[0])
+    assert got["kills"] == 2 and got["finished_early"] == 0 and got["rounds"] == 1
     assert got["result"].recomputed == [4]
-    assert got["computed_final"] == list(range(4, rel.N_POINTS // rel.CHUNK))
-    _assert_identical(tmp_path, reference)
+    assert got["result"].computed == list(range(4, rel.N_POINTS // rel.CHUNK))
+    assert got["lost"] == 0
+    _assert_identical(got["folders"][0], reference)
 
 
 def test_damaged_chunks_are_detected_and_recomputed(tmp_path, reference):
@@ -142,12 +143,14 @@ def test_manifest_without_checksums_is_adopted_and_bad_manifest_named(tmp_path, 
 
 
 @pytest.mark.slow
-def test_sigkill_at_twenty_four_kill_points(tmp_path, reference):
-    # 10 deterministic kill points (every mode, several write counts) and 14 random moments
-    got = rel.kill_campaign(tmp_path, rel.default_plan(24, seed=7), seed=7)
-    assert got["kills"] + got["finished_early"] == 24
+def test_sigkill_at_twenty_kill_points(tmp_path, reference):
+    # 8 deterministic kill points (every mode, several write counts) and 12 random moments,
+    # in rounds (a folder is resumed after each kill until its sweep completes)
+    got = rel.kill_campaign(tmp_path, rel.default_plan(20, seed=7), ref_dir=reference[0], seed=7)
     assert got["kills"] >= 20, got
-    _assert_identical(tmp_path, reference)
+    assert got["lost"] == 0
+    for folder in got["folders"]:
+        _assert_identical(folder, reference)
 
 
 @pytest.mark.slow
