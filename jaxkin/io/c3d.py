@@ -131,54 +131,75 @@ def read_c3d(path, length_points: bool = True) -> C3DData:
     import c3d
 
     path = check_file(path)
+    size = path.stat().st_size
+    if size < 512:
+        raise ValueError(
+            f"{path.name}: not a readable C3D file ({size} bytes; a C3D header alone is 512)"
+        )
+    stop = [None]
     try:
         with open(path, "rb") as handle:
-            reader = c3d.Reader(handle)
-            labels = [s.strip(" \x00") for s in reader.point_labels]
-            alabels = [s.strip(" \x00") for s in reader.analog_labels]
-            frames = [(pts.copy(), an.copy()) for _, pts, an in reader.read_frames()]
-            units = _param(reader, "POINT", "UNITS")
-            units = units.string_value.strip(" \x00") if units is not None else "mm"
-            aunits_p = _param(reader, "ANALOG", "UNITS")
-            aunits = (
-                [s.strip(" \x00") for s in np.atleast_1d(aunits_p.string_array)]
-                if aunits_p is not None
-                else []
-            )
-            fp = {}
-            g = reader.get("FORCE_PLATFORM")
-            if g is not None:
-                for pname, par in g.param_items():
-                    try:
-                        if not par.dimensions:  # a scalar
-                            fp[pname] = (
-                                par.int16_value if par.bytes_per_element == 2 else par.float_value
-                            )
-                        elif par.bytes_per_element == -1:
-                            fp[pname] = [s.strip() for s in np.atleast_1d(par.string_array)]
-                        elif par.bytes_per_element == 2:
-                            fp[pname] = np.array(par.int16_array)
-                        else:
-                            fp[pname] = np.array(par.float_array)
-                    except (ValueError, TypeError, AttributeError, AssertionError):
-                        fp[pname] = par.bytes_value  # unusual shape: keep the raw bytes
-            params = {}
-            for gname in ("EVENT", "PROCESSING", "SUBJECTS", "TRIAL", "POINT"):
-                grp = reader.get(gname)
-                if grp is None:
-                    continue
-                params[gname] = {
-                    pn.upper(): _param_value(par)
-                    for pn, par in grp.param_items()
-                    if pn not in ("LABELS", "DESCRIPTIONS") or gname == "EVENT"
-                }
-            point_rate = float(reader.point_rate)
-            analog_rate = float(reader.analog_rate)
-            first = int(reader.first_frame)
-    except (ValueError, AssertionError, EOFError, OSError, KeyError) as e:
-        if isinstance(e, FileNotFoundError):
-            raise
-        raise ValueError(f"{path.name}: not a readable C3D file ({e})") from e
+            try:
+                reader = c3d.Reader(handle)
+                labels = [s.strip(" \x00") for s in reader.point_labels]
+                alabels = [s.strip(" \x00") for s in reader.analog_labels]
+                frames = [(pts.copy(), an.copy()) for _, pts, an in reader.read_frames()]
+                units = _param(reader, "POINT", "UNITS")
+                units = units.string_value.strip(" \x00") if units is not None else "mm"
+                aunits_p = _param(reader, "ANALOG", "UNITS")
+                aunits = (
+                    [s.strip(" \x00") for s in np.atleast_1d(aunits_p.string_array)]
+                    if aunits_p is not None
+                    else []
+                )
+                fp = {}
+                g = reader.get("FORCE_PLATFORM")
+                if g is not None:
+                    for pname, par in g.param_items():
+                        try:
+                            if not par.dimensions:  # a scalar
+                                fp[pname] = (
+                                    par.int16_value
+                                    if par.bytes_per_element == 2
+                                    else par.float_value
+                                )
+                            elif par.bytes_per_element == -1:
+                                fp[pname] = [s.strip() for s in np.atleast_1d(par.string_array)]
+                            elif par.bytes_per_element == 2:
+                                fp[pname] = np.array(par.int16_array)
+                            else:
+                                fp[pname] = np.array(par.float_array)
+                        except (ValueError, TypeError, AttributeError, AssertionError):
+                            fp[pname] = par.bytes_value  # unusual shape: keep the raw bytes
+                params = {}
+                for gname in ("EVENT", "PROCESSING", "SUBJECTS", "TRIAL", "POINT"):
+                    grp = reader.get(gname)
+                    if grp is None:
+                        continue
+                    params[gname] = {
+                        pn.upper(): _param_value(par)
+                        for pn, par in grp.param_items()
+                        if pn not in ("LABELS", "DESCRIPTIONS") or gname == "EVENT"
+                    }
+                point_rate = float(reader.point_rate)
+                analog_rate = float(reader.analog_rate)
+                first = int(reader.first_frame)
+            except Exception:
+                stop[0] = handle.tell()  # where reading stopped, for the message
+                raise
+    except FileNotFoundError:
+        raise
+    except Exception as e:  # noqa: BLE001 - a damaged file can fail anywhere in the c3d package
+        # (struct.error on a short read, IndexError on a bad parameter block, ...): one error
+        # class naming the file and the byte where reading stopped
+        where = f" at byte {stop[0]} of {size}" if stop[0] is not None else ""
+        raise ValueError(
+            f"{path.name}: not a readable C3D file{where} ({type(e).__name__}: {e})"
+        ) from e
+    if not (np.isfinite(point_rate) and point_rate > 0):
+        raise ValueError(f"{path.name}: POINT:RATE {point_rate} is not a positive number")
+    if not (np.isfinite(analog_rate) and analog_rate >= 0):
+        raise ValueError(f"{path.name}: ANALOG:RATE {analog_rate} is not a number >= 0")
     if units not in _LENGTH:
         raise ValueError(f"{path.name}: POINT:UNITS {units!r} not one of {list(_LENGTH)}")
     # repeated labels (some files store model points under a marker's name): the k-th repeat

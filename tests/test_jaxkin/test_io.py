@@ -182,3 +182,28 @@ def test_c3d_bad_file(tmp_path):
         io.read_c3d(p)
     with pytest.raises(FileNotFoundError):
         io.read_c3d(tmp_path / "none.c3d")
+
+
+def test_c3d_empty_short_and_damaged_header_are_value_errors(tmp_path):
+    # regression: an empty or short file raised struct.error, a flipped parameter byte
+    # IndexError, from inside the c3d package
+    src = external_dir("gait_c3d_samples", "c3dorg_sample03_gait-raw.c3d").read_bytes()
+    p = tmp_path / "damaged.c3d"
+    for data, match in (
+        (b"", r"damaged.c3d: not a readable C3D file \(0 bytes"),
+        (src[:100], r"damaged.c3d: not a readable C3D file \(100 bytes"),
+        (src[:700], r"damaged.c3d: not a readable C3D file at byte \d+ of 700"),
+    ):
+        p.write_bytes(data)
+        with pytest.raises(ValueError, match=match):
+            io.read_c3d(p)
+    rng = np.random.default_rng(8)
+    for _ in range(30):  # flipped bytes in the header and parameter section
+        b = bytearray(src)
+        for i in rng.integers(0, 512, size=4):
+            b[i] ^= 1 << int(rng.integers(0, 8))
+        p.write_bytes(bytes(b))
+        try:
+            io.read_c3d(p, length_points=False)
+        except ValueError as e:
+            assert "damaged.c3d" in str(e)
