@@ -41,6 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.numerics import real_array
 from jaxkin.spatial import safe_norm
 
 __all__ = ["ImpactResult", "contact_impulse", "CONTACTS", "VARIANTS", "effective_mass"]
@@ -127,14 +128,14 @@ def effective_mass(M, J, normal=(0.0, 1.0), locked=None):
 
 
 def _check(M, J, qd_minus, normal):
-    M = jnp.asarray(M)
-    J = jnp.asarray(J)
+    M = real_array(M, "M")
+    J = real_array(J, "J")
     if M.ndim != 2 or M.shape[0] != M.shape[1]:
         raise ValueError(f"M must be a square (n, n) mass matrix (no batch axis), got {M.shape}")
     n = M.shape[0]
     if J.ndim != 2 or J.shape[1] != n:
         raise ValueError(f"J must have shape (k, {n}) (contact Jacobian), got {J.shape}")
-    nrm = jnp.asarray(normal, dtype=M.dtype)
+    nrm = real_array(normal, "normal").astype(M.dtype)
     if nrm.ndim != 1 or nrm.shape[0] > J.shape[0] or nrm.shape[0] not in (2, 3):
         raise ValueError(
             f"normal must be a (2,) planar or (3,) spatial unit vector with at most {J.shape[0]} "
@@ -147,7 +148,7 @@ def _check(M, J, qd_minus, normal):
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError):
         pass
     if qd_minus is not None:
-        qd_minus = jnp.asarray(qd_minus, dtype=M.dtype)
+        qd_minus = real_array(qd_minus, "qd_minus").astype(M.dtype)
         if qd_minus.shape != (n,):
             raise ValueError(f"qd_minus must have shape ({n},), got {qd_minus.shape}")
         return M, J.astype(M.dtype), nrm, qd_minus
@@ -205,6 +206,8 @@ def contact_impulse(
         raise ValueError(f"contact must be one of {CONTACTS}, got {contact!r}")
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    if qd_minus is None:
+        raise ValueError("qd_minus must be an (n,) array of pre-impact velocities, got None")
     M, J, n, qd_minus = _check(M, J, qd_minus, normal)
     _check_scalar_param(restitution, "restitution", 0.0, 1.0)
     _check_scalar_param(mu, "mu", 0.0)

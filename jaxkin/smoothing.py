@@ -63,6 +63,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.numerics import real_array
+
 __all__ = [
     "CUTOFF_DEFINITIONS",
     "butterworth_coefficients",
@@ -102,6 +104,7 @@ def _check_cutoff_definition(cutoff_definition: str) -> None:
 
 
 def _check_positive_static(name: str, value) -> None:
+    real_array(value, name, ())  # None, a string, complex or an array: ValueError naming it
     try:
         v = float(value)
     except (TypeError, jax.errors.ConcretizationTypeError):
@@ -179,9 +182,11 @@ def cutoff_frequency(p, dt, order: int = 5, cutoff_definition: str = "half_ampli
 
 def transfer_function(f_hz, fc_hz, order: int = 5, cutoff_definition: str = "half_amplitude"):
     """Asymptotic gain 1 / (1 + (f/f0)^(2m)) of the smoother (long uniform records, spec 4.2)."""
+    _check_positive_static("fc_hz", fc_hz)
+    f_hz = real_array(f_hz, "f_hz")
     m = _half_order(order)
     w0 = _omega0(fc_hz, m, cutoff_definition)
-    return 1.0 / (1.0 + (2.0 * jnp.pi * jnp.asarray(f_hz) / w0) ** (2 * m))
+    return 1.0 / (1.0 + (2.0 * jnp.pi * f_hz / w0) ** (2 * m))
 
 
 # ----------------------------------------------------------------------------- B-splines
@@ -521,6 +526,8 @@ def butterworth_coefficients(fc_hz: float, fs_hz: float, order: int = 3):
     """
     if isinstance(order, bool) or not isinstance(order, int | np.integer) or order < 1:
         raise ValueError(f"order must be a positive integer, got {order!r}")
+    _check_positive_static("fc_hz", fc_hz)
+    _check_positive_static("fs_hz", fs_hz)
     fc_hz, fs_hz = float(fc_hz), float(fs_hz)
     if not fs_hz > 0:
         raise ValueError(f"fs_hz must be positive, got {fs_hz}")
@@ -581,7 +588,7 @@ def butterworth_filtfilt(y, fc_hz: float, fs_hz: float, order: int = 3, pad: int
         the filtered signal, shape of y.
     """
     b, a = butterworth_coefficients(fc_hz, fs_hz, order)
-    y = jnp.asarray(y)
+    y = real_array(y, "y")
     if not jnp.issubdtype(y.dtype, jnp.floating):
         y = y.astype(jnp.result_type(float))
     squeeze = y.ndim == 1

@@ -18,6 +18,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxkin import spatial
+from jaxkin.numerics import real_array
 
 __all__ = ["cubic", "quintic", "bang_bang", "trapezoid", "cone"]
 
@@ -31,6 +32,20 @@ def _hold(t, T, q0, q1, q, qd, qdd):
 
 
 _TRACED = (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError)
+
+
+def _profile_inputs(t, q0, q1, **scalars):
+    """(t, q0, q1, *scalars) as real arrays: q0, q1 broadcast with t, the scalars of shape ()."""
+    t = real_array(t, "t")
+    q0, q1 = real_array(q0, "q0"), real_array(q1, "q1")
+    for nm, q in (("q0", q0), ("q1", q1)):
+        try:
+            jnp.broadcast_shapes(t.shape, q.shape)
+        except ValueError:
+            raise ValueError(
+                f"{nm} must broadcast with t (shape {t.shape}), got shape {q.shape}"
+            ) from None
+    return (t, q0, q1) + tuple(real_array(v, nm, ()) for nm, v in scalars.items())
 
 
 def _check_T(T):
@@ -53,8 +68,8 @@ def cubic(t, q0, q1, T):
     Returns:
         (q, qd, qdd): ``q = q0 + D (3 tau^2 - 2 tau^3)``, tau = t / T, D = q1 - q0.
     """
+    t, q0, q1, T = _profile_inputs(t, q0, q1, T=T)
     _check_T(T)
-    t = jnp.asarray(t)
     D = q1 - q0
     tau = jnp.clip(t / T, 0.0, 1.0)
     q = q0 + D * (3 * tau**2 - 2 * tau**3)
@@ -81,8 +96,8 @@ def quintic(t, q0, q1, T, v0=0.0):
     Returns:
         (q, qd, qdd).
     """
+    t, q0, q1, T, v0 = _profile_inputs(t, q0, q1, T=T, v0=v0)
     _check_T(T)
-    t = jnp.asarray(t)
     tau = jnp.clip(t / T, 0.0, 1.0)
     D = q1 - q0 - v0 * T
     V = -v0 * T
@@ -99,8 +114,8 @@ def bang_bang(t, q0, q1, T):
     Returns:
         (q, qd, qdd): first half ``q0 + a t^2 / 2``, second half ``q1 - a (T - t)^2 / 2``.
     """
+    t, q0, q1, T = _profile_inputs(t, q0, q1, T=T)
     _check_T(T)
-    t = jnp.asarray(t)
     D = q1 - q0
     a = 4 * D / T**2
     tc = jnp.clip(t, 0.0, T)
@@ -127,6 +142,7 @@ def trapezoid(t, q0, q1, T, t_a=0.1):
     Returns:
         (q, qd, qdd).
     """
+    t, q0, q1, T, t_a = _profile_inputs(t, q0, q1, T=T, t_a=t_a)
     _check_T(T)
     try:
         bad = not 0 < float(t_a) <= float(T) / 2
@@ -134,7 +150,6 @@ def trapezoid(t, q0, q1, T, t_a=0.1):
         bad = False
     if bad:
         raise ValueError(f"t_a must be in (0, T/2] (ramp time in s), got {t_a!r} with T={T!r}")
-    t = jnp.asarray(t)
     D = q1 - q0
     v = D / (T - t_a)
     a = v / t_a
@@ -178,7 +193,8 @@ def cone(t, tilt, rate, mode="precession"):
     """
     if mode not in CONE_MODES:
         raise ValueError(f"mode must be one of {CONE_MODES}, got {mode!r}")
-    t = jnp.asarray(t)
+    t = real_array(t, "t")
+    tilt, rate = real_array(tilt, "tilt", ()), real_array(rate, "rate", ())
     psi = rate * t
     Cb = spatial.rotx(-tilt)
     flat = psi.reshape(-1)

@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxkin.numerics import real_array
+
 __all__ = ["small_solve", "damped_pinv", "nullspace_projector", "resolve", "zmp_constraint"]
 
 
@@ -30,8 +32,13 @@ def small_solve(G, B):
 
     Cramer's rule keeps the compiled time loops (and their reverse-mode derivatives) small.
     """
-    G = jnp.asarray(G)
+    G = real_array(G, "G")
+    B = real_array(B, "B")
+    if G.ndim != 2 or G.shape[0] != G.shape[1] or G.shape[0] == 0:
+        raise ValueError(f"G must be a square (n, n) matrix, got shape {G.shape}")
     n = G.shape[0]
+    if B.ndim not in (1, 2) or B.shape[0] != n:
+        raise ValueError(f"B must have shape ({n},) or ({n}, k), got shape {B.shape}")
     if n == 1:
         return B / G[0, 0]
     if n == 2:
@@ -53,9 +60,10 @@ def damped_pinv(A, damping=0.0):
 
     With damping = 0 and A of full row rank it is the Moore-Penrose inverse.
     """
-    A = jnp.asarray(A)
-    if A.ndim != 2:
+    A = real_array(A, "A")
+    if A.ndim != 2 or 0 in A.shape:
         raise ValueError(f"A must be a 2-D (m, n) matrix, got shape {A.shape}")
+    damping = real_array(damping, "damping", ())
     m = A.shape[0]
     G = A @ A.T + jnp.square(jnp.asarray(damping, A.dtype)) * jnp.eye(m, dtype=A.dtype)
     return small_solve(G, A).T
@@ -63,7 +71,9 @@ def damped_pinv(A, damping=0.0):
 
 def nullspace_projector(J, damping=0.0):
     """N = I - J^+ J (n, n): projects joint accelerations onto motions that leave the task still."""
-    J = jnp.asarray(J)
+    J = real_array(J, "J")
+    if J.ndim != 2 or 0 in J.shape:
+        raise ValueError(f"J must be a 2-D (m, n) task Jacobian, got shape {J.shape}")
     return jnp.eye(J.shape[1], dtype=J.dtype) - damped_pinv(J, damping) @ J
 
 

@@ -27,6 +27,7 @@ import jax.numpy as jnp
 from jaxkin.dynamics import world_inertia
 from jaxkin.kinematics import body_motion
 from jaxkin.model import Model
+from jaxkin.numerics import real_array
 from jaxkin.spatial import safe_div
 
 __all__ = [
@@ -77,9 +78,10 @@ def zmp_from_wrench(force, moment, point=(0.0, 0.0, 0.0), ground_height=0.0):
         (2,) the (x, y) of the point where the wrench's horizontal moment vanishes, m. The
         division by F_z is guarded (finite where F_z = 0; meaningless there).
     """
-    F = jnp.asarray(force)
-    n = jnp.asarray(moment, dtype=F.dtype)
-    o = jnp.asarray(point, dtype=F.dtype)
+    F = real_array(force, "force", (3,))
+    n = real_array(moment, "moment", (3,)).astype(F.dtype)
+    o = real_array(point, "point", (3,)).astype(F.dtype)
+    ground_height = real_array(ground_height, "ground_height", ())
     dz = o[2] - ground_height
     # n_p = n + (o - p) x F; n_p,x = n_p,y = 0 solved for p = (px, py, h)
     px = o[0] - safe_div(n[1] + dz * F[0], F[2])
@@ -89,8 +91,10 @@ def zmp_from_wrench(force, moment, point=(0.0, 0.0, 0.0), ground_height=0.0):
 
 def zmp_from_planar_wrench(force, moment, point=(0.0, 0.0), ground_height=0.0):
     """Planar ZMP x of a wrench (F_x, F_z) with CCW moment ``moment`` about ``point`` (x, z)."""
-    F = jnp.asarray(force)
-    o = jnp.asarray(point, dtype=F.dtype)
+    F = real_array(force, "force", (2,))
+    moment = real_array(moment, "moment", ()).astype(F.dtype)
+    o = real_array(point, "point", (2,)).astype(F.dtype)
+    ground_height = real_array(ground_height, "ground_height", ())
     # M_p = M + (o - p) x F = 0 with the planar cross a x b = a_x b_z - a_z b_x
     return o[0] + safe_div(moment - (o[1] - ground_height) * F[0], F[1])
 
@@ -117,5 +121,6 @@ def stability_index(x_zmp, x_msp, x_bsr):
     1 at the most stable point x_msp, 0 at the edge of the support region (half-length x_bsr),
     negative outside it (the body would tip).
     """
-    x_zmp = jnp.asarray(x_zmp)
+    x_zmp = real_array(x_zmp, "x_zmp")
+    x_msp, x_bsr = real_array(x_msp, "x_msp"), real_array(x_bsr, "x_bsr")
     return 1.0 - jnp.square(safe_div(x_zmp - x_msp, x_bsr))

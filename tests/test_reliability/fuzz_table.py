@@ -1,0 +1,313 @@
+"""The fuzz table: an entry for every public function (see :mod:`inventory`), and the fuzzer.
+
+An entry is one of
+
+- :class:`Fuzz`: a valid example call; the fuzzer replaces one argument at a time by a bad value
+  (None, a string, complex, int dtype, NaN, inf, an empty array, an extra batch axis, one element
+  short, a negative length/mass, an unknown name) and classifies the outcome;
+- :class:`Covered`: checked elsewhere under the same rules (file readers, sweeps, ...);
+- :class:`Pending`: listed, not fuzzed yet (the reason says what an example needs).
+
+Outcome classes: ``finite`` (returned finite values), ``ValueError naming the argument``,
+``non-finite in, non-finite out`` (NaN/inf given, NaN/inf returned: allowed, counted), and
+failures: any other exception (TypeError/IndexError from inside JAX...), a ValueError that does
+not name the argument, NaN/inf returned for finite input, a timeout. ``KNOWN_FAILURES`` lists the
+failures in files this branch may not edit (the fix is described in the report); a new failure,
+or a known one that no longer fails, fails the test.
+
+To add a function: an entry in ``TABLE`` (a ``Fuzz`` with an example, or ``Covered``/``Pending``
+with a reason), keyed by ``module.qualname`` of its defining module.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import signal
+import warnings
+from collections.abc import Callable
+
+import jax
+import numpy as np
+
+TIME_LIMIT_S = 60.0
+NEGATIVE_NAMES = ("length", "mass", "inertia", "radius", "height", "dt", "fc_hz", "fs_hz", "T")
+
+
+@dataclasses.dataclass(frozen=True)
+class Fuzz:
+    """A valid call ``example() -> (args dict by parameter name)``; ``only``: parameters to mutate."""
+
+    example: Callable[[], dict]
+    only: tuple = ()
+    positional: tuple = ()  # parameters passed positionally (a *args signature)
+
+
+@dataclasses.dataclass(frozen=True)
+class Covered:
+    by: str
+
+
+@dataclasses.dataclass(frozen=True)
+class Pending:
+    reason: str
+
+
+# ----------------------------------------------------------------------------- examples
+
+_R = np.array([[0.36, 0.48, -0.8], [-0.8, 0.6, 0.0], [0.48, 0.64, 0.6]])
+_V6 = np.array([0.1, -0.2, 0.3, 1.0, 2.0, -0.5])
+_V3 = np.array([0.3, -0.2, 0.5])
+
+
+def _ex(**kw):
+    return lambda: kw
+
+
+TABLE: dict = {
+    # jaxkin.spatial (core file: failures are reported, not fixed here)
+    "jaxkin.spatial.rotx": Fuzz(_ex(a=0.3)),
+    "jaxkin.spatial.roty": Fuzz(_ex(a=0.3)),
+    "jaxkin.spatial.rotz": Fuzz(_ex(a=0.3)),
+    "jaxkin.spatial.rot_axis": Fuzz(_ex(axis=np.array([0.0, 0.6, 0.8]), angle=0.3)),
+    "jaxkin.spatial.skew": Fuzz(_ex(w=_V3)),
+    "jaxkin.spatial.unskew": Fuzz(_ex(S=np.array([[0, -3.0, 2], [3, 0, -1], [-2, 1, 0]]))),
+    "jaxkin.spatial.exp_so3": Fuzz(_ex(w=_V3)),
+    "jaxkin.spatial.log_so3": Fuzz(_ex(R=_R)),
+    "jaxkin.spatial.euler_to_matrix": Fuzz(_ex(angles=_V3, order="ZYX")),
+    "jaxkin.spatial.matrix_to_euler": Fuzz(_ex(R=_R, order="ZYX")),
+    "jaxkin.spatial.safe_norm": Fuzz(_ex(x=_V3)),
+    "jaxkin.spatial.safe_div": Fuzz(_ex(a=_V3, b=2.0)),
+    "jaxkin.spatial.crm": Fuzz(_ex(v=_V6)),
+    "jaxkin.spatial.crf": Fuzz(_ex(v=_V6)),
+    "jaxkin.spatial.xlt": Fuzz(_ex(r=_V3)),
+    "jaxkin.spatial.rot": Fuzz(_ex(E=_R)),
+    "jaxkin.spatial.plux": Fuzz(_ex(E=_R, r=_V3)),
+    "jaxkin.spatial.inv_plux": Fuzz(_ex(X=np.eye(6))),
+    "jaxkin.spatial.transform_motion": Fuzz(_ex(E=_R, r=_V3, v=_V6)),
+    "jaxkin.spatial.transform_force": Fuzz(_ex(E=_R, r=_V3, f=_V6)),
+    "jaxkin.spatial.shift_wrench": Fuzz(_ex(f=_V6, r=_V3)),
+    "jaxkin.spatial.planar_rot": Fuzz(_ex(theta=0.4)),
+    "jaxkin.spatial.planar_xlt": Fuzz(_ex(r=np.array([0.2, -0.1]))),
+    "jaxkin.spatial.planar_plux": Fuzz(_ex(theta=0.4, r=np.array([0.2, -0.1]))),
+    "jaxkin.spatial.planar_crm": Fuzz(_ex(v=_V3)),
+    "jaxkin.spatial.planar_crf": Fuzz(_ex(v=_V3)),
+    "jaxkin.spatial.quat_to_matrix": Fuzz(_ex(q=np.array([0.9, 0.1, -0.3, 0.2]))),
+    "jaxkin.spatial.matrix_to_quat": Fuzz(_ex(R=_R)),
+    # jaxkin.numerics
+    "jaxkin.numerics.concrete": Fuzz(_ex(x=_V3)),
+    "jaxkin.numerics.safe_sqrt": Fuzz(_ex(x=_V3 + 1.0)),
+    "jaxkin.numerics.safe_norm": Fuzz(_ex(x=_V3)),
+    "jaxkin.numerics.guard": Fuzz(_ex(d=_V3, tiny=1e-12)),
+    "jaxkin.numerics.real_array": Fuzz(_ex(x=_V3, name="x"), only=("x",)),
+    # jaxkin.trajectory
+    "jaxkin.trajectory.cubic": Fuzz(_ex(t=np.linspace(0, 1, 5), q0=0.0, q1=1.0, T=1.0)),
+    "jaxkin.trajectory.quintic": Fuzz(_ex(t=np.linspace(0, 1, 5), q0=0.0, q1=1.0, T=1.0)),
+    "jaxkin.trajectory.bang_bang": Fuzz(_ex(t=np.linspace(0, 1, 5), q0=0.0, q1=1.0, T=1.0)),
+    "jaxkin.trajectory.trapezoid": Fuzz(
+        _ex(t=np.linspace(0, 1, 5), q0=0.0, q1=1.0, T=1.0, t_a=0.2)
+    ),
+    "jaxkin.trajectory.cone": Fuzz(_ex(t=np.linspace(0, 1, 5), tilt=0.3, rate=1.0)),
+    # jaxkin.smoothing
+    "jaxkin.smoothing.butterworth_coefficients": Fuzz(_ex(fc_hz=6.0, fs_hz=100.0)),
+    "jaxkin.smoothing.butterworth_filtfilt": Fuzz(
+        _ex(y=np.sin(np.linspace(0, 3, 60)), fc_hz=6.0, fs_hz=100.0)
+    ),
+    "jaxkin.smoothing.transfer_function": Fuzz(_ex(f_hz=np.array([1.0, 5.0]), fc_hz=6.0)),
+    "jaxkin.smoothing.smoothing_parameter": Fuzz(_ex(fc_hz=6.0, dt=0.01)),
+    "jaxkin.smoothing.cutoff_frequency": Fuzz(_ex(p=1e-6, dt=0.01)),
+    # zmp
+    "zmp.zmp.zmp_from_wrench": Fuzz(
+        _ex(force=np.array([1.0, 2.0, 700.0]), moment=np.array([3.0, -4.0, 0.5]))
+    ),
+    "zmp.zmp.zmp_from_planar_wrench": Fuzz(_ex(force=np.array([1.0, 700.0]), moment=3.0)),
+    "zmp.zmp.stability_index": Fuzz(_ex(x_zmp=0.05, x_msp=0.0, x_bsr=0.1)),
+    "zmp.nullspace.small_solve": Fuzz(
+        _ex(G=np.array([[2.0, 0.1], [0.1, 1.0]]), B=np.array([[1.0], [2.0]]))
+    ),
+    "zmp.nullspace.damped_pinv": Fuzz(_ex(A=np.array([[1.0, 2.0, 0.5]]), damping=1e-3)),
+    "zmp.nullspace.nullspace_projector": Fuzz(_ex(J=np.array([[1.0, 2.0, 0.5]]))),
+    "zmp.landing.locked_mask": Fuzz(_ex(locked=np.array([True, False, True]))),
+    # impact
+    "impact.external.effective_mass": Fuzz(
+        _ex(M=np.array([[2.0, 0.1], [0.1, 1.0]]), J=np.array([[1.0, 0.2], [0.0, 1.0]]))
+    ),
+    "impact.external.contact_impulse": Fuzz(
+        _ex(
+            M=np.array([[2.0, 0.1], [0.1, 1.0]]),
+            J=np.array([[1.0, 0.2], [0.0, 1.0]]),
+            qd_minus=np.array([0.0, -1.0]),
+        )
+    ),
+    # covered by other fuzzers of this folder
+    "jaxkin.io.c3d.read_c3d": Covered("reader_fuzz.py (damaged C3D files)"),
+    "jaxkin.io.c3d.force_plates": Covered("reader_fuzz.py via read_c3d's outputs; test_io.py"),
+    "jaxkin.io.isb.read_isb_benchmark": Covered("reader_fuzz.py (damaged ISB files)"),
+    "jaxkin.io.winter.read_winter_table_a1": Covered("reader_fuzz.py (damaged Winter files)"),
+    "jaxkin.io.winter.read_winter_filtered": Covered("reader_fuzz.py (damaged Winter files)"),
+    "jaxkin.sweep.run": Covered("test_sweep_faults.py (kills, damage, disk full, lock)"),
+    "jaxkin.sweep.load_outputs": Covered("test_sweep_faults.py (damaged chunks)"),
+}
+
+# every other public function: listed, with what an example needs (a Model, a design/params
+# object of the mechanism, data). Extend by moving a name into TABLE with a Fuzz example.
+_PENDING_MODEL = "needs a jaxkin.Model example (the model-building helper's fixtures)"
+_PENDING_MECH = "needs the mechanism's design/params object"
+_PENDING_NAMES = {
+    "jaxkin.": _PENDING_MODEL,
+    "jaxkin.mechanisms.": _PENDING_MECH,
+    "zmp.": _PENDING_MECH,
+    "impact.": _PENDING_MODEL,
+}
+
+
+def pending(names) -> dict:
+    """``Pending`` entries for ``names`` (explicit: new functions must be added to PENDING)."""
+    out = {}
+    for n in names:
+        reason = next(
+            r
+            for p, r in sorted(_PENDING_NAMES.items(), key=lambda x: -len(x[0]))
+            if n.startswith(p)
+        )
+        out[n] = Pending(reason)
+    return out
+
+
+from .pending_names import PENDING  # noqa: E402  (the explicit list, generated once)
+
+TABLE.update({k: v for k, v in pending(PENDING).items() if k not in TABLE})
+
+# failures in files this branch may not edit (core files); see the report for the fixes
+from .known_failures import KNOWN_FAILURES  # noqa: E402, F401
+
+# ----------------------------------------------------------------------------- mutations
+
+
+def _is_arraylike(v) -> bool:
+    return isinstance(v, int | float | np.ndarray | list | tuple) and not isinstance(v, bool)
+
+
+def mutations(name: str, v):
+    """(label, bad value, finite_input) for one argument value."""
+    if isinstance(v, str):
+        yield "unknown name", "no_such_option", True
+        yield "None", None, True
+        yield "int for a name", 3, True
+        return
+    if isinstance(v, bool) or not _is_arraylike(v):
+        yield "None", None, True
+        return
+    a = np.asarray(v, dtype=float) if not isinstance(v, np.ndarray) else v
+    yield "None", None, True
+    yield "string", "abc", True
+    yield "complex", a.astype(complex) + 1j, True
+    yield "int dtype", np.round(a).astype(np.int32), True
+    yield "NaN", np.full_like(a, np.nan, dtype=float), False
+    yield "inf", np.full_like(a, np.inf, dtype=float), False
+    yield "empty", np.zeros((0,)), True
+    yield "extra batch axis", np.stack([a, a]), True
+    if a.ndim >= 1 and a.shape[-1] > 1:
+        yield "one element short", a[..., :-1], True
+    if any(k == name or k in name for k in NEGATIVE_NAMES):
+        yield "negative", -np.abs(a) - 1.0, True
+
+
+class _Timeout(BaseException):
+    pass
+
+
+def _alarm(signum, frame):
+    raise _Timeout
+
+
+def classify(fn, kwargs, arg, finite_input, limit_s=TIME_LIMIT_S, positional=()) -> str:
+    old = signal.signal(signal.SIGALRM, _alarm)
+    signal.setitimer(signal.ITIMER_REAL, limit_s)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            args = [kwargs[p] for p in positional]
+            out = fn(*args, **{k: v for k, v in kwargs.items() if k not in positional})
+            leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(out)]
+    except _Timeout:
+        return f"FAIL timeout (> {limit_s} s)"
+    except ValueError as e:
+        msg = str(e)
+        if arg in msg:
+            return "ValueError naming the argument"
+        return f"FAIL ValueError not naming {arg!r}: {msg[:200]}"
+    except Exception as e:  # noqa: BLE001 - every other class is a failure
+        return f"FAIL {type(e).__name__}: {str(e)[:200]}"
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+    finite = all(np.all(np.isfinite(x)) for x in leaves if x.dtype.kind in "fc")
+    if finite:
+        return "finite"
+    if not finite_input:
+        return "non-finite in, non-finite out"
+    return "FAIL non-finite output for finite input"
+
+
+def entry_mutations(entry: Fuzz) -> list:
+    """[(argument, label, bad value, finite input)] of one entry."""
+    base = entry.example()
+    return [
+        (arg, label, bad, fin)
+        for arg, v in base.items()
+        if not entry.only or arg in entry.only
+        for label, bad, fin in mutations(arg, v)
+    ]
+
+
+def failure_key(key: str, arg: str, label: str) -> str:
+    return f"{key}({arg}={label})"
+
+
+def fuzz_function(key: str, fn, entry: Fuzz, max_mutations: int | None = None):
+    """[(argument, mutation label, outcome)] for one table entry (the example first)."""
+    base = entry.example()
+    results = [("-", "valid example", classify(fn, base, "-", True, positional=entry.positional))]
+    todo = []
+    for arg, v in base.items():
+        if entry.only and arg not in entry.only:
+            continue
+        for label, bad, fin in mutations(arg, v):
+            todo.append((arg, label, bad, fin))
+    if max_mutations is not None and len(todo) > max_mutations:
+        idx = np.random.default_rng(abs(hash(key)) % 2**32).choice(
+            len(todo), max_mutations, replace=False
+        )
+        todo = [todo[i] for i in sorted(idx)]
+    for arg, label, bad, fin in todo:
+        kw = {**base, arg: bad}
+        results.append((arg, label, classify(fn, kw, arg, fin, positional=entry.positional)))
+    return results
+
+
+def campaign(max_mutations: int | None = None, seed: int = 0, keys=None) -> dict:
+    """Fuzz every ``Fuzz`` entry; the figures (functions, inputs, outcomes by class, failures)."""
+    from .inventory import public_functions
+
+    funcs = public_functions()
+    counts = collections.Counter()
+    failures = []
+    kinds = collections.Counter(type(e).__name__ for k, e in TABLE.items() if k in funcs)
+    n_inputs = 0
+    for key, entry in sorted(TABLE.items()):
+        if not isinstance(entry, Fuzz) or key not in funcs or (keys and key not in keys):
+            continue
+        for arg, label, out in fuzz_function(key, funcs[key], entry, max_mutations):
+            n_inputs += 1
+            counts["FAIL" if out.startswith("FAIL") else out] += 1
+            if out.startswith("FAIL"):
+                failures.append(f"{failure_key(key, arg, label)}: {out}")
+    return {
+        "public_functions": len(funcs),
+        "entries": dict(kinds),
+        "inputs_tried": n_inputs,
+        "outcomes": dict(counts),
+        "failures": failures,
+        "seed": seed,
+    }

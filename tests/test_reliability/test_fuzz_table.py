@@ -1,0 +1,113 @@
+"""The public API inventory and its fuzz table: every public function has an entry; bad input
+gives finite results or a ValueError naming the argument (hypothesis picks the mutations)."""
+
+import jax
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from .fuzz_table import (
+    KNOWN_FAILURES,
+    TABLE,
+    Covered,
+    Fuzz,
+    Pending,
+    campaign,
+    classify,
+    entry_mutations,
+    failure_key,
+)
+from .inventory import public_functions
+
+_FUNCS = public_functions()
+_FUZZ = sorted(k for k, e in TABLE.items() if isinstance(e, Fuzz))
+
+
+def test_every_public_function_has_an_entry():
+    missing = sorted(set(_FUNCS) - set(TABLE))
+    assert not missing, f"public functions without a fuzz-table entry: {missing}"
+    stale = sorted(set(TABLE) - set(_FUNCS))
+    assert not stale, f"fuzz-table entries of no public function: {stale}"
+    assert all(isinstance(e, Fuzz | Covered | Pending) for e in TABLE.values())
+    assert all(e.reason for e in TABLE.values() if isinstance(e, Pending))
+
+
+def test_valid_examples_give_finite_results():
+    for key in _FUZZ:
+        e = TABLE[key]
+        out = classify(_FUNCS[key], e.example(), "-", True, positional=e.positional)
+        assert out == "finite", (key, out)
+
+
+@settings(
+    max_examples=60,
+    deadline=None,  # each call has classify's SIGALRM limit
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(key=st.sampled_from(_FUZZ), data=st.data())
+def test_bad_input_is_finite_or_named(key, data):
+    entry = TABLE[key]
+    muts = entry_mutations(entry)
+    arg, label, bad, fin = data.draw(st.sampled_from(muts))
+    kw = {**entry.example(), arg: bad}
+    out = classify(_FUNCS[key], kw, arg, fin, positional=entry.positional)
+    if out.startswith("FAIL"):
+        assert failure_key(key, arg, label) in KNOWN_FAILURES, out
+
+
+@pytest.mark.slow
+def test_full_fuzz_campaign_matches_known_failures():
+    fig = campaign()
+    found = {f.split(": FAIL")[0] for f in fig["failures"]}
+    assert found == KNOWN_FAILURES, sorted(found ^ KNOWN_FAILURES)
+    assert fig["inputs_tried"] > 800
+
+
+# ----------------------------------------------------------------------------- regressions
+# bugs the fuzzing found, fixed at the entry of the functions (jaxkin.numerics.real_array)
+
+
+def test_trajectory_profiles_name_bad_arguments():
+    from jaxkin import trajectory
+
+    t = np.linspace(0.0, 1.0, 5)
+    with pytest.raises(ValueError, match="q0 must be a real array"):
+        trajectory.cubic(t, None, 1.0, 1.0)  # was TypeError from inside JAX
+    with pytest.raises(ValueError, match="q1 must broadcast with t"):
+        trajectory.quintic(t, 0.0, np.zeros(2), 1.0)
+    with pytest.raises(ValueError, match=r"T must be a real array of shape \(\)"):
+        trajectory.bang_bang(t, 0.0, 1.0, np.ones(2))
+    with pytest.raises(ValueError, match="t_a must be a real array"):
+        trajectory.trapezoid(t, 0.0, 1.0, 1.0, t_a="0.1")
+    with pytest.raises(ValueError, match="rate must be a real array"):
+        trajectory.cone(t, 0.3, 1j)
+    q, qd, qdd = jax.jit(trajectory.cubic)(t, 0.0, 1.0, 1.0)  # still traceable
+    np.testing.assert_allclose(q[-1], 1.0, rtol=0, atol=1e-12)
+
+
+def test_zmp_impact_and_numerics_name_bad_arguments():
+    from impact import external
+    from jaxkin import numerics, smoothing
+    from zmp import nullspace
+    from zmp import zmp as zmp_mod
+
+    with pytest.raises(ValueError, match=r"force must be a real array of shape \(3,\)"):
+        zmp_mod.zmp_from_wrench(np.zeros(0), np.zeros(3))  # was IndexError
+    with pytest.raises(ValueError, match="moment must be"):
+        zmp_mod.zmp_from_planar_wrench(np.array([1.0, 700.0]), "3")
+    with pytest.raises(ValueError, match="G must be a square"):
+        nullspace.small_solve(np.ones((2, 2, 2)), np.ones(2))  # was silent inf
+    with pytest.raises(ValueError, match="damping must be"):
+        nullspace.damped_pinv(np.ones((1, 3)), damping=np.zeros(0))  # was IndexError
+    with pytest.raises(ValueError, match="qd_minus must be"):
+        external.contact_impulse(np.eye(2), np.eye(2), None)  # was an unpacking ValueError
+    with pytest.raises(ValueError, match="fs_hz must be a positive finite number"):
+        smoothing.butterworth_filtfilt(np.zeros(50), 6.0, np.inf)  # was OverflowError
+    with pytest.raises(ValueError, match="fc_hz must be a real array"):
+        smoothing.transfer_function(np.ones(2), None)
+    with pytest.raises(ValueError, match=r"tiny must be a real array of shape \(\)"):
+        numerics.guard(np.ones(3), np.ones(2))
+    with pytest.raises(ValueError, match="x must be a real array"):
+        numerics.real_array([1.0, [2.0]], "x")
