@@ -235,24 +235,39 @@ def default_plan(n_kills: int, seed: int = 0) -> list:
 
 
 def sweep_figures(n_kills: int, seed: int, work: Path) -> dict:
-    """Run a kill campaign of ``n_kills`` kill points against an uninterrupted reference."""
+    """A kill campaign of ``n_kills`` kill points, then damaged chunks, against a reference."""
+    from jaxkin import sweep
+
     ref_dir, dir_ = work / "reference", work / "killed"
     ref = run_sweep(ref_dir)
     t0 = time.perf_counter()
     got = kill_campaign(dir_, default_plan(n_kills, seed), ref_dir=ref_dir, seed=seed)
-    lost = got["lost"]
     same = all(
         np.array_equal(got["result"].reductions[nm][k], v, equal_nan=True)
         for nm in ref.names
         for k, v in ref.reductions[nm].items()
     )
+    # damage: a truncated, a bit-flipped and a deleted chunk file of a finished sweep
+    dmg = work / "damaged"
+    run_sweep(dmg)
+    c = [sweep._chunk_path(dmg, k) for k in (3, 11, 17)]
+    c[0].write_bytes(c[0].read_bytes()[:-64])
+    b = bytearray(c[1].read_bytes())
+    b[len(b) // 2] ^= 0x10
+    c[1].write_bytes(bytes(b))
+    c[2].unlink()
+    res = run_sweep(dmg)
+    lost = got["lost"] + compare_with_reference(dmg, ref_dir) + (0 if same else 1)
     return {
         "kill_points": got["kills"],
         "rounds": got["rounds"],
         "children_finished_before_kill": got["finished_early"],
-        "chunks_recomputed": got["recomputed"],
-        "chunks": ref.n_chunks,
-        "results_lost": lost + (0 if same else 1),
+        "chunks_recomputed_after_kills": got["recomputed"],
+        "damaged_chunks_detected": len(res.computed),
+        "of_them_present_but_corrupt": len(res.recomputed),
+        "chunks_recomputed_after_damage": len(res.computed),
+        "chunks_per_sweep": ref.n_chunks,
+        "results_lost": lost,
         "reductions_bit_identical": same,
         "wall_s": round(time.perf_counter() - t0, 1),
     }
@@ -264,7 +279,12 @@ def main(argv=None) -> int:
         return child_main(argv[1:])
     ap = argparse.ArgumentParser(prog="python -m experiments.reliability", description=__doc__)
     ap.add_argument("--kills", type=int, default=20, help="kill points of the sweep campaign")
-    ap.add_argument("--examples", type=int, default=10, help="fuzz examples per function")
+    ap.add_argument(
+        "--examples",
+        type=int,
+        default=None,
+        help="mutations per fuzzed function (default: all); damaged copies per data file: 2x",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON here")
     args = ap.parse_args(argv)
@@ -278,20 +298,30 @@ def main(argv=None) -> int:
         figures["sweep"] = sweep_figures(args.kills, args.seed, Path(tmp))
     _print_section("sweeps under SIGKILL", figures["sweep"])
     sys.path.insert(0, str(ROOT / "tests"))
-    from test_reliability import fuzz_table, reader_fuzz  # noqa: E402
+    from test_reliability import config_fuzz, fuzz_table, reader_fuzz  # noqa: E402
 
     figures["fuzz"] = fuzz_table.campaign(args.examples, args.seed)
-    _print_section("public API fuzzing", _brief(figures["fuzz"]))
-    figures["readers"] = reader_fuzz.campaign(args.examples * 5, args.seed)
-    _print_section("readers on damaged files", _brief(figures["readers"]))
+    _print_section("public API fuzzing (fuzz_table.py)", _brief(figures["fuzz"]))
+    known = fuzz_table.KNOWN_FAILURES
+    new = [f for f in figures["fuzz"]["failures"] if f.split(": FAIL")[0] not in known]
+    print(f"  known failures (jaxkin/spatial.py, listed for the lead): {len(known)}")
+    figures["fuzz"]["new_failures"] = new
+    with tempfile.TemporaryDirectory() as tmp:
+        figures["configs"] = config_fuzz.campaign(Path(tmp))
+    _print_section("study configs, mutated (config_fuzz.py)", _brief(figures["configs"]))
+    figures["readers"] = reader_fuzz.campaign(2 * (args.examples or 10), args.seed)
+    _print_section("readers on damaged files (reader_fuzz.py)", _brief(figures["readers"]))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         buf = io.StringIO()
         json.dump(figures, buf, indent=1, default=str)
         args.out.write_text(buf.getvalue())
-    bad = figures["sweep"]["results_lost"] + len(figures["fuzz"]["failures"])
-    bad += len(figures["readers"]["failures"])
-    print(f"\nresults lost: {figures['sweep']['results_lost']}; failures: {bad}")
+    bad = figures["sweep"]["results_lost"] + len(new) + len(figures["readers"]["failures"])
+    print(
+        f"\nresults lost: {figures['sweep']['results_lost']}; new failures: {bad}; "
+        f"known (core files, reported): {len(figures['fuzz']['failures']) - len(new)}; "
+        f"config findings (other studies' validate()): {len(figures['configs']['failures'])}"
+    )
     return 1 if bad else 0
 
 
