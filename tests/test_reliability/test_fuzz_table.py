@@ -1,6 +1,8 @@
 """The public API inventory and its fuzz table: every public function has an entry; bad input
 gives finite results or a ValueError naming the argument (hypothesis picks the mutations)."""
 
+import importlib
+
 import jax
 import numpy as np
 import pytest
@@ -91,7 +93,8 @@ def test_zmp_impact_and_numerics_name_bad_arguments():
     from impact import external
     from jaxkin import numerics, smoothing
     from zmp import nullspace
-    from zmp import zmp as zmp_mod
+
+    zmp_mod = importlib.import_module("zmp.zmp")  # the package exports a function zmp
 
     with pytest.raises(ValueError, match=r"force must be a real array of shape \(3,\)"):
         zmp_mod.zmp_from_wrench(np.zeros(0), np.zeros(3))  # was IndexError
