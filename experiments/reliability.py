@@ -143,6 +143,23 @@ def _finished(folder: Path) -> bool:
         return False
 
 
+def pending_damage(folder: Path) -> int:
+    """Chunk files in ``folder`` that the next run will recompute (unrecorded or not matching
+    their checksum in the manifest)."""
+    import hashlib
+
+    try:
+        sums = json.loads((folder / "manifest.json").read_text()).get("chunks", {})
+    except (OSError, ValueError):
+        sums = {}
+    bad = 0
+    for p in folder.glob("chunk_*.npz"):
+        k = str(int(p.stem.split("_")[1]))
+        if sums.get(k) != hashlib.sha256(p.read_bytes()).hexdigest():
+            bad += 1
+    return bad
+
+
 def kill_campaign(work, plan, ref_dir=None, seed=0, timeout_s=120.0) -> dict:
     """Kill child sweeps following ``plan``, resuming each folder until its sweep is complete.
 
@@ -174,8 +191,8 @@ def kill_campaign(work, plan, ref_dir=None, seed=0, timeout_s=120.0) -> dict:
 
     def close_round(folder):
         nonlocal result
+        tally["recomputed"] += pending_damage(folder)
         result = run_sweep(folder)
-        tally["recomputed"] += len(result.recomputed)
         tally["rounds"] += 1
         if ref_dir is not None:
             tally["lost"] += compare_with_reference(folder, ref_dir)
@@ -186,6 +203,8 @@ def kill_campaign(work, plan, ref_dir=None, seed=0, timeout_s=120.0) -> dict:
             if folder is None:
                 folder = work / f"round_{len(folders):03d}"
                 folders.append(folder)
+            if folder.exists():
+                tally["recomputed"] += pending_damage(folder)  # what this child will redo
             child = _spawn(folder, "run" if mode == "random" else mode, n)
             line = child.stdout.readline()  # "start" (or "" if it died while starting)
             t0 = time.monotonic()
@@ -204,7 +223,6 @@ def kill_campaign(work, plan, ref_dir=None, seed=0, timeout_s=120.0) -> dict:
             elif child.returncode == 0:
                 tally["finished_early"] += 1
                 span = max(span, time.monotonic() - t0)
-                tally["recomputed"] += len(json.loads(rest.strip().splitlines()[-1])["recomputed"])
             else:
                 raise RuntimeError(f"child sweep ({mode}, {n}) failed ({child.returncode}):\n{err}")
             if not killed or _finished(folder):
