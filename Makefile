@@ -15,7 +15,7 @@ XLA_ENV := XLA_FLAGS="--xla_force_host_platform_device_count=2 --xla_cpu_use_fus
 PYTEST_WORKERS ?= 2
 PYTEST := $(BIN)/python -m pytest -q -n $(PYTEST_WORKERS) --durations=15
 
-.PHONY: demo test test-slow test-all bench lint lock venv clean report wheel
+.PHONY: demo test test-slow test-all bench lint lock venv clean report wheel reliability
 
 $(STAMP): pyproject.toml $(LOCK)
 	@$(PY) -c "import sys; assert sys.version_info >= (3, 11)" 2>/dev/null || { echo "need $(PY) (Python 3.11, 3.12 or 3.13) on PATH"; exit 1; }
@@ -45,6 +45,12 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	$(XLA_ENV) $(BIN)/python -m experiments run benchmarks
+
+# reliability figures under JAX's default flags: sweeps killed at 20 points, the public API
+# fuzzed, mutated configs, damaged data files (about 5 min on 2 cores); exits 1 on a lost result
+# or a failure not in tests/test_reliability/known_failures.py
+reliability: $(STAMP)
+	$(BIN)/python -m experiments.reliability --out results/reliability/figures.json
 
 report: $(STAMP)
 	$(BIN)/python -m experiments report

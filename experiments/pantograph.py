@@ -891,8 +891,9 @@ class OptimizeConfig:
             raise ValueError("config key 'bounds_mm' must be (lo, hi) with 0 < lo < hi")
         if not self.cow_z_mm[0] < self.cow_z_mm[1]:
             raise ValueError("config key 'cow_z_mm' must be (lo, hi) with lo < hi")
-        if min(self.w_gpi_force, self.w_gpi_torque, self.w_gci_pos, self.w_gci_ori) < 0:
-            raise ValueError("config keys 'w_*' must be non-negative")
+        for k in ("w_gpi_force", "w_gpi_torque", "w_gci_pos", "w_gci_ori"):
+            if getattr(self, k) < 0:
+                raise ValueError(f"config key {k!r} must be non-negative, got {getattr(self, k)}")
         if any(not lv > 0 for lv in self.pareto_levels):
             raise ValueError("config key 'pareto_levels' must be positive fractions")
         for k in (

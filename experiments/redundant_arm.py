@@ -107,6 +107,8 @@ class Config:
                 raise ValueError(
                     f"config key {k!r} must be (min, max) with min < max, got {(a, b)}"
                 )
+        if len(self.weights) == 0:
+            raise ValueError("config key 'weights' must be a non-empty list of numbers > 0")
         if min(self.weights) <= 0:
             raise ValueError(f"config key 'weights' must be > 0, got {self.weights}")
         if self.e6_iterations < 0 or self.chunk < 1:

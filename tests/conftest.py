@@ -34,6 +34,13 @@ if _CACHE is not None:
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
+# every test runs under the watchdog (tests/test_reliability/watchdog.py): a test that runs past
+# $JAXKIN_TEST_TIMEOUT_S (here 1200 s unless set; 0 disables) dumps every thread's stack and ends
+# the run, so a hang inside XLA fails CI instead of waiting
+os.environ.setdefault("JAXKIN_TEST_TIMEOUT_S", "1200")
+from test_reliability.watchdog import pytest_configure, pytest_runtest_call  # noqa: E402, F401
+
+
 @pytest.fixture
 def rng():
     return np.random.default_rng(20261214)

@@ -1,3 +1,2 @@
-"""This folder runs under the watchdog (a per-test time limit that also catches native hangs)."""
-
-from .watchdog import pytest_configure, pytest_runtest_call  # noqa: F401 (pytest hooks)
+"""The watchdog (a per-test time limit that also catches native hangs) is enabled for the whole
+suite by tests/conftest.py."""

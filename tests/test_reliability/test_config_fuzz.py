@@ -10,17 +10,9 @@ from experiments import runner
 
 from .config_fuzz import campaign
 
-# validate() of two studies raises a ValueError that does not name the key (experiments/
-# pantograph.py: "config keys 'w_*' must be non-negative"; experiments/redundant_arm.py: min() of
-# an empty 'weights' list); those files belong to other people, the fix is in the report
-KNOWN = {
-    ("pantograph_optimize.toml", "w_gpi_force"),
-    ("pantograph_optimize.toml", "w_gpi_torque"),
-    ("pantograph_optimize.toml", "w_gci_pos"),
-    ("pantograph_optimize.toml", "w_gci_ori"),
-    ("redundant_arm.toml", "weights"),
-    ("redundant_arm.toml", "smoke.weights"),
-}
+# mutations whose ValueError does not name the key (the two found by this fuzzer, in
+# experiments/pantograph.py and experiments/redundant_arm.py, are fixed: none left)
+KNOWN: set = set()
 
 
 def _check(fig, configs):
