@@ -32,6 +32,8 @@ import importlib.util
 import inspect
 import math
 import os
+import resource
+import statistics
 import time
 from pathlib import Path
 
@@ -104,15 +106,42 @@ def _best_time(f, repeats):
 
 def _best_times(f, repeats):
     """(wall, process CPU time) of the fastest of ``repeats`` calls after one warm-up call."""
+    return _timed(f, repeats)[:2]
+
+
+def _timed(f, repeats):
+    """(best wall, its process CPU time, every wall) of ``repeats`` calls after a warm-up."""
     import jax
 
     jax.block_until_ready(f())
-    best = (math.inf, math.inf)
+    best, walls = (math.inf, math.inf), []
     for _ in range(repeats):
         t, c = time.perf_counter(), time.process_time()
         jax.block_until_ready(f())
-        best = min(best, (time.perf_counter() - t, time.process_time() - c))
-    return best
+        wall = time.perf_counter() - t
+        walls.append(wall)
+        best = min(best, (wall, time.process_time() - c))
+    return best[0], best[1], walls
+
+
+def _spread(s: dict, key: str, n: int, walls):
+    """``key.min`` / ``.median`` / ``.max``: the throughput n / wall over the repeats."""
+    rates = [n / w for w in walls]
+    s[key + ".min"] = min(rates)
+    s[key + ".median"] = statistics.median(rates)
+    s[key + ".max"] = max(rates)
+    s[key + ".repeats"] = len(rates)
+
+
+def _first_minus_second(f, *args):
+    """Compile time as a user meets it: the first call of jitted ``f`` minus a second call."""
+    import jax
+
+    t0 = time.perf_counter()
+    jax.block_until_ready(f(*args))
+    t1 = time.perf_counter()
+    jax.block_until_ready(f(*args))
+    return (t1 - t0) - (time.perf_counter() - t1)
 
 
 def _installed(module: str) -> bool:
@@ -300,10 +329,11 @@ def _gait_rnea_kernels(b: _Bench):
         for n in b.sizes:
             f, args = fast(dtype, n)
             c = f.lower(*args).compile()
-            t, cpu = _best_times(lambda c=c, args=args: c(*args), cfg.repeats)
+            t, cpu, walls = _timed(lambda c=c, args=args: c(*args), cfg.repeats)
             b.rows.append((f"jaxkin.batched {tag}", n, n / t))
             if n == cfg.batch:
                 s[f"rnea_gait.states_per_s_{tag}"] = n / t
+                _spread(s, f"rnea_gait.states_per_s_{tag}", n, walls)
                 s[f"rnea_gait.states_per_cpu_s_{tag}"] = n / cpu if cpu > 0 else math.nan
                 if tag == "f64":
                     b.tau_fast = np.asarray(c(*args))
@@ -317,6 +347,42 @@ def _gait_rnea_kernels(b: _Bench):
         jax.vmap(lambda x, y, z: jk.rnea(b.model, x, y, z))(b.Q[:k], b.QD[:k], b.QDD[:k])
     )
     s["rnea_gait.max_abs_diff_vs_jk_rnea"] = float(np.abs(b.tau_fast[:k] - ref).max())
+
+
+def _gait_single_and_pipeline(b: _Bench):
+    """``jax.jit(jk.rnea)`` on one state (compile, one call with dispatch) beside Pinocchio's
+    single call, and the compile of the gait pipeline (``gait_chain.inverse_dynamics``)."""
+    import jax
+    import jax.numpy as jnp
+
+    import jaxkin as jk
+    from jaxkin.mechanisms import gait_chain
+
+    s = b.summary
+    f = jax.jit(lambda x, y, z: jk.rnea(b.model, x, y, z))
+    one = [jnp.asarray(x[0]) for x in (b.Q, b.QD, b.QDD)]
+    s["rnea_gait.compile_s"] = _first_minus_second(f, *one)
+    calls = []
+    for _ in range(5):
+        t = time.perf_counter()
+        for _ in range(200):
+            f(*one).block_until_ready()
+        calls.append((time.perf_counter() - t) / 200 * 1e6)
+    s["rnea_gait.single_call_us"] = min(calls)
+    s["rnea_gait.single_call_us.median"] = statistics.median(calls)
+    if "rnea_gait.states_per_s_pinocchio_loop" in s:
+        s["rnea_gait.pinocchio_single_call_us"] = 1e6 / s["rnea_gait.states_per_s_pinocchio_loop"]
+    # the pipeline over a trial of 1000 frames (constant ground reaction under the ankle)
+    design = gait_chain.Design.paper()
+    T = min(1000, b.Q.shape[0])
+    grf = jnp.tile(jnp.array([0.0, 0.0, 700.0]), (T, 1))
+    cop = jnp.zeros((T, 3))
+    fp = jax.jit(lambda q, qd, qdd: gait_chain.inverse_dynamics(design, q, qd, qdd, grf, cop))
+    trial = [jnp.asarray(x[:T]) for x in (b.Q, b.QD, b.QDD)]
+    s["gait_pipeline.compile_s"] = _first_minus_second(fp, *trial)
+    t, _, walls = _timed(lambda: fp(*trial), b.cfg.repeats)
+    s["gait_pipeline.frames_per_s"] = T / t
+    _spread(s, "gait_pipeline.frames_per_s", T, walls)
 
 
 def _gait_flops(b: _Bench):
@@ -567,9 +633,11 @@ def _spherical(b: _Bench, rot_rng):
     R = np.asarray(jax.vmap(jk.spatial.exp_so3)(jnp.asarray(aa)))
     w, wd = rot_rng.normal(size=(nm, 3)), rot_rng.normal(size=(nm, 3))
     args = [jnp.asarray(x) for x in (R, w, wd)]
+    s["spherical.compile_s"] = _first_minus_second(jax.jit(jax.vmap(sph)), *args)
     fs = jax.jit(jax.vmap(sph)).lower(*args).compile()
-    t = _best_time(lambda: fs(*args), b.cfg.repeats)
+    t, _, walls = _timed(lambda: fs(*args), b.cfg.repeats)
     s["spherical.configs_per_s_f64"] = nm / t
+    _spread(s, "spherical.configs_per_s_f64", nm, walls)
     s["spherical.valid_fraction"] = float(np.mean(np.asarray(fs(*args)[1]).all(-1)))
     b.rows.append(("spherical ik+jacobian+torques", nm, nm / t))
     s["spherical.flops_per_config_xla"] = _cost_flops(fs, nm)
@@ -600,9 +668,11 @@ def _pantograph(b: _Bench, rot_rng):
     aa = rot_rng.normal(size=(nm, 3)) * 0.2
     R = np.asarray(jax.vmap(jk.spatial.exp_so3)(jnp.asarray(aa)))
     args = [jnp.asarray(x) for x in (p, R)]
+    s["pantograph.compile_s"] = _first_minus_second(jax.jit(jax.vmap(pan)), *args)
     fp = jax.jit(jax.vmap(pan)).lower(*args).compile()
-    t = _best_time(lambda: fp(*args), b.cfg.repeats)
+    t, _, walls = _timed(lambda: fp(*args), b.cfg.repeats)
     s["pantograph.configs_per_s_f64"] = nm / t
+    _spread(s, "pantograph.configs_per_s_f64", nm, walls)
     s["pantograph.valid_fraction"] = float(np.mean(np.asarray(fp(*args)[1])))
     b.rows.append(("pantograph ik+jacobian+svd", nm, nm / t))
     s["pantograph.flops_per_config_xla"] = _cost_flops(fp, nm)
@@ -651,15 +721,20 @@ def _landing(b: _Bench):
     t0 = time.perf_counter()
     jax.block_until_ready(fsim(P))
     s["landing.compile_and_first_s"] = time.perf_counter() - t0
-    t = _best_time(lambda: fsim(P), reps)
+    t, _, walls = _timed(lambda: fsim(P), reps)
+    # first call minus a second call (the vmapped batch: no extra compile)
+    s["landing.compile_s"] = s["landing.compile_and_first_s"] - walls[0]
     s["landing.postures_per_s"] = npost / t
+    _spread(s, "landing.postures_per_s", npost, walls)
     s["landing.seconds_per_batch"] = t
     fgrad = jax.jit(jax.vmap(jax.grad(obj)))
     t0 = time.perf_counter()
     jax.block_until_ready(fgrad(P))
     s["landing.grad_compile_and_first_s"] = time.perf_counter() - t0
-    t = _best_time(lambda: fgrad(P), reps)
+    t, _, walls = _timed(lambda: fgrad(P), reps)
+    s["landing.grad_compile_s"] = s["landing.grad_compile_and_first_s"] - walls[0]
     s["landing.grad_postures_per_s"] = npost / t
+    _spread(s, "landing.grad_postures_per_s", npost, walls)
     s["landing.grad_seconds_per_batch"] = t
     s["landing.postures"] = npost
     s["landing.steps_total"] = int(sum(steps))
@@ -669,6 +744,8 @@ def _landing(b: _Bench):
 def _report(b: _Bench):
     """throughput.csv, methods.txt, the throughput figure and notes.md."""
     b.summary["load_avg_1min_end"] = os.getloadavg()[0]
+    # peak resident memory of this process (Linux: ru_maxrss in KiB)
+    b.summary["memory.peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     rows = b.rows
     write_csv(
         b.out / "throughput.csv",
@@ -699,6 +776,7 @@ def run(cfg: Config, out: Path) -> dict:
     _peer_opensim(b)
     _peer_mjx(b)
     _gait_ratios(b)
+    _gait_single_and_pipeline(b)
     _sweep(b)
     _mechanisms(b)
     _landing(b)

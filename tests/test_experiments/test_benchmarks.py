@@ -35,11 +35,33 @@ KEYS = (
     "spherical.flops_per_config_xla",
     "pantograph.valid_fraction",
     "pantograph.flops_per_config_xla",
+    # compile times (first call minus a second), the single call, memory
+    "rnea_gait.compile_s",
+    "rnea_gait.single_call_us",
+    "rnea_gait.pinocchio_single_call_us",
+    "gait_pipeline.compile_s",
+    "gait_pipeline.frames_per_s",
+    "spherical.compile_s",
+    "pantograph.compile_s",
+    "memory.peak_rss_gb",
+)
+# throughput keys that carry the spread over the repeats
+SPREAD = (
+    "rnea_gait.states_per_s_f64",
+    "rnea_gait.states_per_s_f32",
+    "gait_pipeline.frames_per_s",
+    "spherical.configs_per_s_f64",
+    "pantograph.configs_per_s_f64",
 )
 # the sections the smoke table turns off: no number, a reason (key prefix -> its number keys)
 SKIPPED = {
     "rnea_gait.mjx": ("rnea_gait.states_per_s_mjx", "rnea_gait.ratio_vs_mjx"),
-    "landing": ("landing.postures_per_s", "landing.grad_postures_per_s"),
+    "landing": (
+        "landing.postures_per_s",
+        "landing.grad_postures_per_s",
+        "landing.compile_s",
+        "landing.grad_compile_s",
+    ),
     "rnea_gait.states_per_s_textbook_jax": (
         "rnea_gait.states_per_s_textbook_jax",
         "rnea_gait.ratio_vs_textbook_jax",
@@ -58,6 +80,12 @@ def test_benchmarks_smoke(tmp_path):
         assert isinstance(s[k], int | float) and math.isfinite(s[k]), (k, s[k])
     for k in RATES:
         assert s[k] > 0, (k, s[k])
+    for k in SPREAD:
+        lo, med, hi = s[k + ".min"], s[k + ".median"], s[k + ".max"]
+        assert 0 < lo <= med <= hi, (k, lo, med, hi)
+        # the headline number is the best repeat
+        assert math.isclose(s[k], hi, rel_tol=1e-12), (k, s[k], hi)
+    assert s["rnea_gait.single_call_us"] > 0 and s["memory.peak_rss_gb"] > 0.1
     # speed numbers come with correctness: the fast path against jk.rnea and Pinocchio
     assert s["rnea_gait.max_abs_diff_vs_jk_rnea"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_vs_pinocchio"] < TOL_TORQUE_ABS
