@@ -733,6 +733,34 @@ def _box_projection(lo, hi):
     return optax.GradientTransformation(init, update)
 
 
+def forward_mode_gradient(f):
+    """``f`` (a scalar of a few parameters) whose gradient comes from forward mode.
+
+    ``jax.grad`` of the wrapped function runs one forward pass with one tangent per parameter
+    (4 posture angles) instead of the reverse pass through the landing's 1500-step scans: the
+    same gradient to round-off, about half the compile time (measured: 147 s against 284 s for
+    the vmapped value and gradient, 200 postures, load 3.5-4.4), the same run time, and no
+    residuals stored per step.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    @jax.custom_vjp
+    def g(a):
+        return f(a)
+
+    def fwd(a):
+        E = jnp.eye(a.shape[0], dtype=a.dtype)
+        v, t = jax.vmap(lambda e: jax.jvp(f, (a,), (e,)), out_axes=(None, 0))(E)
+        return v, t
+
+    def bwd(t, ct):
+        return (ct * t,)
+
+    g.defvjp(fwd, bwd)
+    return g
+
+
 @study("landing_optimization", OptimizationConfig)
 def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
     _setup()
@@ -784,7 +812,11 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
     # projected Adam (the joint ranges as a box): optax.adam, then the step clipped into [lo, hi]
     opt = optax.chain(optax.adam(cfg.learning_rate), _box_projection(lo, hi))
     descend = jax.jit(
-        lambda A, lk: optimize.multistart(lambda a: obj(a, lk)[0], A, opt, cfg.iterations).params
+        lambda A, lk: (
+            optimize.multistart(
+                forward_mode_gradient(lambda a: obj(a, lk)[0]), A, opt, cfg.iterations
+            ).params
+        )
     )
     evaluate = jax.jit(jax.vmap(obj, in_axes=(0, None)))
     rng = np.random.default_rng(cfg.seed)

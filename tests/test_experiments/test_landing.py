@@ -88,3 +88,28 @@ def test_landing_mujoco_rigid_limits_match_the_closed_forms(tmp_path):
     for kp in (0.0, 1e6):  # the servo illustration ran
         assert np.isfinite(s[f"servo.kp_{kp:g}.toe_impulse_window_Ns"])
     assert (tmp_path / "landing_mujoco" / "mujoco_impulse.png").exists()
+
+
+# forward-mode and reverse-mode gradients of the same smooth function: float64 round-off
+TOL_FWD_REV = 1e-13
+
+
+def test_forward_mode_gradient_equals_jax_grad():
+    """The landing optimisation's gradient wrapper: value, jax.grad, vmap and jit as the plain
+    function's (a closed form with the landing objective's shape: (4,) -> ())."""
+    import jax
+    import jax.numpy as jnp
+
+    from experiments.landing import forward_mode_gradient
+
+    jax.config.update("jax_enable_x64", True)
+
+    def f(a):
+        return jnp.sin(a[0]) * jnp.exp(a[1] * a[2]) + a[3] ** 3 / (1.0 + a[0] ** 2)
+
+    g = forward_mode_gradient(f)
+    A = jnp.asarray(np.random.default_rng(3).uniform(-1.0, 1.0, (16, 4)))
+    v1, g1 = jax.jit(jax.vmap(jax.value_and_grad(g)))(A)
+    v0, g0 = jax.vmap(jax.value_and_grad(f))(A)
+    np.testing.assert_allclose(np.asarray(v1), np.asarray(v0), rtol=TOL_FWD_REV)
+    np.testing.assert_allclose(np.asarray(g1), np.asarray(g0), rtol=TOL_FWD_REV, atol=TOL_FWD_REV)
