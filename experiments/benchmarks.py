@@ -75,6 +75,9 @@ class Config:
     landing: bool = True
     landing_postures: int = 1000
     landing_steps: tuple[int, int, int, int] = (450, 50, 200, 800)
+    humanoid: bool = True  # dm-control humanoid (free base, 27 dofs): experiments.bench_models
+    humanoid_batch: int = 1024
+    humanoid_loop_n: int = 1000
 
     def validate(self):
         for k in (
@@ -87,7 +90,13 @@ class Config:
         ):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key {k!r} must be >= 1, got {getattr(self, k)}")
-        for k in ("mjx_batch", "mechanism_batch", "landing_postures"):
+        for k in (
+            "mjx_batch",
+            "mechanism_batch",
+            "landing_postures",
+            "humanoid_batch",
+            "humanoid_loop_n",
+        ):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key {k!r} must be >= 1, got {getattr(self, k)}")
         if not self.batch_sizes or min(self.batch_sizes) < 1:
@@ -780,8 +789,42 @@ def run(cfg: Config, out: Path) -> dict:
     _sweep(b)
     _mechanisms(b)
     _landing(b)
+    _humanoid(b)
     _report(b)
     return b.summary
+
+
+def _humanoid(b: _Bench):
+    """The dm-control humanoid from its MJCF file: batched RNEA and mass matrix against
+    Pinocchio (loop, rneaInParallel; the model built from the same file), MuJoCo's loop and MJX
+    (``rnea_humanoid.*`` keys, experiments.bench_models)."""
+    cfg = b.cfg
+    if not cfg.humanoid:
+        b.skip("rnea_humanoid", "humanoid = false")
+        return
+    from experiments.bench_models import humanoid_benchmark
+
+    s = humanoid_benchmark(
+        batch=cfg.humanoid_batch,
+        repeats=cfg.repeats,
+        loop_n=cfg.humanoid_loop_n,
+        threads=cfg.pinocchio_threads,
+        mjx=cfg.mjx,
+        seed=cfg.seed,
+    )
+    b.summary.update(s)
+    rate = s.get("rnea_humanoid.states_per_s_jaxkin")
+    peers = ", ".join(
+        f"{k.split('ratio_vs_')[1]} {v:.3g}x"
+        for k, v in s.items()
+        if k.startswith("rnea_humanoid.ratio_vs_")
+    )
+    b.notes.append(
+        f"- Humanoid (dm-control MJCF, free base, {s.get('rnea_humanoid.nv', '?')} dofs, batch "
+        f"{cfg.humanoid_batch}): jaxkin `jit(vmap(jk.rnea))` {rate:.3g} states/s; ratios "
+        f"(jaxkin / peer): {peers or 'no peer measured'}. Models with ball or free joints have no "
+        "batched kernel yet."
+    )
 
 
 def _plot(out: Path, rows):
@@ -840,6 +883,11 @@ _TABLE = (
     ("sweep.states_per_s", "sweep"),
     ("landing.postures_per_s", "landing"),
     ("landing.grad_postures_per_s", "landing"),
+    ("rnea_humanoid.states_per_s_jaxkin", "rnea_humanoid"),
+    ("rnea_humanoid.ratio_vs_pinocchio_loop", "rnea_humanoid"),
+    ("rnea_humanoid.ratio_vs_pinocchio_parallel", "rnea_humanoid"),
+    ("rnea_humanoid.ratio_vs_mujoco_loop", "rnea_humanoid"),
+    ("rnea_humanoid.ratio_vs_mjx", "rnea_humanoid"),
 )
 
 

@@ -114,3 +114,20 @@ def test_benchmarks_smoke(tmp_path):
     assert "as measured while this study was written" not in notes
     for prefix in SKIPPED:
         assert f"`{prefix}` skipped:" in notes, prefix
+
+
+@pytest.mark.slow  # ~40 s: compiles RNEA and the mass matrix of the 27-dof humanoid
+def test_humanoid_benchmark_keys_and_agreement():
+    from experiments.bench_models import humanoid_benchmark
+
+    s = humanoid_benchmark(batch=64, repeats=1, loop_n=32, threads=2, mjx=False)
+    assert s["rnea_humanoid.nv"] == 27 and s["rnea_humanoid.nq"] == 28
+    assert s["rnea_humanoid.states_per_s_jaxkin"] > 0
+    # the same states through MuJoCo's mj_inverse and mj_fullM (N m)
+    assert s["rnea_humanoid.max_abs_diff_vs_mujoco"] < 1e-8
+    assert s["rnea_humanoid.mass_matrix_max_abs_diff_vs_mujoco"] < 1e-8
+    assert s["rnea_humanoid.ratio_vs_mujoco_loop"] == pytest.approx(
+        s["rnea_humanoid.states_per_s_jaxkin"] / s["rnea_humanoid.states_per_s_mujoco_loop"]
+    )
+    if "rnea_humanoid.skipped.pinocchio" not in s:
+        assert s["rnea_humanoid.max_abs_diff_vs_pinocchio"] < 1e-8
