@@ -8,6 +8,7 @@ Studies: ``landing_impulses``, ``landing_simulation``, ``landing_optimization``,
 from __future__ import annotations
 
 import dataclasses
+import time
 from pathlib import Path
 
 import numpy as np
@@ -703,8 +704,14 @@ class OptimizationConfig:
     hip_range_deg: tuple[float, float] = (0.0, 90.0)
     knee_range_deg: tuple[float, float] = (0.0, 110.0)
     foot_range_deg: tuple[float, float] = (10.0, 50.0)
+    # differential evolution on the same objective and box, with this x the gradient run's wall
+    # time (compilation included) per joint condition; 0: no baseline
+    de_time_factor: float = 1.0
+    de_seed: int = 0
 
     def validate(self):
+        if not self.de_time_factor >= 0:
+            raise ValueError(f"config key 'de_time_factor' must be >= 0, got {self.de_time_factor}")
         if self.n_starts < 1 or self.iterations < 0:
             raise ValueError("n_starts must be >= 1 and iterations >= 0")
         for k in ("lean_range_deg", "hip_range_deg", "knee_range_deg", "foot_range_deg"):
@@ -826,7 +833,10 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
     for cond, lk in progress(
         (("free", jnp.zeros(3, bool)), ("locked", jnp.ones(3, bool))), desc="optimise"
     ):
+        t_grad = time.perf_counter()
         A = descend(A0, lk) if cfg.iterations > 0 else A0
+        A = jax.block_until_ready(A)
+        wall_grad = time.perf_counter() - t_grad
         # the final starts and the named postures in one evaluation
         J_all, m_all = evaluate(jnp.concatenate([A, named]), lk)
         n = cfg.n_starts
@@ -849,6 +859,22 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
             )
 
         feas = feasible(m, J)
+        summary[pre + "wall_s"] = wall_grad
+        summary[pre + "evaluations"] = int(cfg.n_starts * (cfg.iterations + 1))
+        if cfg.de_time_factor > 0:
+            from experiments.landing_baseline import landing_de
+
+            de = landing_de(
+                evaluate,
+                lk,
+                np.asarray(lo),
+                np.asarray(hi),
+                cfg.n_starts + len(POSTURE_NAMES),
+                cfg.de_time_factor * wall_grad,
+                cfg.de_seed,
+                feasible,
+            )
+            summary.update({pre + k: v for k, v in de.items()})
         J0, m0 = evaluate(A0, lk)
         summary[pre + "feasible_fraction"] = float(np.mean(feas))
         summary[pre + "n_feasible"] = int(np.sum(feas))
@@ -972,6 +998,27 @@ def run_optimization(cfg: OptimizationConfig, out: Path) -> dict:
             f"{summary[pre + 'min_peak_torque_to_limit']:.3g}, "
             f"{summary[pre + 'max_min_stability_index_phase34']:.3g} |"
         )
+    if cfg.de_time_factor > 0:
+        notes += [
+            "",
+            "Gradient-free baseline: scipy.optimize.differential_evolution on the same objective "
+            "in the same joint-range box, its population evaluated in the study's compiled batch, "
+            f"with {cfg.de_time_factor:g} x the gradient run's wall time (compilation included) "
+            "per joint condition:",
+            "",
+            "| joints | gradient: best objective, wall (s), evaluations | DE: best objective, "
+            "wall (s), evaluations, generations, stopped by | DE optimum feasible |",
+            "|---|---|---|---|",
+        ]
+        for cond in ("free", "locked"):
+            pre = "" if cond == "free" else "locked."
+            notes.append(
+                f"| {cond} | {summary[pre + 'best.objective']:.4g}, {summary[pre + 'wall_s']:.0f}, "
+                f"{summary[pre + 'evaluations']} | {summary[pre + 'baseline.objective_best']:.4g}, "
+                f"{summary[pre + 'baseline.wall_s']:.0f}, {summary[pre + 'baseline.evaluations']}, "
+                f"{summary[pre + 'baseline.generations']}, {summary[pre + 'baseline.stopped_by']} | "
+                f"{summary[pre + 'baseline.feasible']} |"
+            )
     if summary["best_feasible.objective"] is None:
         notes += [
             "",

@@ -34,18 +34,21 @@ def _hold(t, T, q0, q1, q, qd, qdd):
 _TRACED = (TypeError, jax.errors.ConcretizationTypeError, jax.errors.TracerArrayConversionError)
 
 
-def _profile_inputs(t, q0, q1, **scalars):
-    """(t, q0, q1, *scalars) as real arrays: q0, q1 broadcast with t, the scalars of shape ()."""
+def _profile_inputs(t, q0, q1, **params):
+    """(t, q0, q1, *params) as real arrays: q0, q1 broadcast with t, and each parameter (T, v0,
+    t_a: usually scalars, or one per coordinate of q0) broadcasts with them."""
     t = real_array(t, "t")
     q0, q1 = real_array(q0, "q0"), real_array(q1, "q1")
-    for nm, q in (("q0", q0), ("q1", q1)):
+    out = [real_array(v, nm) for nm, v in params.items()]
+    shape = t.shape
+    for nm, q in (("q0", q0), ("q1", q1), *zip(params, out)):
         try:
-            jnp.broadcast_shapes(t.shape, q.shape)
+            shape = jnp.broadcast_shapes(shape, q.shape)
         except ValueError:
             raise ValueError(
-                f"{nm} must broadcast with t (shape {t.shape}), got shape {q.shape}"
+                f"{nm} must broadcast with t, q0 and q1 (shape {shape}), got shape {q.shape}"
             ) from None
-    return (t, q0, q1) + tuple(real_array(v, nm, ()) for nm, v in scalars.items())
+    return (t, q0, q1, *out)
 
 
 def _check_T(T):

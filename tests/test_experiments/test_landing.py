@@ -63,6 +63,13 @@ def test_landing_optimization_smoke(tmp_path):
         if bf is not None:
             assert bf >= s[pre + "best.objective"]
             assert s[pre + "best_feasible.min_stability_index_phase34"] >= 0.2
+        # the gradient-free baseline: the same objective, de_time_factor x the gradient's time
+        assert s[pre + "baseline.method"] == "scipy.optimize.differential_evolution"
+        assert s[pre + "baseline.budget_s"] == pytest.approx(0.1 * s[pre + "wall_s"])
+        assert np.isfinite(s[pre + "baseline.objective_best"])
+        assert s[pre + "baseline.evaluations"] >= s[pre + "baseline.popsize_rows"]
+        assert 10.0 <= s[pre + "baseline.foot_deg"] <= 50.0
+        assert isinstance(s[pre + "baseline.feasible"], bool)
     assert (tmp_path / "landing_optimization" / "pareto.png").exists()
 
 
