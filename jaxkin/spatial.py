@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxkin.numerics import real_array
+
 __all__ = [
     "rotx",
     "roty",
@@ -49,8 +51,19 @@ __all__ = [
 ]
 
 
+def _broadcast(a, b, name):
+    """ValueError naming ``name`` when the shapes of a and b do not broadcast."""
+    try:
+        jnp.broadcast_shapes(a.shape, b.shape)
+    except ValueError:
+        raise ValueError(
+            f"{name} must broadcast with shape {a.shape}, got shape {b.shape}"
+        ) from None
+
+
 def safe_norm(x, axis=-1, eps=1e-30):
     """Euclidean norm with a finite (zero) gradient at x = 0."""
+    x = real_array(x, "x")
     sq = jnp.sum(x * x, axis=axis)
     nz = sq > eps
     return jnp.where(nz, jnp.sqrt(jnp.where(nz, sq, 1.0)), 0.0)
@@ -58,12 +71,15 @@ def safe_norm(x, axis=-1, eps=1e-30):
 
 def safe_div(a, b, eps=1e-30):
     """a / b, with 0 where |b| <= eps (and a finite gradient there)."""
+    a, b = real_array(a, "a"), real_array(b, "b")
+    _broadcast(a, b, "b")
     ok = jnp.abs(b) > eps
     return jnp.where(ok, a / jnp.where(ok, b, 1.0), 0.0)
 
 
 def rotx(a):
     """Rotation by angle a (rad) about x."""
+    a = real_array(a, "a")
     c, s = jnp.cos(a), jnp.sin(a)
     o, z = jnp.ones_like(c), jnp.zeros_like(c)
     return jnp.stack([jnp.stack([o, z, z]), jnp.stack([z, c, -s]), jnp.stack([z, s, c])])
@@ -71,6 +87,7 @@ def rotx(a):
 
 def roty(a):
     """Rotation by angle a (rad) about y."""
+    a = real_array(a, "a")
     c, s = jnp.cos(a), jnp.sin(a)
     o, z = jnp.ones_like(c), jnp.zeros_like(c)
     return jnp.stack([jnp.stack([c, z, s]), jnp.stack([z, o, z]), jnp.stack([-s, z, c])])
@@ -78,6 +95,7 @@ def roty(a):
 
 def rotz(a):
     """Rotation by angle a (rad) about z."""
+    a = real_array(a, "a")
     c, s = jnp.cos(a), jnp.sin(a)
     o, z = jnp.ones_like(c), jnp.zeros_like(c)
     return jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
@@ -88,7 +106,7 @@ _ROT = (rotx, roty, rotz)
 
 def skew(w):
     """hat(w): the 3x3 matrix with hat(w) @ x = w x x."""
-    w = jnp.asarray(w)
+    w = real_array(w, "w", (3,))
     z = jnp.zeros_like(w[0])
     return jnp.stack(
         [jnp.stack([z, -w[2], w[1]]), jnp.stack([w[2], z, -w[0]]), jnp.stack([-w[1], w[0], z])]
@@ -97,18 +115,20 @@ def skew(w):
 
 def unskew(S):
     """The vector of the skew-symmetric part of S."""
+    S = real_array(S, "S", (3, 3))
     return 0.5 * jnp.stack([S[2, 1] - S[1, 2], S[0, 2] - S[2, 0], S[1, 0] - S[0, 1]])
 
 
 def rot_axis(axis, angle):
     """Rodrigues: rotation by ``angle`` about the unit vector ``axis``."""
+    axis, angle = real_array(axis, "axis", (3,)), real_array(angle, "angle", ())
     K = skew(axis)
     return jnp.eye(3, dtype=K.dtype) + jnp.sin(angle) * K + (1.0 - jnp.cos(angle)) * (K @ K)
 
 
 def exp_so3(w):
     """Exp(hat(w)) by Rodrigues, with a Taylor branch near 0 (finite gradients)."""
-    w = jnp.asarray(w)
+    w = real_array(w, "w", (3,))
     th2 = jnp.sum(w * w)
     small = th2 < 1e-12
     th2s = jnp.where(small, 1.0, th2)
@@ -121,6 +141,7 @@ def exp_so3(w):
 
 def log_so3(R):
     """Rotation vector w with exp_so3(w) = R (angle in [0, pi])."""
+    R = real_array(R, "R", (3, 3))
     c = jnp.clip(0.5 * (jnp.trace(R) - 1.0), -1.0, 1.0)
     th = jnp.arccos(c)
     v = unskew(R)
@@ -139,6 +160,7 @@ def log_so3(R):
 
 def quat_to_matrix(q):
     """Rotation of the quaternion q = (w, x, y, z) (normalised here)."""
+    q = real_array(q, "q", (4,))
     q = q / safe_norm(q)
     w, x, y, z = q[0], q[1], q[2], q[3]
     return jnp.stack(
@@ -152,6 +174,7 @@ def quat_to_matrix(q):
 
 def matrix_to_quat(R):
     """Quaternion (w, x, y, z), w >= 0, of a rotation matrix (Shepperd's method)."""
+    R = real_array(R, "R", (3, 3))
     tr = jnp.trace(R)
     d = jnp.diagonal(R)
     cands = jnp.stack([tr, d[0], d[1], d[2]])
@@ -198,9 +221,7 @@ def euler_to_matrix(angles, order: str = "XYZ"):
         R (3, 3).
     """
     axes, intrinsic = _parse_order(order)
-    angles = jnp.asarray(angles)
-    if angles.shape != (3,):
-        raise ValueError(f"angles must have shape (3,), got {angles.shape}")
+    angles = real_array(angles, "angles", (3,))
     Rs = [_ROT[a](angles[k]) for k, a in enumerate(axes)]
     if intrinsic:
         return Rs[0] @ Rs[1] @ Rs[2]
@@ -218,6 +239,7 @@ def matrix_to_euler(R, order: str = "XYZ", eps: float = 1e-9):
         (angles (3,), singular: bool).
     """
     axes, intrinsic = _parse_order(order)
+    R = real_array(R, "R", (3, 3))
     if not intrinsic:
         # R = R_k(c) R_j(b) R_i(a): the intrinsic order reversed, angles reversed
         rev = "".join("xyz"[a] for a in axes[::-1]).upper()
@@ -254,6 +276,7 @@ def matrix_to_euler(R, order: str = "XYZ", eps: float = 1e-9):
 
 def crm(v):
     """Spatial cross product for motion vectors: crm(v) @ m = v x m. v = [w; v0]."""
+    v = real_array(v, "v", (6,))
     w, u = v[:3], v[3:]
     W, U = skew(w), skew(u)
     Z = jnp.zeros_like(W)
@@ -262,18 +285,21 @@ def crm(v):
 
 def crf(v):
     """Spatial cross product for force vectors: crf(v) = -crm(v).T."""
+    v = real_array(v, "v", (6,))
     return -crm(v).T
 
 
 def rot(E):
     """Plucker transform of a pure rotation: coordinates change by E (3x3)."""
+    E = real_array(E, "E", (3, 3))
     Z = jnp.zeros_like(E)
     return jnp.block([[E, Z], [Z, E]])
 
 
 def xlt(r):
     """Plucker transform of a pure translation by r (Featherstone xlt)."""
-    eye = jnp.eye(3, dtype=jnp.asarray(r).dtype)
+    r = real_array(r, "r", (3,))
+    eye = jnp.eye(3, dtype=r.dtype)
     Z = jnp.zeros((3, 3), dtype=eye.dtype)
     return jnp.block([[eye, Z], [-skew(r), eye]])
 
@@ -281,12 +307,14 @@ def xlt(r):
 def plux(E, r):
     """Plucker motion transform from A to B, B at position r (in A) and rotated so that
     coordinates transform by E: X = [[E, 0], [-E hat(r), E]]."""
+    E, r = real_array(E, "E", (3, 3)), real_array(r, "r", (3,))
     Z = jnp.zeros_like(E)
     return jnp.block([[E, Z], [-E @ skew(r), E]])
 
 
 def inv_plux(X):
     """(E, r) of a Plucker motion transform X = plux(E, r)."""
+    X = real_array(X, "X", (6, 6))
     E = X[:3, :3]
     r = -unskew(E.T @ X[3:, :3])
     return E, r
@@ -294,18 +322,21 @@ def inv_plux(X):
 
 def transform_motion(E, r, v):
     """plux(E, r) @ v without forming the 6x6 matrix."""
+    E, r, v = real_array(E, "E", (3, 3)), real_array(r, "r", (3,)), real_array(v, "v", (6,))
     w, u = v[:3], v[3:]
     return jnp.concatenate([E @ w, E @ (u - jnp.cross(r, w))])
 
 
 def transform_force(E, r, f):
     """plux(E, r)^{-T} @ f (force transform A -> B) without the 6x6 matrix."""
+    E, r, f = real_array(E, "E", (3, 3)), real_array(r, "r", (3,)), real_array(f, "f", (6,))
     n, F = f[:3], f[3:]
     return jnp.concatenate([E @ (n - jnp.cross(r, F)), E @ F])
 
 
 def shift_wrench(f, r):
     """Moment of the wrench f = [n_O; F] (moment about O) taken about the point r instead."""
+    f, r = real_array(f, "f", (6,)), real_array(r, "r", (3,))
     return jnp.concatenate([f[:3] - jnp.cross(r, f[3:]), f[3:]])
 
 
@@ -314,6 +345,7 @@ def shift_wrench(f, r):
 
 def planar_rot(theta):
     """2x2 rotation of the x-z coordinates by theta about +y: (x, z) -> R (x, z)."""
+    theta = real_array(theta, "theta")
     c, s = jnp.cos(theta), jnp.sin(theta)
     return jnp.stack([jnp.stack([c, s]), jnp.stack([-s, c])])
 
@@ -321,6 +353,7 @@ def planar_rot(theta):
 def planar_plux(theta, r):
     """Planar Plucker motion transform (3x3) for motion (w_y, v_x, v_z): frame B rotated by
     theta about y and at r = (x, z) in A."""
+    theta, r = real_array(theta, "theta", ()), real_array(r, "r", (2,))
     E = planar_rot(theta).T
     x, z = r[0], r[1]
     o = jnp.ones_like(theta)
@@ -336,11 +369,13 @@ def planar_plux(theta, r):
 
 def planar_xlt(r):
     """Planar pure translation by r = (x, z)."""
-    return planar_plux(jnp.zeros_like(jnp.asarray(r)[0]), r)
+    r = real_array(r, "r", (2,))
+    return planar_plux(jnp.zeros_like(r[0]), r)
 
 
 def planar_crm(v):
     """Planar motion cross product: crm(v) @ m = v x m for v = (w, vx, vz)."""
+    v = real_array(v, "v", (3,))
     w, vx, vz = v[0], v[1], v[2]
     z = jnp.zeros_like(w)
     # omega = w e_y; e_y x e_x = -e_z, e_y x e_z = e_x; (vx, 0, vz) x e_y = (-vz, 0, vx)
@@ -349,4 +384,5 @@ def planar_crm(v):
 
 def planar_crf(v):
     """Planar force cross product: -planar_crm(v).T."""
+    v = real_array(v, "v", (3,))
     return -planar_crm(v).T

@@ -65,7 +65,7 @@ def _ex(**kw):
 
 
 TABLE: dict = {
-    # jaxkin.spatial (core file: failures are reported, not fixed here)
+    # jaxkin.spatial
     "jaxkin.spatial.rotx": Fuzz(_ex(a=0.3)),
     "jaxkin.spatial.roty": Fuzz(_ex(a=0.3)),
     "jaxkin.spatial.rotz": Fuzz(_ex(a=0.3)),

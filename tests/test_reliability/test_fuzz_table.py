@@ -114,3 +114,29 @@ def test_zmp_impact_and_numerics_name_bad_arguments():
         numerics.guard(np.ones(3), np.ones(2))
     with pytest.raises(ValueError, match="x must be a real array"):
         numerics.real_array([1.0, [2.0]], "x")
+
+
+def test_spatial_names_bad_arguments():
+    from jaxkin import spatial
+
+    with pytest.raises(ValueError, match=r"v must be a real array of shape \(6,\)"):
+        spatial.crm(np.zeros((2, 6)))  # was a silently wrong 6x6 of the first rows
+    with pytest.raises(ValueError, match=r"R must be a real array of shape \(3, 3\)"):
+        spatial.log_so3(np.eye(3)[:, :2])  # was IndexError
+    with pytest.raises(ValueError, match="R must be a real array"):
+        spatial.matrix_to_quat(np.eye(3) + 0j)  # was a complex result
+    with pytest.raises(ValueError, match="angle must be a real array"):
+        spatial.rot_axis(np.array([0.0, 0.0, 1.0]), None)  # was TypeError
+    with pytest.raises(ValueError, match=r"r must be a real array of shape \(2,\)"):
+        spatial.planar_xlt(np.zeros(0))  # was IndexError
+    with pytest.raises(ValueError, match="b must broadcast"):
+        spatial.safe_div(np.ones(3), np.ones(2))
+    with pytest.raises(ValueError, match="a must be a real array"):
+        spatial.rotx("0.3")
+    # still traceable (shape/dtype checks only), values unchanged, int input promoted
+    w = np.array([0.3, -0.2, 0.5])
+    R = jax.jit(spatial.exp_so3)(w)
+    np.testing.assert_allclose(jax.jit(spatial.log_so3)(R), w, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(spatial.rotz(0), np.eye(3), rtol=0, atol=0)
+    Xs = jax.vmap(spatial.xlt)(np.stack([w, -w]))
+    np.testing.assert_allclose(Xs[1], spatial.xlt(-w), rtol=0, atol=0)
