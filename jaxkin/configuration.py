@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxkin.model import Model, check_q, check_v
+from jaxkin.numerics import concrete, real_array
 
 __all__ = [
     "integrate",
@@ -37,8 +39,14 @@ __all__ = [
 ]
 
 
+def _check_model(model):
+    if not isinstance(model, Model):
+        raise ValueError(f"model must be a jaxkin.Model, got {type(model).__name__}")
+
+
 def quat_mul(a, b):
     """Hamilton product a * b of (w, x, y, z) quaternions."""
+    a, b = real_array(a, "a", (4,)), real_array(b, "b", (4,))
     aw, av = a[0], a[1:]
     bw, bv = b[0], b[1:]
     w = aw * bw - jnp.dot(av, bv)
@@ -48,6 +56,7 @@ def quat_mul(a, b):
 
 def quat_conj(a):
     """Conjugate (the inverse of a unit quaternion)."""
+    a = real_array(a, "a", (4,))
     return jnp.concatenate([a[:1], -a[1:]])
 
 
@@ -57,6 +66,7 @@ def quat_exp(w):
     A Taylor branch below |w|^2 = 1e-8 keeps the value and the gradient finite at w = 0
     (sin(t/2)/t = 1/2 - t^2/48 + O(t^4)).
     """
+    w = real_array(w, "w", (3,))
     t2 = jnp.dot(w, w)
     small = t2 < 1e-8
     t = jnp.sqrt(jnp.where(small, 1.0, t2))
@@ -71,6 +81,7 @@ def quat_log(q):
     w = 2 atan2(|v|, |q_w|) v / |v| * sign(q_w); below |v|^2 = 1e-12 the ratio is its series
     2 / q_w (1 - |v|^2 / (3 q_w^2)), finite with finite gradients at the identity.
     """
+    q = real_array(q, "q", (4,))
     q = jnp.where(q[0] < 0, -q, q)
     qw, v = q[0], q[1:]
     n2 = jnp.dot(v, v)
@@ -87,7 +98,8 @@ def quat_log(q):
 
 def normalize(model: Model, q):
     """q with every ball/free quaternion scaled to unit norm (other coordinates unchanged)."""
-    q = check_q(model, q)
+    _check_model(model)
+    q = check_q(model, real_array(q, "q"))
     if model.simple:
         return q
     parts = []
@@ -113,11 +125,10 @@ def integrate(model: Model, q, v, dt=1.0):
     Returns:
         (nq,) configuration; quaternions are unit (renormalised after the product).
     """
-    q = check_q(model, q)
-    v = check_v(model, v, "v")
-    dt = jnp.asarray(dt)
-    if dt.shape != ():
-        raise ValueError(f"dt must be a scalar, got shape {dt.shape}")
+    _check_model(model)
+    q = check_q(model, real_array(q, "q"))
+    v = check_v(model, real_array(v, "v"), "v")
+    dt = real_array(dt, "dt", ())
     if model.simple:
         return q + v * dt
     parts = []
@@ -148,8 +159,9 @@ def difference(model: Model, q0, q1):
         (nv,) v; a quaternion's part is log(q0^-1 q1), the body-frame rotation vector, angle in
         [0, pi] (the shorter way round).
     """
-    q0 = check_q(model, q0, "q0", coords=True)
-    q1 = check_q(model, q1, "q1", coords=True)
+    _check_model(model)
+    q0 = check_q(model, real_array(q0, "q0"), "q0", coords=True)
+    q1 = check_q(model, real_array(q1, "q1"), "q1", coords=True)
     if model.simple:
         return q1 - q0
     parts = []
@@ -175,6 +187,7 @@ def neutral(model: Model, dtype=None):
     Returns:
         (nq,) configuration.
     """
+    _check_model(model)
     dtype = dtype or model.origin.dtype
     parts = []
     for kind in model.kinds:
@@ -203,11 +216,17 @@ def random_configuration(
     Returns:
         (nq,) configuration.
     """
+    _check_model(model)
+    angle, distance = real_array(angle, "angle", ()), real_array(distance, "distance", ())
     for name, x in (("angle", angle), ("distance", distance)):
-        if not isinstance(x, jax.core.Tracer) and not float(x) > 0:
-            raise ValueError(f"{name} must be > 0, got {x!r}")
+        c = concrete(x)
+        if c is not None and not (np.isfinite(c) and c > 0):
+            raise ValueError(f"{name} must be a finite number > 0, got {c!r}")
     dtype = dtype or model.origin.dtype
-    keys = jax.random.split(key, 2 * model.nb)
+    try:
+        keys = jax.random.split(key, 2 * model.nb)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"key must be a jax.random key, got {key!r} ({e})") from None
     parts = []
     for i, kind in enumerate(model.kinds):
         k1, k2 = keys[2 * i], keys[2 * i + 1]

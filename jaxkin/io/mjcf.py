@@ -95,6 +95,8 @@ def rigid_body_only(mjmodel):
     armature) that ``jk.rnea`` computes. Returns ``mjmodel``."""
     import mujoco
 
+    if not isinstance(mjmodel, mujoco.MjModel):
+        raise ValueError(f"mjmodel must be a mujoco.MjModel, got {type(mjmodel).__name__}")
     D = mujoco.mjtDisableBit
     mjmodel.opt.disableflags |= int(D.mjDSBL_CONSTRAINT | D.mjDSBL_SPRING | D.mjDSBL_DAMPER)
     return mjmodel
@@ -285,4 +287,8 @@ def from_urdf(path, dtype=None, exploit_structure: bool = True, strict: bool = F
 
 def from_mjmodel(mjmodel, dtype=None, exploit_structure: bool = True, strict: bool = False):
     """The Model of a compiled ``mujoco.MjModel`` (see :func:`load`)."""
+    import mujoco
+
+    if not isinstance(mjmodel, mujoco.MjModel):
+        raise ValueError(f"mjmodel must be a mujoco.MjModel, got {type(mjmodel).__name__}")
     return load(mjmodel, dtype=dtype, exploit_structure=exploit_structure, strict=strict)[0]

@@ -64,6 +64,36 @@ def _ex(**kw):
     return lambda: kw
 
 
+_MODELS = {}
+
+
+def _free_ball():
+    """A 2-body tree: a free base and a ball joint (nq = 11, nv = 9), built once."""
+    if not _MODELS:
+        import jaxkin as jk
+
+        _MODELS["m"] = jk.Model.from_tree(
+            [jk.Joint("free"), jk.Joint("ball", parent=0, origin=(0.1, 0.0, 0.3))],
+            [
+                jk.Body(2.0, com=(0.0, 0.0, 0.1), inertia=(0.1, 0.2, 0.3)),
+                jk.Body(1.0, com=(0.0, 0.05, 0.2), inertia=(0.05, 0.05, 0.02)),
+            ],
+        )
+    return _MODELS["m"]
+
+
+_QFB = np.array([0.1, -0.2, 0.3, 0.9, 0.1, -0.3, 0.2, 0.8, 0.2, 0.1, -0.4])
+_QFB = np.concatenate(
+    [_QFB[:3], _QFB[3:7] / np.linalg.norm(_QFB[3:7]), _QFB[7:] / np.linalg.norm(_QFB[7:])]
+)
+_VFB = np.array([0.1, -0.2, 0.3, 0.5, -0.1, 0.2, 0.3, 0.1, -0.2])
+_Q4 = np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
+
+
+def _model_ex(**kw):
+    return lambda: {"model": _free_ball(), **kw}
+
+
 TABLE: dict = {
     # jaxkin.spatial
     "jaxkin.spatial.rotx": Fuzz(_ex(a=0.3)),
@@ -138,6 +168,40 @@ TABLE: dict = {
             J=np.array([[1.0, 0.2], [0.0, 1.0]]),
             qd_minus=np.array([0.0, -1.0]),
         )
+    ),
+    # jaxkin.configuration (ball/free joints)
+    "jaxkin.configuration.quat_mul": Fuzz(_ex(a=_Q4, b=_Q4[[0, 2, 1, 3]])),
+    "jaxkin.configuration.quat_conj": Fuzz(_ex(a=_Q4)),
+    "jaxkin.configuration.quat_exp": Fuzz(_ex(w=_V3)),
+    "jaxkin.configuration.quat_log": Fuzz(_ex(q=_Q4)),
+    "jaxkin.configuration.normalize": Fuzz(_model_ex(q=_QFB)),
+    "jaxkin.configuration.integrate": Fuzz(_model_ex(q=_QFB, v=_VFB, dt=0.01)),
+    "jaxkin.configuration.difference": Fuzz(_model_ex(q0=_QFB, q1=_QFB[::-1].copy())),
+    "jaxkin.configuration.neutral": Fuzz(_model_ex()),
+    "jaxkin.configuration.random_configuration": Fuzz(
+        lambda: {
+            "model": _free_ball(),
+            "key": jax.random.PRNGKey(0),
+            "angle": 1.0,
+            "distance": 0.5,
+        }
+    ),
+    "jaxkin.kinematics.body_frames": Fuzz(_model_ex(q=_QFB)),
+    "jaxkin.kinematics.multi_joint_frame": Fuzz(
+        _ex(kind="free", R_parent=_R, p_parent=_V3, rotation=_R.T, origin=-_V3, q=_QFB[:7])
+    ),
+    # jaxkin.io.mjcf: sources are files or XML strings, checked by the MJCF tests
+    "jaxkin.io.mjcf.load": Covered(
+        "tests/test_jaxkin/test_mjcf.py::test_malformed_and_bad_sources (bad, missing, "
+        "non-XML, jointless sources), ::test_unsupported_elements_warn_or_raise"
+    ),
+    "jaxkin.io.mjcf.from_mjcf": Covered("test_mjcf.py::test_malformed_and_bad_sources (via load)"),
+    "jaxkin.io.mjcf.from_urdf": Covered("test_mjcf.py::test_urdf_matches_mujoco (via load)"),
+    "jaxkin.io.mjcf.from_mjmodel": Covered(
+        "test_fuzz_table.py::test_mjcf_readers_name_bad_arguments (a non-MjModel)"
+    ),
+    "jaxkin.io.mjcf.rigid_body_only": Covered(
+        "test_fuzz_table.py::test_mjcf_readers_name_bad_arguments (a non-MjModel)"
     ),
     # covered by other fuzzers of this folder
     "jaxkin.io.c3d.read_c3d": Covered("reader_fuzz.py (damaged C3D files)"),

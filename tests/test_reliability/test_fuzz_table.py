@@ -140,3 +140,41 @@ def test_spatial_names_bad_arguments():
     np.testing.assert_allclose(spatial.rotz(0), np.eye(3), rtol=0, atol=0)
     Xs = jax.vmap(spatial.xlt)(np.stack([w, -w]))
     np.testing.assert_allclose(Xs[1], spatial.xlt(-w), rtol=0, atol=0)
+
+
+def test_mjcf_readers_name_bad_arguments():
+    pytest.importorskip("mujoco")
+    from jaxkin.io import mjcf
+
+    for bad in (None, "<mujoco/>", np.eye(3)):
+        with pytest.raises(ValueError, match="mjmodel must be a mujoco.MjModel"):
+            mjcf.rigid_body_only(bad)  # was AttributeError
+        with pytest.raises(ValueError, match="mjmodel must be a mujoco.MjModel"):
+            mjcf.from_mjmodel(bad)
+
+
+def test_configuration_names_bad_arguments():
+    import jaxkin as jk
+    from jaxkin import configuration as cfg
+
+    from .fuzz_table import _QFB, _VFB, _free_ball
+
+    m = _free_ball()
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        cfg.integrate(None, _QFB, _VFB)  # was AttributeError
+    with pytest.raises(ValueError, match="q must be a real array"):
+        cfg.integrate(m, "abc", _VFB)  # was TypeError from jnp.asarray
+    with pytest.raises(ValueError, match=r"dt must be a real array of shape \(\)"):
+        cfg.integrate(m, _QFB, _VFB, dt=np.ones(2))
+    with pytest.raises(ValueError, match=r"q must be a real array of shape \(4,\)"):
+        cfg.quat_log(np.zeros(3))  # was IndexError-free garbage
+    with pytest.raises(ValueError, match="angle must be a real array"):
+        cfg.random_configuration(m, jax.random.PRNGKey(0), angle="1")  # was ValueError of float
+    with pytest.raises(ValueError, match="distance must be a finite number > 0"):
+        cfg.random_configuration(m, jax.random.PRNGKey(0), distance=np.inf)
+    with pytest.raises(ValueError, match="key must be a jax.random key"):
+        cfg.random_configuration(m, None)  # was TypeError
+    # unchanged values: difference inverts integrate
+    q1 = cfg.integrate(m, _QFB, _VFB, 0.5)
+    np.testing.assert_allclose(cfg.difference(m, _QFB, q1), 0.5 * _VFB, rtol=0, atol=1e-6)
+    assert jk.random_configuration is cfg.random_configuration
