@@ -121,3 +121,24 @@ def test_smoothing_spline_at_its_ends():
     x = jnp.array([0.0, 1.0])  # the first and last knot
     gy, gx = jax.jit(jax.grad(f, argnums=(0, 1)))(y, x)
     assert _all_finite((gy, gx))
+
+
+@pytest.mark.parametrize(
+    "p",
+    [
+        (0.0, 0.0, 0.32),  # L_m = L1 + L2: the pantograph fully stretched (workspace boundary)
+        (0.16, 0.0, 0.12),  # s_1 = 0: leg 1's bar normal to its plane (singular)
+    ],
+)
+def test_pantograph_at_boundary_and_singular_pose(p):
+    from jaxkin.mechanisms import pantograph_haptic as ph
+
+    d = ph.Design.paper()
+
+    def f(p):
+        sol = ph.ik_full(d, p, jnp.eye(3), 0)
+        meas = ph.singularity_measures(d, p, jnp.eye(3), 0)
+        return jnp.sum(sol.theta) + _sum(meas)
+
+    g = jax.jit(jax.grad(f))(jnp.asarray(p))
+    assert _all_finite(g), g
