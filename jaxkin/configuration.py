@@ -128,7 +128,9 @@ def integrate(model: Model, q, v, dt=1.0):
     _check_model(model)
     q = check_q(model, real_array(q, "q"))
     v = check_v(model, real_array(v, "v"), "v")
-    dt = real_array(dt, "dt", ())
+    dt = real_array(dt, "dt")
+    if dt.shape != ():
+        raise ValueError(f"dt must be a scalar, got shape {dt.shape}")
     if model.simple:
         return q + v * dt
     parts = []
@@ -221,7 +223,7 @@ def random_configuration(
     for name, x in (("angle", angle), ("distance", distance)):
         c = concrete(x)
         if c is not None and not (np.isfinite(c) and c > 0):
-            raise ValueError(f"{name} must be a finite number > 0, got {c!r}")
+            raise ValueError(f"{name} must be > 0 and finite, got {float(c)!r}")
     dtype = dtype or model.origin.dtype
     try:
         keys = jax.random.split(key, 2 * model.nb)

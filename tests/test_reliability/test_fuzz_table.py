@@ -164,13 +164,13 @@ def test_configuration_names_bad_arguments():
         cfg.integrate(None, _QFB, _VFB)  # was AttributeError
     with pytest.raises(ValueError, match="q must be a real array"):
         cfg.integrate(m, "abc", _VFB)  # was TypeError from jnp.asarray
-    with pytest.raises(ValueError, match=r"dt must be a real array of shape \(\)"):
+    with pytest.raises(ValueError, match="dt must be a scalar"):
         cfg.integrate(m, _QFB, _VFB, dt=np.ones(2))
     with pytest.raises(ValueError, match=r"q must be a real array of shape \(4,\)"):
         cfg.quat_log(np.zeros(3))  # was IndexError-free garbage
     with pytest.raises(ValueError, match="angle must be a real array"):
         cfg.random_configuration(m, jax.random.PRNGKey(0), angle="1")  # was ValueError of float
-    with pytest.raises(ValueError, match="distance must be a finite number > 0"):
+    with pytest.raises(ValueError, match="distance must be > 0 and finite"):
         cfg.random_configuration(m, jax.random.PRNGKey(0), distance=np.inf)
     with pytest.raises(ValueError, match="key must be a jax.random key"):
         cfg.random_configuration(m, None)  # was TypeError
