@@ -114,3 +114,67 @@ def test_zmp_impact_and_numerics_name_bad_arguments():
         numerics.guard(np.ones(3), np.ones(2))
     with pytest.raises(ValueError, match="x must be a real array"):
         numerics.real_array([1.0, [2.0]], "x")
+
+
+def test_spatial_names_bad_arguments():
+    from jaxkin import spatial
+
+    with pytest.raises(ValueError, match=r"v must be a real array of shape \(6,\)"):
+        spatial.crm(np.zeros((2, 6)))  # was a silently wrong 6x6 of the first rows
+    with pytest.raises(ValueError, match=r"R must be a real array of shape \(3, 3\)"):
+        spatial.log_so3(np.eye(3)[:, :2])  # was IndexError
+    with pytest.raises(ValueError, match="R must be a real array"):
+        spatial.matrix_to_quat(np.eye(3) + 0j)  # was a complex result
+    with pytest.raises(ValueError, match="angle must be a real array"):
+        spatial.rot_axis(np.array([0.0, 0.0, 1.0]), None)  # was TypeError
+    with pytest.raises(ValueError, match=r"r must be a real array of shape \(2,\)"):
+        spatial.planar_xlt(np.zeros(0))  # was IndexError
+    with pytest.raises(ValueError, match="b must broadcast"):
+        spatial.safe_div(np.ones(3), np.ones(2))
+    with pytest.raises(ValueError, match="a must be a real array"):
+        spatial.rotx("0.3")
+    # still traceable (shape/dtype checks only), values unchanged, int input promoted
+    w = np.array([0.3, -0.2, 0.5])
+    R = jax.jit(spatial.exp_so3)(w)
+    np.testing.assert_allclose(jax.jit(spatial.log_so3)(R), w, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(spatial.rotz(0), np.eye(3), rtol=0, atol=0)
+    Xs = jax.vmap(spatial.xlt)(np.stack([w, -w]))
+    np.testing.assert_allclose(Xs[1], spatial.xlt(-w), rtol=0, atol=0)
+
+
+def test_mjcf_readers_name_bad_arguments():
+    pytest.importorskip("mujoco")
+    from jaxkin.io import mjcf
+
+    for bad in (None, "<mujoco/>", np.eye(3)):
+        with pytest.raises(ValueError, match="mjmodel must be a mujoco.MjModel"):
+            mjcf.rigid_body_only(bad)  # was AttributeError
+        with pytest.raises(ValueError, match="mjmodel must be a mujoco.MjModel"):
+            mjcf.from_mjmodel(bad)
+
+
+def test_configuration_names_bad_arguments():
+    import jaxkin as jk
+    from jaxkin import configuration as cfg
+
+    from .fuzz_table import _QFB, _VFB, _free_ball
+
+    m = _free_ball()
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        cfg.integrate(None, _QFB, _VFB)  # was AttributeError
+    with pytest.raises(ValueError, match="q must be a real array"):
+        cfg.integrate(m, "abc", _VFB)  # was TypeError from jnp.asarray
+    with pytest.raises(ValueError, match="dt must be a scalar"):
+        cfg.integrate(m, _QFB, _VFB, dt=np.ones(2))
+    with pytest.raises(ValueError, match=r"q must be a real array of shape \(4,\)"):
+        cfg.quat_log(np.zeros(3))  # was IndexError-free garbage
+    with pytest.raises(ValueError, match="angle must be a real array"):
+        cfg.random_configuration(m, jax.random.PRNGKey(0), angle="1")  # was ValueError of float
+    with pytest.raises(ValueError, match="distance must be > 0 and finite"):
+        cfg.random_configuration(m, jax.random.PRNGKey(0), distance=np.inf)
+    with pytest.raises(ValueError, match="key must be a jax.random key"):
+        cfg.random_configuration(m, None)  # was TypeError
+    # unchanged values: difference inverts integrate
+    q1 = cfg.integrate(m, _QFB, _VFB, 0.5)
+    np.testing.assert_allclose(cfg.difference(m, _QFB, q1), 0.5 * _VFB, rtol=0, atol=1e-6)
+    assert jk.random_configuration is cfg.random_configuration
