@@ -322,7 +322,7 @@ def main(argv=None) -> int:
     _print_section("public API fuzzing (fuzz_table.py)", _brief(figures["fuzz"]))
     known = fuzz_table.KNOWN_FAILURES
     new = [f for f in figures["fuzz"]["failures"] if f.split(": FAIL")[0] not in known]
-    print(f"  known failures (jaxkin/spatial.py, listed for the lead): {len(known)}")
+    print(f"  known failures (tests/test_reliability/known_failures.py): {len(known)}")
     figures["fuzz"]["new_failures"] = new
     with tempfile.TemporaryDirectory() as tmp:
         figures["configs"] = config_fuzz.campaign(Path(tmp))

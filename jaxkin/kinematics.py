@@ -19,6 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.model import Model, check_q, check_v
+from jaxkin.numerics import real_array
 from jaxkin.spatial import quat_to_matrix, rot_axis, skew
 
 __all__ = [
@@ -138,6 +139,16 @@ def multi_joint_frame(kind: str, R_parent, p_parent, rotation, origin, q, rot_id
         S = [R; [p]x R]; free, first the three translation rates along the joint frame's axes,
         [0; R_f], then the three body-frame rotation rates.
     """
+    if kind not in ("ball", "free"):
+        raise ValueError(f"kind must be 'ball' or 'free', got {kind!r}")
+    if (R_parent is None) != (p_parent is None):
+        raise ValueError("R_parent and p_parent must both be arrays or both None (the world)")
+    if R_parent is not None:
+        R_parent = real_array(R_parent, "R_parent", (3, 3))
+        p_parent = real_array(p_parent, "p_parent", (3,))
+    rotation = real_array(rotation, "rotation", (3, 3))
+    origin = real_array(origin, "origin", (3,))
+    q = real_array(q, "q", (4,) if kind == "ball" else (7,))
     if rot_identity:
         Rf = R_parent
     else:
@@ -168,7 +179,9 @@ def body_frames(model: Model, q):
         (R list of (3, 3), p list of (3,), s list of (3,) (zero for ball/free), S list of
         (6, nv_i)), world frame, body order.
     """
-    q = check_q(model, q)
+    if not isinstance(model, Model):
+        raise ValueError(f"model must be a jaxkin.Model, got {type(model).__name__}")
+    q = check_q(model, real_array(q, "q"))
     Rs, ps, ss, Ss = [], [], [], []
     for i in range(model.nb):
         k = model.parents[i]
