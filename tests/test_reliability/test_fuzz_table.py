@@ -79,8 +79,11 @@ def test_trajectory_profiles_name_bad_arguments():
         trajectory.cubic(t, None, 1.0, 1.0)  # was TypeError from inside JAX
     with pytest.raises(ValueError, match="q1 must broadcast with t"):
         trajectory.quintic(t, 0.0, np.zeros(2), 1.0)
-    with pytest.raises(ValueError, match=r"T must be a real array of shape \(\)"):
+    with pytest.raises(ValueError, match=r"T must broadcast with t, q0 and q1"):
         trajectory.bang_bang(t, 0.0, 1.0, np.ones(2))
+    # one duration / start rate per coordinate broadcasts (zmp.landing passes v0 per task axis)
+    q, qd, _ = trajectory.quintic(0.3, np.zeros(2), np.ones(2), 1.0, np.array([0.5, -0.5]))
+    assert q.shape == (2,) and np.all(np.isfinite(np.asarray(qd)))
     with pytest.raises(ValueError, match="t_a must be a real array"):
         trajectory.trapezoid(t, 0.0, 1.0, 1.0, t_a="0.1")
     with pytest.raises(ValueError, match="rate must be a real array"):
