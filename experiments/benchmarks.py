@@ -101,6 +101,11 @@ class Config:
                 raise ValueError(f"config key {k!r} must be >= 1, got {getattr(self, k)}")
         if not self.batch_sizes or min(self.batch_sizes) < 1:
             raise ValueError("config key 'batch_sizes' must be a non-empty list of sizes >= 1")
+        if self.sweep_n < 0 or self.sweep_chunk < 1:
+            raise ValueError(
+                "config keys: 'sweep_n' >= 0 (0: no sweep) and 'sweep_chunk' >= 1 required, got "
+                f"{self.sweep_n} and {self.sweep_chunk}"
+            )
         if min(self.landing_steps) < 1:
             raise ValueError("config key 'landing_steps' must be four positive step counts")
 
