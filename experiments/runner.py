@@ -185,15 +185,23 @@ def list_studies() -> list[str]:
 
 
 def _import_study(name: str, module: str | None = None):
+    if module is not None and not (isinstance(module, str) and module.isidentifier()):
+        raise ValueError(
+            f"config key 'module' must name a module of experiments/ (a Python identifier), "
+            f"got {module!r}"
+        )
     if name in _REGISTRY:
         return _REGISTRY[name]
     candidates = [module] if module else [name, name.split("_")[0]]
     errors = []
     for mod in candidates:
+        target = f"experiments.{mod}"
         try:
-            importlib.import_module(f"experiments.{mod}")
+            importlib.import_module(target)
         except ModuleNotFoundError as e:
-            if e.name != f"experiments.{mod}":
+            # the study's module itself (or a package on its dotted path) is missing; a
+            # missing dependency inside an existing module is re-raised
+            if e.name is None or not (target == e.name or target.startswith(e.name + ".")):
                 raise
             errors.append(str(e))
         if name in _REGISTRY:

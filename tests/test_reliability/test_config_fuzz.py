@@ -80,3 +80,15 @@ def test_unwritable_output_folder_is_one_line_error(tmp_path, capsys):
     assert main(["run", "rnea_validation", "--smoke", "--out", str(blocker)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: output folder") and "not writable" in err[-1]
+
+
+def test_study_name_with_a_dot_is_named(tmp_path):
+    # found by the byte-flip fuzzer: 'n' -> '.' in "redundant_arm" made the runner import
+    # experiments.redunda.t_arm and leak a ModuleNotFoundError
+    f = tmp_path / "damaged.toml"
+    f.write_text('study = "redunda.t_arm"\n')
+    with pytest.raises(ValueError, match="unknown study 'redunda.t_arm'"):
+        runner.load(str(f), smoke=True)
+    f.write_text('study = "redundant_arm"\nmodule = "redunda.t_arm"\n')
+    with pytest.raises(ValueError, match="config key 'module'"):
+        runner.load(str(f), smoke=True)
