@@ -33,9 +33,13 @@ demo: $(STAMP)
 	$(BIN)/python -m experiments report
 	@echo "report: results/REPORT.md"
 
-# the fast suite (under 5 minutes on 2 cores); long checks are marked slow and run by test-slow
+# the fast suite (under 5 minutes on 2 cores); long checks are marked slow and run by test-slow.
+# The suite runs under JAX's default flags (what a user's script gets); `make test XLA=flags` runs
+# it under the entry points' XLA_ENV instead (CI runs it both ways).
+XLA ?= default
+TEST_ENV := $(if $(filter flags,$(XLA)),$(XLA_ENV),)
 test: $(STAMP)
-	$(PYTEST) -m "not slow"
+	$(TEST_ENV) $(PYTEST) -m "not slow"
 
 test-slow: $(STAMP)
 	$(PYTEST) -m slow
