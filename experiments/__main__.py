@@ -1,5 +1,5 @@
-"""``python -m experiments list | run NAME|FILE.toml|all [--smoke] [--out DIR] | report [--out DIR]
-| compare BEFORE AFTER``.
+"""``python -m experiments list | run NAME|FILE.toml|all [--smoke] [--out DIR] [--time-limit S] |
+report [--out DIR] | compare BEFORE AFTER``.
 
 ``run`` with several studies prints, before each one, its expected time (from the last run in DIR,
 else the config's ``expected_s``, measured on the project's 2-core machine), the time left for the
@@ -28,6 +28,14 @@ def main(argv=None) -> int:
     r.add_argument("--out", default="results", type=Path)
     r.add_argument(
         "--keep-going", action="store_true", help="with several targets, go on after a failure"
+    )
+    r.add_argument(
+        "--time-limit",
+        type=float,
+        default=None,
+        metavar="S",
+        help="end the run (stacks printed, exit 1) if one study takes more than S seconds; "
+        "also ends a hang inside native code",
     )
     p = sub.add_parser("report", help="gather results into DIR/REPORT.md")
     p.add_argument("--out", default="results", type=Path)
@@ -76,7 +84,7 @@ def _run_all(targets, args) -> int:
             print(f"[{t}] note: this study takes long: {note}", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         try:
-            runner.run_study(t, args.out, smoke=args.smoke)
+            runner.run_study(t, args.out, smoke=args.smoke, time_limit_s=args.time_limit)
         except ValueError as e:
             print(f"error: {e}", file=sys.stderr)
             failed.append(t)

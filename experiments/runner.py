@@ -32,6 +32,7 @@ report skips a folder without one). An unwritable output folder stops the run wi
 from __future__ import annotations
 
 import dataclasses
+import faulthandler
 import importlib
 import json
 import math
@@ -373,19 +374,54 @@ def check_writable(folder: Path) -> Path:
     return folder
 
 
-def run_study(name_or_path: str, out_root: Path, smoke: bool = False, overrides=None) -> dict:
+def _fd_stream():
+    """A stream with a real file descriptor for faulthandler (sys.stderr, else the original)."""
+    for f in (sys.stderr, sys.__stderr__):
+        try:
+            f.fileno()
+            return f
+        except (AttributeError, OSError, ValueError):
+            continue
+    raise ValueError("time_limit_s needs a stderr with a file descriptor")
+
+
+def run_study(
+    name_or_path: str,
+    out_root: Path,
+    smoke: bool = False,
+    overrides=None,
+    time_limit_s: float | None = None,
+) -> dict:
     """Load the config, run the study in ``out_root/<study>``, write its summary last.
 
+    ``time_limit_s`` (seconds, > 0) ends the process if the study runs longer: every thread's
+    stack is printed and the process exits with status 1 (``faulthandler`` runs its own C thread,
+    so this also ends a hang inside XLA's native code, where no Python exception can be raised).
+    Nothing half-written is left: ``summary.json`` is only written at the end.
+
     Raises:
-        ValueError: a bad config (naming the key path) or an unwritable output folder.
+        ValueError: a bad config (naming the key path), an unwritable output folder, or a
+            ``time_limit_s`` that is not a number > 0.
     """
+    if time_limit_s is not None:
+        if isinstance(time_limit_s, bool) or not isinstance(time_limit_s, int | float):
+            raise ValueError(f"time_limit_s must be a number of seconds > 0, got {time_limit_s!r}")
+        if not (math.isfinite(time_limit_s) and time_limit_s > 0):
+            raise ValueError(f"time_limit_s must be a number of seconds > 0, got {time_limit_s!r}")
     name, cfg, fn, _ = load(name_or_path, smoke=smoke, overrides=overrides)
     out = check_writable(Path(out_root) / name)
     (out / "summary.json").unlink(missing_ok=True)  # the marker of a finished run: written last
     write_config(out, name, cfg)
     t0 = time.perf_counter()
     print(f"[{name}] running{' (smoke)' if smoke else ''} -> {out}", file=sys.stderr, flush=True)
-    summary = fn(cfg, out) or {}
+    if time_limit_s is not None:
+        print(f"[{name}] time limit {time_limit_s:g} s", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback_later(time_limit_s, exit=True, file=_fd_stream())
+    try:
+        summary = fn(cfg, out) or {}
+    finally:
+        if time_limit_s is not None:
+            faulthandler.cancel_dump_traceback_later()
     elapsed = time.perf_counter() - t0
     summary = dict(summary)
     summary.setdefault("wall_time_s", elapsed)

@@ -201,3 +201,51 @@ def test_config_errors_name_the_key_path_and_file(tmp_path):
     f.write_text('study = "tmp_runner_study"\nn = = 2\n')
     with pytest.raises(ValueError, match=r"c.toml: not valid TOML: .*line 2"):
         runner.load(str(f))
+
+
+_SLEEPING_STUDY = """
+import dataclasses, sys, time
+from pathlib import Path
+from experiments import runner
+
+@dataclasses.dataclass(frozen=True)
+class C:
+    n: int = 1
+
+@runner.study("tmp_sleeping_study", C)
+def run(cfg, out):
+    time.sleep(60)
+    return {"n": cfg.n}
+
+cfg = Path(sys.argv[1]) / "c.toml"
+cfg.write_text('study = "tmp_sleeping_study"\\n')
+runner.run_study(str(cfg), Path(sys.argv[1]) / "res", time_limit_s=float(sys.argv[2]))
+"""
+
+
+def test_time_limit_ends_a_stuck_study(tmp_path):
+    """A study past its time limit ends the process (stacks printed, status 1), no summary."""
+    t_limit_s = 1.0
+    r = subprocess.run(
+        [sys.executable, "-c", _SLEEPING_STUDY, str(tmp_path), str(t_limit_s)],
+        capture_output=True,
+        text=True,
+        timeout=50,
+    )
+    assert r.returncode == 1, r.stderr
+    assert "Timeout" in r.stderr and "time limit 1 s" in r.stderr
+    assert not (tmp_path / "res" / "tmp_sleeping_study" / "summary.json").exists()
+    for bad in (0, -1.0, float("nan"), "10", True):
+        with pytest.raises(ValueError, match="time_limit_s must be a number of seconds > 0"):
+            runner.run_study("rnea_validation", tmp_path, smoke=True, time_limit_s=bad)
+
+
+def test_smoke_tests_carry_a_time_limit(request):
+    """The collection hook of tests/test_experiments/conftest.py marks every smoke test (this
+    test's name has "smoke" in it, so it is marked too, with the default limit)."""
+    own = request.node.get_closest_marker("time_limit")
+    assert own is not None and own.args[0] == 600.0
+    for item in request.session.items:
+        if "smoke" in item.name and "test_experiments" in str(item.path):
+            mark = item.get_closest_marker("time_limit")
+            assert mark is not None and 0 < mark.args[0] <= 900.0, item.nodeid
