@@ -27,7 +27,7 @@ from jaxkin import indices, optimize
 from jaxkin import workspace as ws
 from jaxkin.mechanisms import haptic_rivals as hr
 from jaxkin.mechanisms import pantograph_haptic as ph
-from jaxkin.numerics import safe_sqrt
+from jaxkin.numerics import safe_sqrt, sym3_eigvals
 
 DEG = math.pi / 180.0
 DEVICES = ("proposed", "uci", "kaist")
@@ -961,25 +961,13 @@ def _tilt_grid(cfg, theta_c):
     return Rs.reshape(P.shape + (3, 3))
 
 
-def _sym3_eigvals(A):
-    """(3,) ascending eigenvalues of a symmetric 3 x 3 matrix in closed form (trigonometric
-    solution of the characteristic cubic, O. K. Smith, Comm. ACM 4(4) 168, 1961).
+# closed-form 3 x 3 eigenvalues (no LAPACK call in the long vmapped loop)
+_sym3_eigvals = sym3_eigvals
 
-    q = tr A / 3, p = sqrt(tr((A - qI)^2) / 6), r = det((A - qI) / p) / 2, phi = acos(r) / 3:
-    lambda = q + 2 p cos(phi + 2 pi k / 3). r is clipped just inside [-1, 1] and p kept positive,
-    so the value and gradient stay finite at repeated eigenvalues (where the gradient of the
-    individual eigenvalues is not defined)."""
-    q = jnp.trace(A) / 3.0
-    B = A - q * jnp.eye(3, dtype=A.dtype)
-    p = safe_sqrt(jnp.sum(B * B) / 6.0, 1e-300)
-    p = jnp.maximum(p, 1e-30 * jnp.maximum(jnp.abs(q), 1e-300))
-    C = B / p
-    det = jnp.dot(C[0], jnp.cross(C[1], C[2]))  # explicit: no LU call
-    r = jnp.clip(det / 2.0, -1.0 + 1e-12, 1.0 - 1e-12)
-    phi = jnp.arccos(r) / 3.0
-    hi = q + 2.0 * p * jnp.cos(phi)
-    lo = q + 2.0 * p * jnp.cos(phi + 2.0 * np.pi / 3.0)
-    return jnp.stack([lo, 3.0 * q - hi - lo, hi])
+
+def _gram_eigvals(Gv, Gw):
+    """Ascending eigenvalues of the two 3 x 3 Gram matrices of a pose (closed form)."""
+    return _sym3_eigvals(Gv), _sym3_eigvals(Gw)
 
 
 def _design_of(L):
@@ -1024,9 +1012,9 @@ class _Problem:
             Jv, Jw = indices.split_jacobian(ph.jacobian(d, p, R))
             # singular values of J_v, J_w (6, 3) from the eigenvalues of the 3 x 3 Gram matrices
             # (the same values as indices.payload_split / isotropy_split, in closed form: no LAPACK
-            # call inside the long vmapped loop, which hung XLA's CPU runtime here)
-            sv = safe_sqrt(_sym3_eigvals(Jv.T @ Jv))  # ascending
-            sw = safe_sqrt(_sym3_eigvals(Jw.T @ Jw))
+            # call inside the long vmapped loop, which deadlocked XLA's CPU runtime; see
+            # tests/test_reliability/lapack_deadlock.py)
+            sv, sw = (safe_sqrt(e) for e in _gram_eigvals(Jv.T @ Jv, Jw.T @ Jw))  # ascending
             vals = jnp.stack([sv[0], sw[0], sv[0] / sv[-1], sw[0] / sw[-1]])
             return vals, self._ind(self._margin(d, p, R))
 

@@ -41,7 +41,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.numerics import real_array
+from jaxkin.numerics import real_array, solve_small
 from jaxkin.spatial import safe_norm
 
 __all__ = ["ImpactResult", "contact_impulse", "CONTACTS", "VARIANTS", "effective_mass"]
@@ -112,10 +112,10 @@ def impulse_response(M, J, locked=None):
         X (n, k), zero on the locked rows.
     """
     if locked is None:
-        return jnp.linalg.solve(M, J.T)
+        return solve_small(M, J.T)
     free = (~locked).astype(M.dtype)
     Mt = free[:, None] * M * free[None, :] + jnp.diag(1.0 - free)
-    return jnp.linalg.solve(Mt, free[:, None] * J.T)
+    return solve_small(Mt, free[:, None] * J.T)
 
 
 def effective_mass(M, J, normal=(0.0, 1.0), locked=None):
@@ -239,10 +239,10 @@ def contact_impulse(
         iv, ia = np.flatnonzero(pm), np.flatnonzero(~pm)
         Mvv, Mva, Maa = M[np.ix_(iv, iv)], M[np.ix_(iv, ia)], M[np.ix_(ia, ia)]
         # I*_aa = M_aa - M_av M_vv^-1 M_va;  G_a = J_a - J_v M_vv^-1 M_va  (source eq. 12-14)
-        K = jnp.linalg.solve(Mvv, Mva)
+        K = solve_small(Mvv, Mva)
         I_aa = Maa - Mva.T @ K
         G_a = J[:, ia] - J[:, iv] @ K
-        W_used = G_a @ jnp.linalg.solve(I_aa, G_a.T)
+        W_used = G_a @ solve_small(I_aa, G_a.T)
     else:
         W_used = W
 
@@ -254,7 +254,7 @@ def contact_impulse(
     else:
         # target velocity change: tangential (and angular) rows stopped, normal to -e v_n
         dv = -v_minus - e * vn * nk
-        P_stick = jnp.linalg.solve(W, dv)
+        P_stick = solve_small(W, dv)
         if contact == "flat":
             P = P_stick
         else:

@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg
 
-from jaxkin.numerics import safe_sqrt
+from jaxkin.numerics import inv_small, safe_sqrt
 
 __all__ = [
     "CapacityResult",
@@ -109,7 +109,7 @@ def _finish(per, T_ext, feasible, dirs, valid):
 def _row_capacity(R, tau_g, limit, W, valid):
     """min_n T_ext,n / (r_n W^-1 r_n^T)^(1/2) for rows r_n of R (N_A, m)."""
     _, _, T_ext, feasible = actuator_margins(tau_g, limit)
-    Winv = jnp.linalg.inv(W)
+    Winv = inv_small(W)
     Wr = R @ Winv  # rows: (W^-1 r_n)^T
     den = jnp.sum(Wr * R, axis=1)  # r_n W^-1 r_n^T
     pos = den > 0
@@ -263,7 +263,7 @@ def zonogon_load_capacity(G_uA, T_min, T_max, W=None, valid=True):
     T_min = _vec("T_min", T_min, G_uA.shape[0])
     T_max = _vec("T_max", T_max, G_uA.shape[0])
     W = _w_matrix(W, 2, G_uA.dtype)
-    Winv = jnp.linalg.inv(W)
+    Winv = inv_small(W)
     c0 = G_uA.T @ (0.5 * (T_min + T_max))
     r = 0.5 * (T_max - T_min)
     K = jnp.array([[0.0, -1.0], [1.0, 0.0]], G_uA.dtype)
@@ -295,7 +295,7 @@ def size_load(G_Au, tau_g, F_req, W=None):
     tau_g = _vec("tau_g", tau_g, G_Au.shape[1])
     W = _w_matrix(W, G_Au.shape[0], G_Au.dtype)
     R = G_Au.T
-    return jnp.abs(tau_g) + F_req * safe_sqrt(jnp.sum((R @ jnp.linalg.inv(W)) * R, axis=1))
+    return jnp.abs(tau_g) + F_req * safe_sqrt(jnp.sum((R @ inv_small(W)) * R, axis=1))
 
 
 def size_acceleration(I_Au, tau_g, A_req, W=None):
@@ -306,7 +306,7 @@ def size_acceleration(I_Au, tau_g, A_req, W=None):
     I_Au = jnp.asarray(I_Au)
     tau_g = _vec("tau_g", tau_g, I_Au.shape[0])
     W = _w_matrix(W, I_Au.shape[1], I_Au.dtype)
-    return jnp.abs(tau_g) + A_req * safe_sqrt(jnp.sum((I_Au @ jnp.linalg.inv(W)) * I_Au, axis=1))
+    return jnp.abs(tau_g) + A_req * safe_sqrt(jnp.sum((I_Au @ inv_small(W)) * I_Au, axis=1))
 
 
 SIZING_VELOCITY_MODES = ("paper", "tight")

@@ -37,6 +37,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.numerics import det_small, solve_small
+
 __all__ = ["ClosedChain", "ClosureSolution", "solve", "newton", "newton_solve", "tree_coordinates"]
 
 
@@ -200,7 +202,7 @@ def _iterate(cfg: _Newton, q, x0, params):
         A = cfg.chart_jacobian(q, x, params, m, dtype)
         AtA = A.T @ A
         mu = cfg.damping * jnp.trace(AtA) + tiny
-        dx = jnp.linalg.solve(AtA + mu * eye, -(A.T @ r))
+        dx = solve_small(AtA + mu * eye, -(A.T @ r))
         ok = jnp.all(jnp.isfinite(dx))
         dx = jnp.where(ok, dx, 0.0)
         if cfg.max_step is not None:
@@ -254,8 +256,8 @@ def _newton_x_jvp(cfg, primals, tangents):
     A = cfg.chart_jacobian(q, x, params, m, dtype)
     # an exactly singular or non-finite A gives a zero tangent (finite in both modes)
     As = jax.lax.stop_gradient(A)
-    ok = jnp.all(jnp.isfinite(As)) & (jnp.abs(jnp.linalg.det(As)) > jnp.finfo(dtype).tiny ** 0.5)
-    delta = -jnp.linalg.solve(jnp.where(ok, A, jnp.eye(m, dtype=dtype)), rhs)
+    ok = jnp.all(jnp.isfinite(As)) & (jnp.abs(det_small(As)) > jnp.finfo(dtype).tiny ** 0.5)
+    delta = -solve_small(jnp.where(ok, A, jnp.eye(m, dtype=dtype)), rhs)
     delta = jnp.where(ok, delta, 0.0)
     if cfg.retract is None:
         dx = delta

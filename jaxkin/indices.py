@@ -32,6 +32,7 @@ from jaxkin.capacity import (
     velocity_capacity,
     zonogon_load_capacity,
 )
+from jaxkin.numerics import inv_small, solve_small
 
 __all__ = [
     "singular_values",
@@ -208,11 +209,11 @@ def sensitivity(J, E=None, n_lin: int = 3):
     sv = singular_values(J)
     ok = sv[-1] > 1e-13 * jnp.maximum(sv[0], 1e-300)
     Js = jnp.where(ok, J, jnp.eye(n, dtype=J.dtype))
-    K = jnp.linalg.inv(Js)
+    K = inv_small(Js)
     if E is not None:
         E = jnp.asarray(E, J.dtype)
         if E.shape != (n - n_lin, n - n_lin):
             raise ValueError(f"E must have shape {(n - n_lin, n - n_lin)}, got {E.shape}")
-        K = jnp.concatenate([K[:n_lin], jnp.linalg.solve(E, K[n_lin:])], axis=0)
+        K = jnp.concatenate([K[:n_lin], solve_small(E, K[n_lin:])], axis=0)
     S = jnp.sum(jnp.abs(K), axis=1)
     return jnp.where(ok, S, jnp.inf)

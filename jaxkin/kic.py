@@ -40,6 +40,7 @@ import jax.numpy as jnp
 from jaxkin import closure as _closure
 from jaxkin.dynamics import rnea
 from jaxkin.model import Model, check_q
+from jaxkin.numerics import inv_small, solve_small
 
 __all__ = [
     "gdot",
@@ -150,7 +151,7 @@ def inverse(G, H):
     if G.shape[0] != G.shape[1]:
         raise ValueError(f"G must be square to be inverted, got {G.shape}")
     H = _as3("H", H, G.shape[0], G.shape[1])
-    Gi = jnp.linalg.inv(G)
+    Gi = inv_small(G)
     return Gi, -gdot(Gi, congruence(Gi, H))
 
 
@@ -222,7 +223,7 @@ def implicit(residual, q, x, params=None):
     Phi_qq = jax.jacfwd(jax.jacfwd(f, 0), 0)(q, x)  # (c, j, k)
     Phi_qx = jax.jacfwd(jax.jacfwd(f, 0), 1)(q, x)  # (c, j, m)
     Phi_xx = jax.jacfwd(jax.jacfwd(f, 1), 1)(q, x)  # (c, m, n)
-    G = -jnp.linalg.solve(Phi_x, Phi_q)
+    G = -solve_small(Phi_x, Phi_q)
     rhs = (
         Phi_qq
         + jnp.einsum("cjm,mk->cjk", Phi_qx, G)
@@ -230,7 +231,7 @@ def implicit(residual, q, x, params=None):
         + jnp.einsum("mj,cmn,nk->cjk", G, Phi_xx, G)
     )
     nq = q.shape[0]
-    H = -jnp.linalg.solve(Phi_x, rhs.reshape(rhs.shape[0], nq * nq)).reshape(-1, nq, nq)
+    H = -solve_small(Phi_x, rhs.reshape(rhs.shape[0], nq * nq)).reshape(-1, nq, nq)
     return G, H
 
 

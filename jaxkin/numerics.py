@@ -13,7 +13,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["concrete", "safe_sqrt", "safe_norm", "guard", "real_array"]
+__all__ = [
+    "concrete",
+    "safe_sqrt",
+    "safe_norm",
+    "guard",
+    "real_array",
+    "SMALL_N",
+    "solve_small",
+    "inv_small",
+    "det_small",
+    "sym3_eigvals",
+]
 
 
 def concrete(x, dtype=None):
@@ -98,3 +109,136 @@ def real_array(x, name: str, shape=None):
     ):
         raise ValueError(f"{name} must be {want}, got shape {a.shape}")
     return a
+
+
+# -- small dense linear algebra without LAPACK custom calls ----------------------------------------
+#
+# jaxlib 0.10's batched LAPACK kernels block an XLA intra-op worker per call while their batch runs
+# on the same pool; two of them run at once by XLA:CPU's thunk executor can deadlock the process
+# under JAX's default flags (issue 17; tests/test_reliability/lapack_deadlock.py). For the small
+# matrices of mechanisms (2 x 2 ... 12 x 12) plain arithmetic is also faster than a custom call per
+# batch: these helpers unroll LU with partial pivoting (the same algorithm as LAPACK's getrf /
+# getrs) and fall back to ``jnp.linalg`` above SMALL_N.
+
+SMALL_N = 12
+
+
+def _lu_small(A, B=None):
+    """Unrolled LU with partial pivoting of A (..., n, n) applied to B (..., n, k).
+
+    Returns (U (..., n, n) upper-triangular, B' = L^-1 P B or None, sign of the permutation)."""
+    n = A.shape[-1]
+    eye = jnp.eye(n, dtype=A.dtype)
+    sign = jnp.ones(A.shape[:-2], A.dtype)
+    for k in range(n - 1):
+        col = jnp.abs(A[..., k:, k])
+        p = jnp.argmax(col, axis=-1) + k  # pivot row (first maximum, as getrf)
+        e = jax.nn.one_hot(p, n, dtype=A.dtype)  # (..., n)
+        ek = eye[k]
+        # swap rows k and p by arithmetic (a no-op when p == k)
+        rp = jnp.einsum("...i,...ij->...j", e, A)
+        d = ek - e
+        A = A + d[..., :, None] * (rp - A[..., k, :])[..., None, :]
+        if B is not None:
+            bp = jnp.einsum("...i,...ij->...j", e, B)
+            B = B + d[..., :, None] * (bp - B[..., k, :])[..., None, :]
+        sign = jnp.where(p == k, sign, -sign)
+        f = A[..., k + 1 :, k] / A[..., k : k + 1, k]  # multipliers (..., n-k-1)
+        A = A.at[..., k + 1 :, :].add(-f[..., :, None] * A[..., k : k + 1, :])
+        if B is not None:
+            B = B.at[..., k + 1 :, :].add(-f[..., :, None] * B[..., k : k + 1, :])
+    return A, B, sign
+
+
+def _back_small(U, B):
+    n = U.shape[-1]
+    rows = [None] * n
+    for i in range(n - 1, -1, -1):
+        r = B[..., i, :]
+        for j in range(i + 1, n):
+            r = r - U[..., i, j, None] * rows[j]
+        rows[i] = r / U[..., i, i, None]
+    return jnp.stack(rows, axis=-2)
+
+
+def _square(A, name):
+    A = real_array(A, name)
+    if A.ndim < 2 or A.shape[-1] != A.shape[-2] or A.shape[-1] == 0:
+        raise ValueError(f"{name} must be a square (..., n, n) matrix, got shape {A.shape}")
+    return A
+
+
+def solve_small(A, B):
+    """A^-1 B for small square A (..., n, n) and B (..., n) or (..., n, k), without a LAPACK call
+    for n <= SMALL_N (unrolled LU with partial pivoting; ``jnp.linalg.solve`` above). A singular A
+    gives inf/NaN, as ``jnp.linalg.solve`` does: guard the caller."""
+    A = _square(A, "A")
+    B = real_array(B, "B")
+    n = A.shape[-1]
+    vec = B.ndim == A.ndim - 1
+    if B.ndim < 1 or B.shape[-1 if vec else -2] != n:
+        raise ValueError(f"B must have shape (..., {n}) or (..., {n}, k), got shape {B.shape}")
+    if n > SMALL_N:
+        return (
+            jnp.linalg.solve(A, B[..., None] if vec else B)[..., 0]
+            if vec
+            else jnp.linalg.solve(A, B)
+        )
+    Bm = B[..., None] if vec else B
+    dtype = jnp.result_type(A, Bm)
+    shape = jnp.broadcast_shapes(A.shape[:-2], Bm.shape[:-2])
+    A = jnp.broadcast_to(A.astype(dtype), shape + A.shape[-2:])
+    Bm = jnp.broadcast_to(Bm.astype(dtype), shape + Bm.shape[-2:])
+    U, Bp, _ = _lu_small(A, Bm)
+    X = _back_small(U, Bp)
+    return X[..., 0] if vec else X
+
+
+def inv_small(A):
+    """A^-1 for small square A (..., n, n) (see ``solve_small``)."""
+    A = _square(A, "A")
+    n = A.shape[-1]
+    if n > SMALL_N:
+        return jnp.linalg.inv(A)
+    return solve_small(A, jnp.broadcast_to(jnp.eye(n, dtype=A.dtype), A.shape))
+
+
+def det_small(A):
+    """det A for small square A (..., n, n), without a LAPACK call for n <= SMALL_N."""
+    A = _square(A, "A")
+    n = A.shape[-1]
+    if n > SMALL_N:
+        return jnp.linalg.det(A)
+    if n == 1:
+        return A[..., 0, 0]
+    if n == 2:
+        return A[..., 0, 0] * A[..., 1, 1] - A[..., 0, 1] * A[..., 1, 0]
+    if n == 3:
+        return jnp.einsum("...i,...i->...", A[..., 0, :], jnp.cross(A[..., 1, :], A[..., 2, :]))
+    U, _, sign = _lu_small(A)
+    return sign * jnp.prod(jnp.diagonal(U, axis1=-2, axis2=-1), axis=-1)
+
+
+def sym3_eigvals(A):
+    """(..., 3) ascending eigenvalues of symmetric 3 x 3 matrices A (..., 3, 3) in closed form
+    (trigonometric solution of the characteristic cubic, O. K. Smith, Comm. ACM 4(4) 168, 1961),
+    without a LAPACK call.
+
+    q = tr A / 3, p = sqrt(tr((A - qI)^2) / 6), r = det((A - qI) / p) / 2, phi = acos(r) / 3:
+    lambda = q + 2 p cos(phi + 2 pi k / 3). r is clipped just inside [-1, 1] and p kept positive,
+    so the value and gradient stay finite at repeated eigenvalues (where the gradient of the
+    individual eigenvalues is not defined). Accurate to about 1e-9 relative near repeated
+    eigenvalues (the clip), to rounding elsewhere."""
+    A = _square(A, "A")
+    if A.shape[-1] != 3:
+        raise ValueError(f"A must be (..., 3, 3), got shape {A.shape}")
+    q = jnp.trace(A, axis1=-2, axis2=-1) / 3.0
+    B = A - q[..., None, None] * jnp.eye(3, dtype=A.dtype)
+    p = safe_sqrt(jnp.sum(B * B, axis=(-2, -1)) / 6.0, 1e-300)
+    p = jnp.maximum(p, 1e-30 * jnp.maximum(jnp.abs(q), 1e-300))
+    C = B / p[..., None, None]
+    r = jnp.clip(det_small(C) / 2.0, -1.0 + 1e-12, 1.0 - 1e-12)
+    phi = jnp.arccos(r) / 3.0
+    hi = q + 2.0 * p * jnp.cos(phi)
+    lo = q + 2.0 * p * jnp.cos(phi + 2.0 * np.pi / 3.0)
+    return jnp.stack([lo, 3.0 * q - hi - lo, hi], axis=-1)

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from jaxkin.model import Body, Joint, Model
 
-__all__ = ["random_tree", "random_rotation"]
+__all__ = ["random_tree", "random_rotation", "concurrent_lapack_pairs", "concurrent_lapack_calls"]
 
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
@@ -87,3 +89,113 @@ def random_tree(
         inertia = Rb @ np.diag(principal) @ Rb.T
         bodies.append(Body(mass=mass, com=rng.uniform(-0.2, 0.2, 3), inertia=inertia))
     return Model.from_tree(joints, bodies, gravity=gravity, **kw)
+
+
+# -- the XLA:CPU batched-LAPACK deadlock (jaxlib 0.10.x) ------------------------------------------
+
+_COMP_RE = re.compile(r"^(?:ENTRY\s+)?%?([\w.\-]+)\s.*\{\s*$")
+_INSTR_RE = re.compile(r"^\s*(?:ROOT\s+)?%?([\w.\-]+)\s*=\s*(.*)$")
+_CALLED_RE = re.compile(
+    r"\b(?:calls|to_apply|body|condition|branch_computations|true_computation|"
+    r"false_computation)=\{?([^}\s]+(?:,\s*%?[\w.\-]+)*)\}?"
+)
+_LAPACK_RE = re.compile(r'custom_call_target="(lapack_\w+)"')
+
+
+def _hlo_computations(text: str) -> dict:
+    """{computation: {instruction: (rhs text)}} of an HLO module's text."""
+    comps: dict = {}
+    cur = None
+    for line in text.splitlines():
+        if cur is None:
+            m = _COMP_RE.match(line)
+            if m and "=" not in line.split("{")[0].split("->")[0].split("(")[0]:
+                cur = m.group(1)
+                comps[cur] = {}
+            continue
+        if line.strip() == "}":
+            cur = None
+            continue
+        m = _INSTR_RE.match(line)
+        if m:
+            comps[cur][m.group(1)] = m.group(2)
+    return comps
+
+
+def concurrent_lapack_pairs(hlo_text: str) -> list[tuple[str, str, str]]:
+    """Pairs of LAPACK custom calls that XLA:CPU may run at the same time.
+
+    jaxlib 0.10's batched LAPACK kernels (``lapack_*_ffi``) split their batch into tasks on XLA's
+    intra-op thread pool and block their own worker until the tasks finish; two such calls that
+    the thunk executor runs concurrently can occupy every worker and deadlock the process (see
+    ``tests/test_reliability/lapack_deadlock.py``). Two calls can run concurrently when they sit in
+    the same computation and neither depends on the other (``lax.optimization_barrier`` does not
+    order them: XLA:CPU removes it before scheduling). An instruction that calls a computation
+    (a while loop, a conditional, a call) counts as a LAPACK call when that computation holds one.
+
+    Args:
+        hlo_text: the text of a compiled module (``jax.jit(f).lower(*args).compile().as_text()``).
+
+    Returns:
+        ``[(computation, call_a, call_b), ...]``: every unordered pair, empty when none.
+    """
+    comps = _hlo_computations(hlo_text)
+
+    def called(rhs):
+        out = []
+        for m in _CALLED_RE.finditer(rhs):
+            out += [c.strip().lstrip("%") for c in m.group(1).split(",")]
+        return [c for c in out if c in comps]
+
+    holds: dict = {}
+
+    def comp_holds(c, seen=()):
+        if c not in holds:
+            if c in seen:
+                return False
+            holds[c] = any(
+                _LAPACK_RE.search(rhs) or any(comp_holds(s, seen + (c,)) for s in called(rhs))
+                for rhs in comps[c].values()
+            )
+        return holds[c]
+
+    pairs = []
+    for c, instrs in comps.items():
+        names = set(instrs)
+        deps = {
+            i: {t for t in re.findall(r"%([\w.\-]+)", rhs) if t in names and t != i}
+            for i, rhs in instrs.items()
+        }
+        hot = [
+            i
+            for i, rhs in instrs.items()
+            if _LAPACK_RE.search(rhs) or any(comp_holds(s) for s in called(rhs))
+        ]
+        if len(hot) < 2:
+            continue
+        anc: dict = {}
+
+        def ancestors(i):
+            if i not in anc:
+                stack, seen = list(deps[i]), set()
+                while stack:
+                    j = stack.pop()
+                    if j not in seen:
+                        seen.add(j)
+                        stack.extend(deps[j])
+                anc[i] = seen
+            return anc[i]
+
+        for a_i, a in enumerate(hot):
+            for b in hot[a_i + 1 :]:
+                if a not in ancestors(b) and b not in ancestors(a):
+                    pairs.append((c, a, b))
+    return pairs
+
+
+def concurrent_lapack_calls(fn, *args, **kwargs) -> list[tuple[str, str, str]]:
+    """``concurrent_lapack_pairs`` of ``jax.jit(fn)`` compiled for ``args`` (see there)."""
+    import jax
+
+    text = jax.jit(fn).lower(*args, **kwargs).compile().as_text()
+    return concurrent_lapack_pairs(text)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxkin.numerics import real_array
+from jaxkin.numerics import real_array, solve_small
 
 __all__ = ["small_solve", "damped_pinv", "nullspace_projector", "resolve", "zmp_constraint"]
 
@@ -52,7 +52,7 @@ def small_solve(G, B):
         det = jnp.dot(G[0], c0)
         adj = jnp.stack([c0, c1, c2], axis=1)
         return (adj @ B) / det
-    return jnp.linalg.solve(G, B)
+    return solve_small(G, B)
 
 
 def damped_pinv(A, damping=0.0):

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import closure, spatial
-from jaxkin.numerics import safe_sqrt
+from jaxkin.numerics import det_small, safe_sqrt
 
 __all__ = [
     "Design",
@@ -431,7 +431,7 @@ def singularity_measures(design: Design, p, R, branch: int = 0) -> dict:
     sinang = spatial.safe_norm(jnp.cross(t[:, 0], t[:, 1]), axis=-1)
     return {
         "min_abs_W": jnp.min(jnp.abs(W)),
-        "det_Jx": jnp.linalg.det(Jx),
+        "det_Jx": det_small(Jx),
         "inv_condition": jnp.where(sv[0] > 0, sv[-1] / jnp.where(sv[0] > 0, sv[0], 1.0), 0.0),
         "min_s": jnp.min(sol.s),
         "min_line_angle": jnp.min(jnp.arctan2(sinang, cosang)),
@@ -721,7 +721,7 @@ def assembly_mode(design: Design, alpha, Q):
     Two solutions with different labels are separated by a direct-kinematic singularity.
     """
     _, JF = distance_residual(design, alpha, Q)
-    return jnp.sign(jnp.linalg.det(JF))
+    return jnp.sign(det_small(JF))
 
 
 def reference_theta(dtype=float):

@@ -41,6 +41,7 @@ import numpy as np
 import jaxkin as jk
 from jaxkin import indices
 from jaxkin import kic as _kic
+from jaxkin.numerics import inv_small
 
 __all__ = [
     "VARIANTS",
@@ -569,14 +570,14 @@ def hand_dynamics(design: Design, q, chart=None):
 
 def _distribution(design, G_A):
     """D = W_A^-1 G (G^T W_A^-1 G)^-1 (N_A, 2): min-W_A-norm T_A = D tau (spec 5), and validity."""
-    WAi = jnp.linalg.inv(design.W_A.astype(G_A.dtype))
+    WAi = inv_small(design.W_A.astype(G_A.dtype))
     WG = WAi @ G_A
     gram = G_A.T @ WG
     tr = jnp.trace(gram)
     det = gram[0, 0] * gram[1, 1] - gram[0, 1] * gram[1, 0]
     ok = det > SINGULAR_RTOL * tr * tr
     gram_s = jnp.where(ok, gram, jnp.eye(2, dtype=G_A.dtype))
-    return WG @ jnp.linalg.inv(gram_s), ok
+    return WG @ inv_small(gram_s), ok
 
 
 def actuator_loads(design: Design, q, chart=None):

@@ -1,0 +1,113 @@
+"""jaxkin.numerics' small dense linear algebra (no LAPACK custom call) against NumPy/LAPACK."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxkin import numerics as nu
+
+# backward stability as LAPACK's getrf/getrs: error relative to the solution, per unit of the
+# condition number, and the residual relative to LAPACK's own
+REL_PER_COND = 1e-14
+EIG_RTOL = 1e-12
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 6, 8, 12])
+def test_solve_inv_det_match_lapack(n):
+    rng = np.random.default_rng(n)
+    A = rng.normal(size=(40, n, n))
+    B = rng.normal(size=(40, n, 3))
+    b = rng.normal(size=(40, n))
+    cond = np.linalg.cond(A)
+    X_ref = np.linalg.solve(A, B)
+    X = np.asarray(nu.solve_small(A, B))
+    err = np.abs(X - X_ref).max(axis=(1, 2)) / np.abs(X_ref).max(axis=(1, 2))
+    assert np.all(err <= REL_PER_COND * cond)
+    x = np.asarray(nu.solve_small(A, b))
+    x_ref = np.linalg.solve(A, b[..., None])[..., 0]
+    assert np.all(np.abs(x - x_ref).max(axis=1) / np.abs(x_ref).max(axis=1) <= REL_PER_COND * cond)
+    Ai = np.asarray(nu.inv_small(A))
+    Ai_ref = np.linalg.inv(A)
+    err = np.abs(Ai - Ai_ref).max(axis=(1, 2)) / np.abs(Ai_ref).max(axis=(1, 2))
+    assert np.all(err <= REL_PER_COND * cond)
+    d = np.asarray(nu.det_small(A))
+    assert np.all(np.abs(d / np.linalg.det(A) - 1.0) <= REL_PER_COND * cond)
+
+
+def test_pivoting_handles_a_zero_leading_entry():
+    A = np.array([[0.0, 1.0, 2.0], [1.0, 0.0, 3.0], [4.0, -3.0, 8.0]])
+    b = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_allclose(nu.solve_small(A, b), np.linalg.solve(A, b), rtol=1e-13)
+    P = np.eye(5)[[1, 0, 3, 4, 2]]  # a permutation: every leading entry of LU without pivoting 0
+    np.testing.assert_allclose(nu.det_small(P), np.linalg.det(P), atol=1e-15)
+    np.testing.assert_allclose(nu.inv_small(P), P.T, atol=1e-15)
+
+
+def test_gradients_match_closed_forms():
+    rng = np.random.default_rng(5)
+    A = jnp.asarray(rng.normal(size=(6, 6)) + 3 * np.eye(6))
+    b = jnp.asarray(rng.normal(size=6))
+    g = jax.grad(lambda A: nu.det_small(A))(A)
+    np.testing.assert_allclose(g, np.linalg.det(A) * np.linalg.inv(A).T, rtol=1e-10)
+    # d(A^-1 b)/dA = -x^T (x) A^-T: the gradient of sum(A^-1 b) is -(A^-T 1) x^T
+    x = np.linalg.solve(A, b)
+    g = jax.grad(lambda A: jnp.sum(nu.solve_small(A, b)))(A)
+    np.testing.assert_allclose(g, -np.outer(np.linalg.solve(A.T, np.ones(6)), x), rtol=1e-10)
+
+
+def test_jit_vmap_float32_and_one_trace():
+    rng = np.random.default_rng(6)
+    A = rng.normal(size=(32, 5, 5)) + 4 * np.eye(5)
+    b = rng.normal(size=(32, 5))
+    traces = []
+
+    def f(A, b):
+        traces.append(1)
+        return nu.solve_small(A, b)
+
+    fj = jax.jit(jax.vmap(f))
+    out = fj(A, b)
+    fj(A + 0.1, b)
+    assert len(traces) == 1
+    loop = np.stack([np.asarray(nu.solve_small(A[i], b[i])) for i in range(32)])
+    np.testing.assert_allclose(out, loop, rtol=1e-13, atol=1e-14)
+    out32 = jax.vmap(nu.solve_small)(A.astype(np.float32), b.astype(np.float32))
+    assert out32.dtype == jnp.float32
+    np.testing.assert_allclose(out32, out, rtol=2e-4, atol=2e-5)
+
+
+def test_no_lapack_custom_call_up_to_small_n():
+    A = jnp.broadcast_to(jnp.eye(nu.SMALL_N) * 2.0, (4, nu.SMALL_N, nu.SMALL_N))
+    b = jnp.ones((4, nu.SMALL_N))
+    text = jax.jit(jax.vmap(nu.solve_small)).lower(A, b).compile().as_text()
+    call = 'custom_call_target="lapack'
+    assert call not in text
+    A1 = jnp.eye(nu.SMALL_N + 1)  # above SMALL_N: LAPACK
+    assert call in jax.jit(nu.inv_small).lower(A1).compile().as_text()
+
+
+def test_sym3_eigvals():
+    rng = np.random.default_rng(7)
+    S = rng.normal(size=(200, 3, 3))
+    S = S + S.transpose(0, 2, 1)
+    e = np.asarray(nu.sym3_eigvals(S))
+    np.testing.assert_allclose(e, np.linalg.eigvalsh(S), rtol=EIG_RTOL, atol=EIG_RTOL)
+    # repeated eigenvalues: finite values and gradient
+    D = jnp.diag(jnp.array([2.0, 2.0, 5.0]))
+    np.testing.assert_allclose(nu.sym3_eigvals(D), [2.0, 2.0, 5.0], rtol=1e-6)
+    g = jax.grad(lambda A: nu.sym3_eigvals(A)[0])(D)
+    assert np.all(np.isfinite(g))
+
+
+def test_bad_shapes_name_the_argument():
+    with pytest.raises(ValueError, match="A must be a square"):
+        nu.solve_small(np.ones((2, 3)), np.ones(2))
+    with pytest.raises(ValueError, match="B must have shape"):
+        nu.solve_small(np.eye(3), np.ones(4))
+    with pytest.raises(ValueError, match="A must be"):
+        nu.sym3_eigvals(np.eye(2))
+    with pytest.raises(ValueError, match="A must be a square"):
+        nu.det_small(np.ones(3))
