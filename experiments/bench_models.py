@@ -2,7 +2,9 @@
 
 Batched inverse dynamics (RNEA) and mass matrix (CRBA) of ``jaxkin/data/mjcf/humanoid.xml``:
 
-- jaxkin: ``jax.jit(jax.vmap(jk.rnea))`` / ``jax.jit(jax.vmap(jk.mass_matrix))`` on the Model of
+- jaxkin: ``jaxkin.batched.rnea`` (the batch-last column kernel, both devices when the entry
+  point makes two; the headline ``states_per_s_jaxkin``), ``jax.jit(jax.vmap(jk.rnea))``
+  (``states_per_s_jaxkin_vmap``) and ``jax.jit(jax.vmap(jk.mass_matrix))`` on the Model of
   ``jk.Model.from_mjcf`` (MuJoCo's qpos/qvel layout);
 - Pinocchio: the model of ``pin.buildModelFromMJCF`` from the same file, ``pin.rnea`` /
   ``pin.crba`` in a Python loop and ``pin.rneaInParallel`` (C++ threads); its free-flyer state
@@ -13,7 +15,8 @@ Batched inverse dynamics (RNEA) and mass matrix (CRBA) of ``jaxkin/data/mjcf/hum
 
 Every peer's torques are compared with jaxkin's on the same states (``max_abs_diff_*``). The
 function returns a flat dict of ``rnea_humanoid.*`` keys (rates in states per second, wall time;
-ratios = jaxkin's rate / the peer's).
+``ratio_vs_<peer>`` = the batched kernel's rate / the peer's, ``ratio_vmap_vs_<peer>`` = the
+vmapped core's).
 """
 
 from __future__ import annotations
@@ -92,8 +95,10 @@ def humanoid_benchmark(
         mjx: include MJX (when installed).
         seed: the random states' seed.
     Returns:
-        dict of ``rnea_humanoid.*`` keys: ``states_per_s_<engine>``,
-        ``mass_matrix_states_per_s_<engine>``, ``ratio_vs_<engine>`` (jaxkin rate / peer rate),
+        dict of ``rnea_humanoid.*`` keys: ``states_per_s_<engine>`` (``jaxkin``: the batched
+        kernel, also ``jaxkin_batched``; ``jaxkin_vmap``: ``jit(vmap(jk.rnea))``),
+        ``mass_matrix_states_per_s_<engine>``, ``ratio_vs_<engine>`` (batched kernel rate / peer rate; ``ratio_vmap_vs_<engine>`` the
+        vmapped core's),
         ``max_abs_diff_vs_<engine>`` (N m), ``compile_s_jaxkin_*``, the model's sizes, and
         ``skipped.<engine>`` reasons.
     """
@@ -102,6 +107,7 @@ def humanoid_benchmark(
     import mujoco
 
     import jaxkin as jk
+    from jaxkin import batched
     from jaxkin.data_paths import external_dir
     from jaxkin.io.mjcf import rigid_body_only
 
@@ -121,7 +127,8 @@ def humanoid_benchmark(
     Q, V, A = _states(model, batch, seed)
     nl = min(loop_n, batch)
 
-    # jaxkin
+    # jaxkin: the batched kernel (the model closed over, its numbers folded) and the vmapped core
+    f_fast = jax.jit(lambda Q, V, A: batched.rnea(model, Q, V, A))
     f_rnea = jax.jit(jax.vmap(lambda q, v, a: jk.rnea(model, q, v, a)))
     f_M = jax.jit(jax.vmap(lambda q: jk.mass_matrix(model, q)))
     Qj, Vj, Aj = (jnp.asarray(x, model.origin.dtype) for x in (Q, V, A))
@@ -131,9 +138,18 @@ def humanoid_benchmark(
     t = time.perf_counter()
     M = np.asarray(jax.block_until_ready(f_M(Qj)))
     s[P + "compile_s_jaxkin_mass_matrix"] = time.perf_counter() - t
-    rate = batch / _best(lambda: f_rnea(Qj, Vj, Aj), repeats)
+    t = time.perf_counter()
+    tau_fast = np.asarray(jax.block_until_ready(f_fast(Qj, Vj, Aj)))
+    s[P + "compile_s_jaxkin_batched"] = time.perf_counter() - t
+    s[P + "max_abs_diff_batched_vs_vmap"] = float(np.abs(tau_fast - tau).max())
+    rate_vmap = batch / _best(lambda: f_rnea(Qj, Vj, Aj), repeats)
+    rate = batch / _best(lambda: f_fast(Qj, Vj, Aj), repeats)
     rate_M = batch / _best(lambda: f_M(Qj), repeats)
     s[P + "states_per_s_jaxkin"] = rate
+    s[P + "states_per_s_jaxkin_batched"] = rate
+    s[P + "states_per_s_jaxkin_vmap"] = rate_vmap
+    s[P + "ratio_batched_vs_vmap"] = rate / rate_vmap
+    s[P + "jaxkin_devices"] = len(jax.local_devices())
     s[P + "mass_matrix_states_per_s_jaxkin"] = rate_M
 
     # MuJoCo loop
@@ -231,6 +247,7 @@ def humanoid_benchmark(
     for peer in ("pinocchio_loop", "pinocchio_parallel", "mujoco_loop", "mjx"):
         if P + f"states_per_s_{peer}" in s:
             s[P + f"ratio_vs_{peer}"] = rate / s[P + f"states_per_s_{peer}"]
+            s[P + f"ratio_vmap_vs_{peer}"] = rate_vmap / s[P + f"states_per_s_{peer}"]
     for peer in ("pinocchio_loop", "mujoco_loop"):
         if P + f"mass_matrix_states_per_s_{peer}" in s:
             s[P + f"mass_matrix_ratio_vs_{peer}"] = (

@@ -229,6 +229,7 @@ def _body_constants(model: Model):
         k: _tuplify(_leaf(getattr(model, k)))
         for k in ("axis", "origin", "rotation", "mass", "com", "inertia", "gravity")
     }
+    leaves["armature"] = None if model.armature is None else _tuplify(_leaf(model.armature))
     axes = []
     for i in range(model.nb):
         code, sign = model.axis_code[i], model.axis_sign[i]
@@ -240,19 +241,48 @@ def _body_constants(model: Model):
     return leaves
 
 
-def _joint_transform(model: Model, K: dict, i: int, cs, qi):
-    """(E, P): body i's axes in its parent's frame (columns) and its origin there."""
+def _quat_matrix(quat):
+    """Rq of a (w, x, y, z) quaternion of columns, normalised (as MuJoCo and
+    :func:`jaxkin.spatial.quat_to_matrix`): rows of 2/|q|^2-scaled products, no square root."""
+    w, x, y, z = quat
+    n2 = _sum(_mul(e, e) for e in quat)
+    if not _const(n2):
+        _tick()
+    s = 2.0 / n2
+    xs, ys, zs = _mul(s, x), _mul(s, y), _mul(s, z)
+    wx, wy, wz = _mul(w, xs), _mul(w, ys), _mul(w, zs)
+    xx, xy, xz = _mul(x, xs), _mul(x, ys), _mul(x, zs)
+    yy, yz, zz = _mul(y, ys), _mul(y, zs), _mul(z, zs)
+    return (
+        (_sub(1.0, _add(yy, zz)), _sub(xy, wz), _add(xz, wy)),
+        (_add(xy, wz), _sub(1.0, _add(xx, zz)), _sub(yz, wx)),
+        (_sub(xz, wy), _add(yz, wx), _sub(1.0, _add(xx, yy))),
+    )
+
+
+def _joint_transform(model: Model, K: dict, i: int, cs, qi, rq=None):
+    """(E, P): body i's axes in its parent's frame (columns) and its origin there.
+
+    ``cs``: (cos, sin) of a revolute joint; ``qi``: a prismatic joint's displacement or a free
+    joint's translation (3 columns); ``rq``: a ball/free joint's quaternion rotation (rows).
+    """
     ax = K["axis"][i]
     code, sign = model.axis_code[i], model.axis_sign[i]
     Rot = _EYE3 if model.rot_identity[i] else K["rotation"][i]
-    if model.kinds[i] == "revolute":
+    kind = model.kinds[i]
+    if kind == "revolute":
         c, s = cs
         Rj = _elementary(code, sign, c, s) if code >= 0 else _rodrigues(ax, c, s)
         E = Rj if model.rot_identity[i] else _matmul(Rot, Rj)
         P = K["origin"][i]
-    else:
+    elif kind == "prismatic":
         E = Rot
         P = _vadd(K["origin"][i], _vscale(qi, _matvec(Rot, ax)))
+    else:  # ball / free: E = R_0 Rq; a free joint translates along the joint frame's axes
+        E = rq if model.rot_identity[i] else _matmul(Rot, rq)
+        P = K["origin"][i]
+        if kind == "free":
+            P = _vadd(P, qi if model.rot_identity[i] else _matvec(Rot, qi))
     return E, P
 
 
@@ -272,9 +302,19 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
     n_i = N + sum_j (E_j n_j + P_j x E_j f_j) - n_ext, tau_i = a . n_i (revolute) or
     a . f_i (prismatic).
 
+    Ball and free joints (MuJoCo's qpos/qvel layout, see :class:`jaxkin.Joint`): E = R_0 Rq with
+    Rq the rotation of the normalised quaternion; the joint's angular velocity u (body frame)
+    takes the place of qd a: w_i = E^T w_k + u, wd_i = E^T wd_k + E^T w_k x u + du, and
+    tau = n_i (3 moments about the body origin, body frame). A free joint first translates by
+    t along the joint frame's axes (P = o + R_0 t, velocity R_0 dt in k's frame), so
+    a_i = E^T (wd_k x P + w_k x (w_k x P) + a_k + 2 w_k x R_0 dt + R_0 ddt), and its first three
+    torques are the force in the joint frame, Rq f_i. A model's armature adds armature * qdd.
+
     Args:
         model: the tree (concrete leaves fold at trace time; traced leaves work unfolded).
-        q, qd, qdd: sequences of nb arrays of one common shape (e.g. (chunk,)), per joint.
+        q: a sequence of nq arrays of one common shape (e.g. (chunk,)), MuJoCo's qpos layout
+            (nq = nb for a model of revolute and prismatic joints).
+        qd, qdd: sequences of nv arrays of that shape (qvel layout).
         f_ext: None or a nested sequence [nb][6] of arrays, [moment about the world origin;
             force], world coordinates.
         stage: ``stage(fn, inputs) -> fn(inputs)``, called once per group of bodies in each
@@ -282,7 +322,8 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
             :func:`_stage_loop`). Default: call ``fn`` directly.
         group: bodies per stage (default: all in one).
     Returns:
-        list of nb arrays: tau per joint.
+        list of nv arrays (or Python floats where a torque folds to a constant): tau per
+        velocity coordinate.
     References:
         J. J. Craig, Introduction to Robotics (2005), eqs. (6.45)-(6.55).
     """
@@ -290,11 +331,35 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
     run = stage or _direct
     K = _body_constants(model)
     ranges = _ranges(nb, group or nb)
-    revolute = [i for i in range(nb) if model.kinds[i] == "revolute"]
+    kinds = model.kinds
+    qs, vs = model.q_slice, model.v_slice
+    revolute = [i for i in range(nb) if kinds[i] == "revolute"]
+    multi = [i for i in range(nb) if kinds[i] in ("ball", "free")]
     with_f = f_ext is not None
 
-    cs_list = run(lambda qs: [_sincos(x) for x in qs], [q[i] for i in revolute])
+    def q_of(i):  # the coordinates one body's joint transform needs besides cos/sin and Rq
+        a, b = qs[i]
+        if kinds[i] == "prismatic":
+            return q[a]
+        if kinds[i] == "free":
+            return tuple(q[a : a + 3])
+        return None
+
+    def v_of(x, i):  # a body's velocity columns: one array, or a tuple of 3 / 6
+        a, b = vs[i]
+        return x[a] if b == a + 1 else tuple(x[a:b])
+
+    def quat(i):
+        a, b = qs[i]
+        return tuple(q[b - 4 : b])
+
+    cs_list = run(lambda qs_: [_sincos(x) for x in qs_], [q[qs[i][0]] for i in revolute])
     CS = dict(zip(revolute, cs_list))
+    RQ = {}
+    if multi:
+        rq_list = run(lambda qq: [_quat_matrix(x) for x in qq], [quat(i) for i in multi])
+        RQ = dict(zip(multi, rq_list))
+    translated = [i for i in range(nb) if kinds[i] in ("prismatic", "free")]
 
     a_root = tuple(_neg(g) for g in K["gravity"])
     # state[i] = (w, wd, a[, Rw, pw]) in body i's frame; force[i] = (F, N) about body i's origin
@@ -304,9 +369,10 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
         inputs = {
             "parent": {k: state[k] for k in needed},
             "cs": {i: CS[i] for i in rng_ if i in CS},
-            "q": {i: q[i] for i in rng_ if model.kinds[i] != "revolute"},
-            "qd": {i: qd[i] for i in rng_},
-            "qdd": {i: qdd[i] for i in rng_},
+            "rq": {i: RQ[i] for i in rng_ if i in RQ},
+            "q": {i: q_of(i) for i in rng_ if i in translated},
+            "qd": {i: v_of(qd, i) for i in rng_},
+            "qdd": {i: v_of(qdd, i) for i in rng_},
             "fext": {i: tuple(f_ext[i]) for i in rng_} if with_f else {},
         }
 
@@ -322,21 +388,33 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
                     w_k, wd_k, a_k = st[k][:3]
                     R_k, p_k = st[k][3:] if with_f else (None, None)
                 ax = K["axis"][i]
-                E, P = _joint_transform(model, K, i, inp["cs"].get(i), inp["q"].get(i))
+                E, P = _joint_transform(
+                    model, K, i, inp["cs"].get(i), inp["q"].get(i), inp["rq"].get(i)
+                )
                 # outward: eqs. (6.45)-(6.47) revolute, (6.49)-(6.51) prismatic
                 w_in = _matTvec(E, w_k)
                 wd_in = _matTvec(E, wd_k)
-                lin = _vadd(_cross(wd_k, P), _cross(w_k, _cross(w_k, P)))
-                a_i = _matTvec(E, _vadd(lin, a_k))
+                lin = _vadd(_vadd(_cross(wd_k, P), _cross(w_k, _cross(w_k, P))), a_k)
                 qd_i, qdd_i = inp["qd"][i], inp["qdd"][i]
-                if model.kinds[i] == "revolute":
+                kind = kinds[i]
+                if kind == "free":
+                    # the translation rates, in k's frame: Coriolis 2 w_k x v and the rate R_0 ddt
+                    Rot = _EYE3 if model.rot_identity[i] else K["rotation"][i]
+                    v_t, a_t = _matvec(Rot, qd_i[:3]), _matvec(Rot, qdd_i[:3])
+                    lin = _vadd(lin, _vadd(_vscale(2.0, _cross(w_k, v_t)), a_t))
+                    qd_i, qdd_i = qd_i[3:], qdd_i[3:]
+                a_i = _matTvec(E, lin)
+                if kind == "revolute":
                     wJ = _vscale(qd_i, ax)
                     w_i = _vadd(w_in, wJ)
                     wd_i = _vadd(_vadd(wd_in, _cross(w_in, wJ)), _vscale(qdd_i, ax))
-                else:
+                elif kind == "prismatic":
                     w_i, wd_i = w_in, wd_in
                     dJ = _vscale(qd_i, ax)
                     a_i = _vadd(a_i, _vadd(_vscale(2.0, _cross(w_i, dJ)), _vscale(qdd_i, ax)))
+                else:  # ball / free rotation: the body-frame angular velocity qd_i
+                    w_i = _vadd(w_in, qd_i)
+                    wd_i = _vadd(_vadd(wd_in, _cross(w_in, qd_i)), qdd_i)
                 s_i = (w_i, wd_i, a_i)
                 if with_f:
                     R_i = E if k < 0 else _matmul(R_k, E)
@@ -386,7 +464,8 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
             "force": {i: force[i] for i in rng_},
             "pend": {k: pend[k] for k in list(rng_) + outside if k in pend},
             "cs": {i: CS[i] for i in rng_ if i in CS},
-            "q": {i: q[i] for i in rng_ if model.kinds[i] != "revolute"},
+            "rq": {i: RQ[i] for i in rng_ if i in RQ},
+            "q": {i: q_of(i) for i in rng_ if i in translated},
         }
 
         def inward(inp, rng_=rng_, outside=outside):
@@ -399,11 +478,21 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
             for i in reversed(rng_):
                 F_i, N_i = acc[i]
                 ax = K["axis"][i]
-                t_out[i] = _dot(ax, N_i if model.kinds[i] == "revolute" else F_i)
+                kind = kinds[i]
+                if kind == "revolute":
+                    t_out[i] = (_dot(ax, N_i),)
+                elif kind == "prismatic":
+                    t_out[i] = (_dot(ax, F_i),)
+                elif kind == "ball":
+                    t_out[i] = N_i
+                else:  # free: the force in the joint frame, then the body-frame moment
+                    t_out[i] = _matvec(inp["rq"][i], F_i) + N_i
                 k = model.parents[i]
                 if k < 0:
                     continue
-                E, P = _joint_transform(model, K, i, inp["cs"].get(i), inp["q"].get(i))
+                E, P = _joint_transform(
+                    model, K, i, inp["cs"].get(i), inp["q"].get(i), inp["rq"].get(i)
+                )
                 fk = _matvec(E, F_i)
                 nk = _vadd(_matvec(E, N_i), _cross(P, fk))
                 tgt = acc if k in acc else up
@@ -416,7 +505,11 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
         t_out, up = run(inward, inputs)
         tau.update(t_out)
         pend.update(up)
-    return [tau[i] for i in range(nb)]
+    out = [t for i in range(nb) for t in tau[i]]
+    arm = K["armature"]
+    if arm is not None:  # rotor inertia: + armature * qdd (MuJoCo's dof_armature)
+        out = [_add(t, _mul(arm[j], qdd[j])) for j, t in enumerate(out)]
+    return out
 
 
 def rnea_flop_count(model: Model, dtype=jnp.float64) -> dict:
@@ -428,13 +521,13 @@ def rnea_flop_count(model: Model, dtype=jnp.float64) -> dict:
     counter = _Counter()
     _COUNT.append(counter)
     try:
-        nb = model.nb
-
         def f(q, qd, qdd):
-            return jnp.stack(rnea_columns(model, list(q), list(qd), list(qdd)))
+            tau = rnea_columns(model, list(q), list(qd), list(qdd))
+            return jnp.stack([jnp.broadcast_to(jnp.asarray(t, dtype), (1,)) for t in tau])
 
-        z = jax.ShapeDtypeStruct((nb, 1), dtype)
-        jax.eval_shape(f, z, z, z)
+        zq = jax.ShapeDtypeStruct((model.nq, 1), dtype)
+        zv = jax.ShapeDtypeStruct((model.nv, 1), dtype)
+        jax.eval_shape(f, zq, zv, zv)
     finally:
         _COUNT.pop()
     return {"flops": counter.flops, "sincos": counter.sincos}
@@ -495,7 +588,7 @@ def _chunk_kernel(model: Model, with_fext: bool, group: int, n_sub: int):
     stage = _stage_loop(n_sub) if n_sub > 1 else None
 
     def kernel(Qc, QDc, QDDc, Fc):
-        # (chunk, nb) -> (nb, chunk): transpose in cache
+        # (chunk, nq / nv) -> (nq / nv, chunk): transpose in cache
         q, qd, qdd = (list(jnp.transpose(X)) for X in (Qc, QDc, QDDc))
         fe = None
         if with_fext:
@@ -503,7 +596,7 @@ def _chunk_kernel(model: Model, with_fext: bool, group: int, n_sub: int):
             fe = [[Ft[i, j] for j in range(6)] for i in range(nb)]
         tau = rnea_columns(model, q, qd, qdd, fe, stage=stage, group=group)
         tau = [jnp.broadcast_to(jnp.asarray(t, Qc.dtype), Qc.shape[:1]) for t in tau]
-        return jnp.stack(tau, axis=1)  # (chunk, nb)
+        return jnp.stack(tau, axis=1)  # (chunk, nv)
 
     return kernel
 
@@ -536,7 +629,10 @@ def rnea(
 
     Args:
         model: the tree; close over it (do not pass it traced) so that its numbers fold.
-        Q, QD, QDD: (N, nb) joint positions, velocities, accelerations (batch first).
+        Q: (N, nq) joint positions (batch first; MuJoCo's qpos layout, quaternions (w, x, y, z)
+            for ball/free joints, nq = nb for revolute/prismatic models).
+        QD, QDD: (N, nv) joint velocities and accelerations (qvel layout, see
+            :class:`jaxkin.Joint`).
         f_ext: None or (N, nb, 6) external spatial forces [moment about the world origin; force],
             world coordinates.
         chunk: states per chunk (the batch is processed ``chunk`` states at a time, batch-last
@@ -546,20 +642,19 @@ def rnea(
             groups fuse more and duplicate more, see :func:`_stage_loop`).
         n_sub: sub-blocks per stage loop (>= 2 keeps the loop; 1 disables materialisation).
     Returns:
-        tau (N, nb).
+        tau (N, nv) (+ armature * qdd when the model has one, as :func:`jaxkin.rnea`).
     Raises:
         ValueError: shapes that do not match the model, a non-positive chunk.
     """
-    if not model.simple:  # ball/free joints: the general path, vmapped
-        from jaxkin.dynamics import rnea as _rnea_one
-
-        return jax.vmap(lambda q, qd, qdd, f: _rnea_one(model, q, qd, qdd, f))(Q, QD, QDD, f_ext)
-    nb = model.nb
+    nb, nq, nv = model.nb, model.nq, model.nv
     Q, QD, QDD = (jnp.asarray(x) for x in (Q, QD, QDD))
     dtype = jnp.result_type(Q, QD, QDD)
-    for name, X in (("Q", Q), ("QD", QD), ("QDD", QDD)):
-        if X.ndim != 2 or X.shape[1] != nb:
-            raise ValueError(f"{name} must have shape (N, {nb}) (batch first), got {X.shape}")
+    for name, X, m in (("Q", Q, nq), ("QD", QD, nv), ("QDD", QDD, nv)):
+        if X.ndim != 2 or X.shape[1] != m:
+            what = "nq" if name == "Q" else "nv"
+            raise ValueError(
+                f"{name} must have shape (N, {what}) = (N, {m}) (batch first), got {X.shape}"
+            )
     n = Q.shape[0]
     if QD.shape[0] != n or QDD.shape[0] != n:
         raise ValueError(
@@ -584,7 +679,9 @@ def rnea(
     Q, QD, QDD = (X.astype(dtype) for X in (Q, QD, QDD))
     args = [Q, QD, QDD] + ([f_ext] if f_ext is not None else [])
     if n_pad != n:
-        args = [jnp.concatenate([X, jnp.zeros((n_pad - n,) + X.shape[1:], dtype)]) for X in args]
+        # padding states: ones for a model with quaternions (a zero quaternion has no rotation)
+        fill = jnp.zeros if model.simple else jnp.ones
+        args = [jnp.concatenate([X, fill((n_pad - n,) + X.shape[1:], dtype)]) for X in args]
     m = n_pad // per  # chunks per device
     args = [X.reshape((nd, m, chunk) + X.shape[1:]) for X in args]
     kernel = _chunk_kernel(model, f_ext is not None, group, n_sub)
@@ -607,4 +704,4 @@ def rnea(
         out = jax.shard_map(
             per_device, mesh=mesh, in_specs=(spec,) * len(args), out_specs=spec, check_vma=False
         )(*args)
-    return out.reshape(n_pad, nb)[:n]
+    return out.reshape(n_pad, nv)[:n]

@@ -373,7 +373,9 @@ def mass_matrix(model: Model, q):
         M (nv, nv), symmetric positive definite when every joint moves mass (+ the armature
         on the diagonal when the model has one).
     """
-    if not model.simple:
+    if not model.simple and model.nb > UNROLL_MAX_BODIES:
+        M = _mass_matrix_scan(model, q)
+    elif not model.simple:
         M = _mass_matrix_general(model, q)
     else:
         M = _mass_matrix_simple(model, q)
@@ -402,6 +404,87 @@ def _mass_matrix_general(model: Model, q):
             if j != i:
                 blocks[i][j] = Bji.T
     return jnp.block(blocks)
+
+
+def _scan_pose(carry, x):
+    """One scan step of the pose pass for a one-coordinate body (kind traced): R, p, S."""
+    Rs, ps = carry
+    i, k, is_rev, axis, origin, rotation, qi = x
+    R, p, s = joint_frame(Rs[k], ps[k], rotation, origin, axis, qi, is_rev)
+    return (Rs.at[i].set(R), ps.at[i].set(p)), motion_axis(p, s, is_rev)
+
+
+def _scan_composite(I, x):
+    """One reverse scan step of the composite inertias: I_k += I_i (slot k = nb is the world)."""
+    i, k = x
+    return I.at[k].set(I[k] + I[i]), None
+
+
+def _mass_matrix_scan(model: Model, q):
+    """CRBA for a large model with ball/free joints, with no per-body unrolling beyond the
+    ball/free bodies: the pose pass as lax.scans over the runs of one-coordinate bodies (the
+    steps of :func:`_transmitted_mixed`), each ball/free body one
+    :func:`jaxkin.kinematics.multi_joint_frame` between them; the composite inertias I^c_i
+    (world origin, 6x6) by one reverse scan; then every entry at once,
+    M[a, b] = S_a^T I^c_{body(b)} S_b for dof a on an ancestor of (or on) dof b's body, the
+    transpose above, zero elsewhere (S_a: (nv, 6) world-frame motion subspaces per dof).
+
+    Returns:
+        M (nv, nv) without the armature (:func:`mass_matrix` adds it).
+    """
+    q = check_q(model, q)
+    nb, nv = model.nb, model.nv
+    dt = jnp.result_type(q.dtype, model.origin.dtype)
+    q = q.astype(dt)
+    parent = np.array([nb if k < 0 else k for k in model.parents], dtype=np.int32)
+    rev = np.array([k == "revolute" for k in model.kinds], dtype=bool)
+    carry = (
+        jnp.broadcast_to(jnp.eye(3, dtype=dt), (nb + 1, 3, 3)),
+        jnp.zeros((nb + 1, 3), dt),
+    )
+    S_parts = []
+    for kind, idx in _segments(model):
+        ix = np.asarray(idx)
+        if kind == "run":
+            qi = np.array([model.q_slice[i][0] for i in idx])
+            xs = (
+                jnp.asarray(ix),
+                jnp.asarray(parent[ix]),
+                jnp.asarray(rev[ix]),
+                model.axis[ix].astype(dt),
+                model.origin[ix].astype(dt),
+                model.rotation[ix].astype(dt),
+                q[qi],
+            )
+            carry, S = jax.lax.scan(_scan_pose, carry, xs)
+            S_parts.append(S)
+            continue
+        i = idx[0]
+        k = int(parent[i])
+        Rs, ps = carry
+        a, b = model.q_slice[i]
+        R, p, S = multi_joint_frame(
+            kind, Rs[k], ps[k], model.rotation[i].astype(dt), model.origin[i].astype(dt), q[a:b]
+        )
+        S_parts.append(S.T)
+        carry = (Rs.at[i].set(R), ps.at[i].set(p))
+    S = jnp.concatenate(S_parts)  # (nv, 6), dofs in body order = qvel order
+    R, p = carry[0][:nb], carry[1][:nb]
+    I = jax.vmap(lambda m, c, Ic, Ri, pi: _spatial_inertia(*world_inertia(m, c, Ic, Ri, pi)))(
+        model.mass.astype(dt), model.com.astype(dt), model.inertia.astype(dt), R, p
+    )
+    I = jnp.concatenate([I, jnp.zeros((1, 6, 6), dt)])
+    I, _ = jax.lax.scan(
+        _scan_composite, I, (jnp.arange(nb), jnp.asarray(parent)), reverse=True
+    )
+    body = np.concatenate([np.full(b - a, i) for i, (a, b) in enumerate(model.v_slice)])
+    anc = np.zeros((nb, nb), dtype=bool)  # anc[j, i]: body j is body i or one of its ancestors
+    for i in range(nb):
+        anc[list(model.ancestors(i)), i] = True
+    below = anc[body][:, body]  # (nv, nv): dof a's body on the path from dof b's body to the root
+    F = jnp.einsum("bij,bj->bi", I[body], S)  # (nv, 6): I^c_{body(b)} S_b
+    X = S @ F.T  # X[a, b] = S_a^T I^c_{body(b)} S_b
+    return jnp.where(below, X, jnp.where(below.T, X.T, jnp.zeros((), dt)))
 
 
 def _spatial_inertia(m, c, Ic):
