@@ -9,8 +9,8 @@ Batched inverse dynamics (RNEA) and mass matrix (CRBA) of ``jaxkin/data/mjcf/hum
 - Pinocchio: the model of ``pin.buildModelFromMJCF`` from the same file, ``pin.rnea`` /
   ``pin.crba`` in a Python loop and ``pin.rneaInParallel`` (C++ threads); its free-flyer state
   is converted once, outside the timing (quaternion order, body-frame linear velocity);
-- MuJoCo: ``mj_inverse`` in a Python loop (constraints, springs and dampers disabled, so that it
-  computes the same rigid-body dynamics) and ``mj_crb`` + ``mj_fullM`` for the mass matrix;
+- MuJoCo: ``mj_inverse`` in a Python loop (constraints, contacts, springs, dampers and sensors
+  disabled, so that it computes the same rigid-body dynamics and nothing else) and ``mj_crb`` + ``mj_fullM`` for the mass matrix;
 - MJX: ``jit(vmap(mjx.inverse))`` when ``mujoco.mjx`` is installed.
 
 Every peer's torques are compared with jaxkin's on the same states (``max_abs_diff_*``). The
@@ -152,8 +152,13 @@ def humanoid_benchmark(
     s[P + "jaxkin_devices"] = len(jax.local_devices())
     s[P + "mass_matrix_states_per_s_jaxkin"] = rate_M
 
-    # MuJoCo loop
+    # MuJoCo loop. Contacts and sensors off too: neither enters qfrc_inverse once constraints are
+    # disabled, and MJX (3.17) fails on them: its acceleration-stage sensors (the humanoid's
+    # touch sensors) gather contact forces from efc_force, which is empty without constraints
+    # ("Slice size at index 0 in gather op is out of range" in mjx.inverse)
     mm = rigid_body_only(mujoco.MjModel.from_xml_path(path))
+    D = mujoco.mjtDisableBit
+    mm.opt.disableflags |= int(D.mjDSBL_CONTACT | D.mjDSBL_SENSOR)
     d = mujoco.MjData(mm)
     tau_mj = np.empty((nl, model.nv))
     best = math.inf

@@ -521,6 +521,7 @@ def rnea_flop_count(model: Model, dtype=jnp.float64) -> dict:
     counter = _Counter()
     _COUNT.append(counter)
     try:
+
         def f(q, qd, qdd):
             tau = rnea_columns(model, list(q), list(qd), list(qdd))
             return jnp.stack([jnp.broadcast_to(jnp.asarray(t, dtype), (1,)) for t in tau])

@@ -474,17 +474,17 @@ def _mass_matrix_scan(model: Model, q):
         model.mass.astype(dt), model.com.astype(dt), model.inertia.astype(dt), R, p
     )
     I = jnp.concatenate([I, jnp.zeros((1, 6, 6), dt)])
-    I, _ = jax.lax.scan(
-        _scan_composite, I, (jnp.arange(nb), jnp.asarray(parent)), reverse=True
-    )
+    I, _ = jax.lax.scan(_scan_composite, I, (jnp.arange(nb), jnp.asarray(parent)), reverse=True)
     body = np.concatenate([np.full(b - a, i) for i, (a, b) in enumerate(model.v_slice)])
     anc = np.zeros((nb, nb), dtype=bool)  # anc[j, i]: body j is body i or one of its ancestors
     for i in range(nb):
         anc[list(model.ancestors(i)), i] = True
-    below = anc[body][:, body]  # (nv, nv): dof a's body on the path from dof b's body to the root
+    # upper[a, b]: dof a's body is on the path from dof b's body to the root, a <= b (parents
+    # precede their children, so that is the upper triangle); the rest mirrors it exactly
+    upper = anc[body][:, body] & np.triu(np.ones((nv, nv), dtype=bool))
     F = jnp.einsum("bij,bj->bi", I[body], S)  # (nv, 6): I^c_{body(b)} S_b
     X = S @ F.T  # X[a, b] = S_a^T I^c_{body(b)} S_b
-    return jnp.where(below, X, jnp.where(below.T, X.T, jnp.zeros((), dt)))
+    return jnp.where(upper, X, jnp.where(upper.T, X.T, jnp.zeros((), dt)))
 
 
 def _spatial_inertia(m, c, Ic):

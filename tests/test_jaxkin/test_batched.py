@@ -96,3 +96,137 @@ def test_shape_errors():
         batched.rnea(model, z, z, z, f_ext=np.zeros((4, 3)))
     with pytest.raises(ValueError, match="chunk must be a positive integer"):
         batched.rnea(model, z, z, z, chunk=0)
+
+
+# ----------------------------------------------------------------------------- ball / free joints
+# float32 kernel against float32 jk.rnea (the same precision, another operation order): ~1e-7
+# per op on O(10) torques, recursion depth ~10; the issue's bar
+TOL_F32_SAME_REL = 1e-5
+BALL_FREE_KINDS = (
+    ("free", "ball", "revolute", "ball", "prismatic", "revolute"),
+    ("ball", "prismatic", "ball", "revolute"),
+)
+
+
+def _ball_free_tree(seed, kinds):
+    from tests.test_jaxkin.test_free_joints import random_tree as ball_free_tree
+
+    return ball_free_tree(seed, kinds)
+
+
+def _ball_free_states(model, n, seed, scale=1.0):
+    """Random configurations (quaternions scaled off the unit sphere by ``scale``: both paths
+    normalise them), velocities and accelerations."""
+    keys = jax.random.split(jax.random.PRNGKey(seed), n)
+    Q = scale * np.asarray(jax.vmap(lambda k: jk.random_configuration(model, k))(keys))
+    rng = np.random.default_rng(seed)
+    return Q, rng.normal(size=(n, model.nv)), rng.normal(size=(n, model.nv))
+
+
+@pytest.mark.parametrize("kinds", BALL_FREE_KINDS)
+def test_ball_free_trees_equal_rnea(kinds):
+    model = _ball_free_tree(5, kinds)
+    Q, QD, QDD = _ball_free_states(model, 70, 5, scale=1.3)  # 70: padding of the last chunk
+    F = np.random.default_rng(5).normal(size=(70, model.nb, 6))
+    f = jax.jit(
+        lambda a, b, c, e: (
+            batched.rnea(model, a, b, c, chunk=16),
+            batched.rnea(model, a, b, c, e, chunk=16),
+        )
+    )
+    got, got_f = f(Q, QD, QDD, F)
+    assert got.shape == (70, model.nv)
+    _assert_same(got, _reference(model, Q, QD, QDD))
+    _assert_same(got_f, _reference(model, Q, QD, QDD, F))
+    cnt = batched.rnea_flop_count(model)
+    assert cnt["sincos"] == sum(k == "revolute" for k in model.kinds) and cnt["flops"] > 0
+
+
+def test_ball_free_float32_and_armature():
+    base = _ball_free_tree(6, BALL_FREE_KINDS[0])
+    model = base.replace(armature=jnp.asarray(np.linspace(0.01, 0.1, base.nv)))
+    Q, QD, QDD = _ball_free_states(model, 64, 6)
+    ref = _reference(model, Q, QD, QDD)
+    got = jax.jit(lambda a, b, c: batched.rnea(model, a, b, c, chunk=32))(Q, QD, QDD)
+    _assert_same(got, ref)
+    m32 = model.astype(jnp.float32)
+    args32 = [jnp.asarray(x, jnp.float32) for x in (Q, QD, QDD)]
+    got32 = jax.jit(lambda a, b, c: batched.rnea(m32, a, b, c, chunk=32))(*args32)
+    assert got32.dtype == jnp.float32
+    ref32 = np.asarray(jax.vmap(lambda a, b, c: jk.rnea(m32, a, b, c))(*args32))
+    _assert_same(got32, ref32, rel=TOL_F32_SAME_REL)
+    _assert_same(got32, ref, rel=TOL_F32_REL)
+
+
+def test_armature_of_a_revolute_model():
+    """The armature (MuJoCo's dof_armature) adds armature * qdd in the kernel, as in jk.rnea."""
+    base = random_tree(2, 4)
+    model = base.replace(armature=jnp.asarray([0.1, 0.0, 0.3, 0.05]))
+    Q, QD, QDD = _states(np.random.default_rng(2), 40, model.nb)
+    got = jax.jit(lambda a, b, c: batched.rnea(model, a, b, c, chunk=16))(Q, QD, QDD)
+    _assert_same(got, _reference(model, Q, QD, QDD))
+
+
+def test_ball_free_gradients_equal_the_cores():
+    """jvp and grad through the kernel (quaternion normalisation included) equal the core's."""
+    model = _ball_free_tree(7, ("free", "ball", "revolute"))
+    Q, QD, QDD = _ball_free_states(model, 8, 7)
+    W = np.random.default_rng(7).normal(size=(8, model.nv))
+
+    def loss(fn):
+        return lambda a, b, c: jnp.sum(W * fn(a, b, c))
+
+    fast = loss(lambda a, b, c: batched.rnea(model, a, b, c, chunk=4))
+    core = loss(jax.vmap(lambda a, b, c: jk.rnea(model, a, b, c)))
+    g_fast = jax.jit(jax.grad(fast, argnums=(0, 1, 2)))(Q, QD, QDD)
+    g_core = jax.grad(core, argnums=(0, 1, 2))(Q, QD, QDD)
+    for a, b in zip(g_fast, g_core):
+        _assert_same(a, np.asarray(b))
+    dQ = np.random.default_rng(8).normal(size=Q.shape)
+    _, t_fast = jax.jvp(lambda a: batched.rnea(model, a, QD, QDD, chunk=4), (Q,), (dQ,))
+    t_core = jax.jvp(
+        lambda a: jax.vmap(lambda x, y, z: jk.rnea(model, x, y, z))(a, QD, QDD), (Q,), (dQ,)
+    )[1]
+    _assert_same(t_fast, np.asarray(t_core))
+
+
+def test_large_ball_free_mass_matrix_scan_matches_mujoco():
+    """Above UNROLL_MAX_BODIES a ball/free model's CRBA runs as scans and one vectorised block
+    (seconds to compile): the unrolled CRBA's matrix and MuJoCo's mj_fullM."""
+    import mujoco
+
+    from jaxkin import dynamics
+    from tests.test_jaxkin.test_free_joints import LARGE_KINDS, mujoco_of
+
+    for seed, kinds in ((21, LARGE_KINDS), (22, ("ball",) + LARGE_KINDS[1:])):
+        model = _ball_free_tree(seed, kinds)
+        assert model.nb > dynamics.UNROLL_MAX_BODIES
+        q = 1.2 * np.asarray(jk.random_configuration(model, jax.random.PRNGKey(seed)))
+        M = np.asarray(jax.jit(lambda x, m=model: jk.mass_matrix(m, x))(q))
+        np.testing.assert_array_equal(M, M.T)
+        _assert_same(M, np.asarray(dynamics._mass_matrix_general(model, q)))
+        mm, d = mujoco_of(model)
+        d.qpos[:] = q
+        mujoco.mj_forward(mm, d)
+        M_mj = np.zeros((mm.nv, mm.nv))
+        mujoco.mj_fullM(mm, d, M_mj)
+        _assert_same(M, M_mj)
+
+
+@pytest.mark.slow  # compiles the kernel and the core's scans for 22 and 57 bodies
+@pytest.mark.parametrize("name", ("humanoid", "humanoid_CMU"))
+def test_humanoids_equal_rnea(name):
+    from jaxkin.data_paths import external_dir
+
+    model = jk.Model.from_mjcf(str(external_dir("mjcf", f"{name}.xml")), dtype=jnp.float64)
+    assert model.kinds[0] == "free"
+    Q, QD, QDD = _ball_free_states(model, 100, 3)
+    core = jax.jit(jax.vmap(lambda a, b, c: jk.rnea(model, a, b, c)))
+    ref = np.asarray(core(Q, QD, QDD))
+    got = jax.jit(lambda a, b, c: batched.rnea(model, a, b, c, chunk=32))(Q, QD, QDD)
+    _assert_same(got, ref)
+    m32 = model.astype(jnp.float32)
+    args32 = [jnp.asarray(x, jnp.float32) for x in (Q, QD, QDD)]
+    got32 = jax.jit(lambda a, b, c: batched.rnea(m32, a, b, c, chunk=32))(*args32)
+    ref32 = np.asarray(jax.jit(jax.vmap(lambda a, b, c: jk.rnea(m32, a, b, c)))(*args32))
+    _assert_same(got32, ref32, rel=TOL_F32_SAME_REL)
