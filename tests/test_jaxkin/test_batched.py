@@ -102,6 +102,9 @@ def test_shape_errors():
 # float32 kernel against float32 jk.rnea (the same precision, another operation order): ~1e-7
 # per op on O(10) torques, recursion depth ~10; the issue's bar
 TOL_F32_SAME_REL = 1e-5
+# the kernel against MuJoCo's mj_inverse: another operation order on O(10-100) N m torques, an
+# absolute 1e-8 (the issue's bound; ~1e-13 seen)
+TOL_MJ = 1e-8
 BALL_FREE_KINDS = (
     ("free", "ball", "revolute", "ball", "prismatic", "revolute"),
     ("ball", "prismatic", "ball", "revolute"),
@@ -140,6 +143,22 @@ def test_ball_free_trees_equal_rnea(kinds):
     _assert_same(got_f, _reference(model, Q, QD, QDD, F))
     cnt = batched.rnea_flop_count(model)
     assert cnt["sincos"] == sum(k == "revolute" for k in model.kinds) and cnt["flops"] > 0
+    _assert_matches_mj_inverse(model, Q[:10], QD[:10], QDD[:10], got[:10])
+
+
+def _assert_matches_mj_inverse(model, Q, QD, QDD, got, mm=None):
+    """The kernel's torques against MuJoCo's mj_inverse (qfrc_inverse) state by state."""
+    import mujoco
+
+    if mm is None:
+        from tests.test_jaxkin.test_free_joints import mujoco_of
+
+        mm = mujoco_of(model)[0]
+    d = mujoco.MjData(mm)
+    for q, v, a, t in zip(Q, QD, QDD, np.asarray(got)):
+        d.qpos[:], d.qvel[:], d.qacc[:] = q, v, a
+        mujoco.mj_inverse(mm, d)
+        np.testing.assert_allclose(t, d.qfrc_inverse, rtol=0, atol=TOL_MJ)
 
 
 def test_ball_free_float32_and_armature():
@@ -188,6 +207,14 @@ def test_ball_free_gradients_equal_the_cores():
         lambda a: jax.vmap(lambda x, y, z: jk.rnea(model, x, y, z))(a, QD, QDD), (Q,), (dQ,)
     )[1]
     _assert_same(t_fast, np.asarray(t_core))
+    # at the identity quaternions (the neutral configuration) the gradient is finite, and the
+    # core's
+    Q0 = np.tile(np.asarray(jk.neutral(model)), (8, 1))
+    g0_fast = jax.jit(jax.grad(fast, argnums=(0, 1, 2)))(Q0, QD, QDD)
+    g0_core = jax.grad(core, argnums=(0, 1, 2))(Q0, QD, QDD)
+    for a, b in zip(g0_fast, g0_core):
+        assert np.all(np.isfinite(np.asarray(a)))
+        _assert_same(a, np.asarray(b))
 
 
 def test_large_ball_free_mass_matrix_scan_matches_mujoco():
@@ -225,6 +252,12 @@ def test_humanoids_equal_rnea(name):
     ref = np.asarray(core(Q, QD, QDD))
     got = jax.jit(lambda a, b, c: batched.rnea(model, a, b, c, chunk=32))(Q, QD, QDD)
     _assert_same(got, ref)
+    import mujoco
+
+    from jaxkin.io.mjcf import rigid_body_only
+
+    mm = rigid_body_only(mujoco.MjModel.from_xml_path(str(external_dir("mjcf", f"{name}.xml"))))
+    _assert_matches_mj_inverse(model, Q[:20], QD[:20], QDD[:20], got[:20], mm)
     m32 = model.astype(jnp.float32)
     args32 = [jnp.asarray(x, jnp.float32) for x in (Q, QD, QDD)]
     got32 = jax.jit(lambda a, b, c: batched.rnea(m32, a, b, c, chunk=32))(*args32)
