@@ -142,6 +142,7 @@ def humanoid_benchmark(
     tau_fast = np.asarray(jax.block_until_ready(f_fast(Qj, Vj, Aj)))
     s[P + "compile_s_jaxkin_batched"] = time.perf_counter() - t
     s[P + "max_abs_diff_batched_vs_vmap"] = float(np.abs(tau_fast - tau).max())
+    s[P + "max_abs_tau"] = float(np.abs(tau).max())  # the scale of the differences (N m)
     rate_vmap = batch / _best(lambda: f_rnea(Qj, Vj, Aj), repeats)
     rate = batch / _best(lambda: f_fast(Qj, Vj, Aj), repeats)
     rate_M = batch / _best(lambda: f_M(Qj), repeats)
@@ -171,6 +172,7 @@ def humanoid_benchmark(
         best = min(best, time.perf_counter() - t)
     s[P + "states_per_s_mujoco_loop"] = nl / best
     s[P + "max_abs_diff_vs_mujoco"] = float(np.abs(tau_mj - tau[:nl]).max())
+    s[P + "max_abs_diff_batched_vs_mujoco"] = float(np.abs(tau_mj - tau_fast[:nl]).max())
     Mm = np.zeros((model.nv, model.nv))
     best = math.inf
     err = 0.0

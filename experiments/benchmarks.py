@@ -818,17 +818,25 @@ def _humanoid(b: _Bench):
         seed=cfg.seed,
     )
     b.summary.update(s)
-    rate = s.get("rnea_humanoid.states_per_s_jaxkin")
+    P = "rnea_humanoid."
+    rate = s.get(P + "states_per_s_jaxkin")
     peers = ", ".join(
-        f"{k.split('ratio_vs_')[1]} {v:.3g}x"
-        for k, v in s.items()
-        if k.startswith("rnea_humanoid.ratio_vs_")
+        f"{k.split('ratio_vs_')[1]} {v:.3g}x" for k, v in s.items() if k.startswith(P + "ratio_vs_")
     )
+    m_peers = ", ".join(
+        f"{k.split('mass_matrix_ratio_vs_')[1]} {v:.3g}x"
+        for k, v in s.items()
+        if k.startswith(P + "mass_matrix_ratio_vs_")
+    )
+    skipped = "; ".join(f"{k[len(P) :]}: {v}" for k, v in s.items() if k.startswith(P + "skipped."))
     b.notes.append(
-        f"- Humanoid (dm-control MJCF, free base, {s.get('rnea_humanoid.nv', '?')} dofs, batch "
-        f"{cfg.humanoid_batch}): jaxkin `jit(vmap(jk.rnea))` {rate:.3g} states/s; ratios "
-        f"(jaxkin / peer): {peers or 'no peer measured'}. Models with ball or free joints have no "
-        "batched kernel yet."
+        f"- Humanoid (dm-control MJCF, free base, {s.get(P + 'nv', '?')} dofs, batch "
+        f"{cfg.humanoid_batch}): `jaxkin.batched.rnea` {rate:.3g} states/s "
+        f"(`jit(vmap(jk.rnea))` {s.get(P + 'states_per_s_jaxkin_vmap', float('nan')):.3g}); "
+        f"ratios (batched / peer): {peers or 'no peer measured'}. Mass matrix "
+        f"`jit(vmap(jk.mass_matrix))` {s.get(P + 'mass_matrix_states_per_s_jaxkin', float('nan')):.3g}"
+        f" states/s; ratios: {m_peers or 'no peer measured'}."
+        + (f" Skipped: {skipped}." if skipped else "")
     )
 
 

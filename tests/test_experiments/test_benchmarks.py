@@ -125,6 +125,10 @@ def test_humanoid_benchmark_keys_and_agreement():
     assert s["rnea_humanoid.states_per_s_jaxkin"] > 0
     # the same states through MuJoCo's mj_inverse and mj_fullM (N m)
     assert s["rnea_humanoid.max_abs_diff_vs_mujoco"] < 1e-8
+    assert s["rnea_humanoid.max_abs_diff_batched_vs_mujoco"] < 1e-8
+    # the batched kernel and jit(vmap(jk.rnea)): 1e-12 relative to the torque scale
+    scale = max(1.0, s["rnea_humanoid.max_abs_tau"])
+    assert s["rnea_humanoid.max_abs_diff_batched_vs_vmap"] < 1e-12 * scale
     assert s["rnea_humanoid.mass_matrix_max_abs_diff_vs_mujoco"] < 1e-8
     assert s["rnea_humanoid.ratio_vs_mujoco_loop"] == pytest.approx(
         s["rnea_humanoid.states_per_s_jaxkin"] / s["rnea_humanoid.states_per_s_mujoco_loop"]
