@@ -828,7 +828,6 @@ def _humanoid(b: _Bench):
         for k, v in s.items()
         if k.startswith(P + "mass_matrix_ratio_vs_")
     )
-    skipped = "; ".join(f"{k[len(P) :]}: {v}" for k, v in s.items() if k.startswith(P + "skipped."))
     b.notes.append(
         f"- Humanoid (dm-control MJCF, free base, {s.get(P + 'nv', '?')} dofs, batch "
         f"{cfg.humanoid_batch}): `jaxkin.batched.rnea` {rate:.3g} states/s "
@@ -836,8 +835,11 @@ def _humanoid(b: _Bench):
         f"ratios (batched / peer): {peers or 'no peer measured'}. Mass matrix "
         f"`jit(vmap(jk.mass_matrix))` {s.get(P + 'mass_matrix_states_per_s_jaxkin', float('nan')):.3g}"
         f" states/s; ratios: {m_peers or 'no peer measured'}."
-        + (f" Skipped: {skipped}." if skipped else "")
     )
+    # a peer that did not run (not installed, or its failure): rnea_humanoid.<peer>_skipped_reason
+    for k, v in s.items():
+        if k.startswith(P + "skipped."):
+            b.skip(P + k[len(P + "skipped.") :], v)
 
 
 def _plot(out: Path, rows):
@@ -897,17 +899,22 @@ _TABLE = (
     ("landing.postures_per_s", "landing"),
     ("landing.grad_postures_per_s", "landing"),
     ("rnea_humanoid.states_per_s_jaxkin", "rnea_humanoid"),
-    ("rnea_humanoid.ratio_vs_pinocchio_loop", "rnea_humanoid"),
-    ("rnea_humanoid.ratio_vs_pinocchio_parallel", "rnea_humanoid"),
+    ("rnea_humanoid.ratio_vs_pinocchio_loop", "rnea_humanoid.pinocchio"),
+    ("rnea_humanoid.ratio_vs_pinocchio_parallel", "rnea_humanoid.pinocchio"),
     ("rnea_humanoid.ratio_vs_mujoco_loop", "rnea_humanoid"),
-    ("rnea_humanoid.ratio_vs_mjx", "rnea_humanoid"),
+    ("rnea_humanoid.ratio_vs_mjx", "rnea_humanoid.mjx"),
+    ("rnea_humanoid.mass_matrix_states_per_s_jaxkin", "rnea_humanoid"),
+    ("rnea_humanoid.mass_matrix_ratio_vs_pinocchio_loop", "rnea_humanoid.pinocchio"),
+    ("rnea_humanoid.mass_matrix_ratio_vs_mujoco_loop", "rnea_humanoid"),
 )
 
 
 def _cell(s: dict, key: str, why: str | None) -> str:
     if key in s:
         return _fmt(s[key])
-    return f"skipped ({s.get(f'{why}_skipped_reason', 'not measured')})"
+    section = why.split(".")[0] if why else None  # a whole section off explains its peers too
+    reason = s.get(f"{why}_skipped_reason") or s.get(f"{section}_skipped_reason", "not measured")
+    return f"skipped ({reason})"
 
 
 def _notes(out: Path, s: dict, notes: list[str], cfg: Config, nb: int):
