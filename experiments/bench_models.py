@@ -5,7 +5,8 @@ Batched inverse dynamics (RNEA) and mass matrix (CRBA) of ``jaxkin/data/mjcf/hum
 - jaxkin: ``jaxkin.batched.rnea`` (the batch-last column kernel, both devices when the entry
   point makes two; the headline ``states_per_s_jaxkin``), ``jax.jit(jax.vmap(jk.rnea))``
   (``states_per_s_jaxkin_vmap``) and ``jax.jit(jax.vmap(jk.mass_matrix))`` on the Model of
-  ``jk.Model.from_mjcf`` (MuJoCo's qpos/qvel layout);
+  ``jk.Model.from_mjcf`` (MuJoCo's qpos/qvel layout); the states are split over the local
+  devices beforehand (``inputs_sharded``), so every jitted path (MJX's too) uses them all;
 - Pinocchio: the model of ``pin.buildModelFromMJCF`` from the same file, ``pin.rnea`` /
   ``pin.crba`` in a Python loop and ``pin.rneaInParallel`` (C++ threads); its free-flyer state
   is converted once, outside the timing (quaternion order, body-frame linear velocity);
@@ -132,6 +133,13 @@ def humanoid_benchmark(
     f_rnea = jax.jit(jax.vmap(lambda q, v, a: jk.rnea(model, q, v, a)))
     f_M = jax.jit(jax.vmap(lambda q: jk.mass_matrix(model, q)))
     Qj, Vj, Aj = (jnp.asarray(x, model.origin.dtype) for x in (Q, V, A))
+    # the states split over the local devices beforehand (as rneaInParallel's input is laid out
+    # beforehand): jit(vmap(...)) of the core, of the mass matrix and of MJX then runs on every
+    # device, like the batched kernel (its shard_map); without it they run on one
+    nd = len(jax.local_devices())
+    if batch % nd == 0:
+        Qj, Vj, Aj = (batched.shard_batch(x) for x in (Qj, Vj, Aj))
+    s[P + "inputs_sharded"] = batch % nd == 0
     t = time.perf_counter()
     tau = np.asarray(jax.block_until_ready(f_rnea(Qj, Vj, Aj)))
     s[P + "compile_s_jaxkin_rnea"] = time.perf_counter() - t
