@@ -161,19 +161,28 @@ def _assert_matches_mj_inverse(model, Q, QD, QDD, got, mm=None):
         np.testing.assert_allclose(t, d.qfrc_inverse, rtol=0, atol=TOL_MJ)
 
 
-def test_ball_free_float32_and_armature():
+def _armature_tree():
     base = _ball_free_tree(6, BALL_FREE_KINDS[0])
     model = base.replace(armature=jnp.asarray(np.linspace(0.01, 0.1, base.nv)))
-    Q, QD, QDD = _ball_free_states(model, 64, 6)
-    ref = _reference(model, Q, QD, QDD)
+    return model, _ball_free_states(model, 64, 6)
+
+
+def test_ball_free_armature():
+    model, (Q, QD, QDD) = _armature_tree()
     got = jax.jit(lambda a, b, c: batched.rnea(model, a, b, c, chunk=32))(Q, QD, QDD)
-    _assert_same(got, ref)
+    _assert_same(got, _reference(model, Q, QD, QDD))
+
+
+def test_ball_free_float32():
+    model, (Q, QD, QDD) = _armature_tree()
     m32 = model.astype(jnp.float32)
     args32 = [jnp.asarray(x, jnp.float32) for x in (Q, QD, QDD)]
     got32 = jax.jit(lambda a, b, c: batched.rnea(m32, a, b, c, chunk=32))(*args32)
     assert got32.dtype == jnp.float32
     ref32 = np.asarray(jax.vmap(lambda a, b, c: jk.rnea(m32, a, b, c))(*args32))
     _assert_same(got32, ref32, rel=TOL_F32_SAME_REL)
+    # against float64 of the same states
+    ref = np.asarray(jax.jit(jax.vmap(lambda a, b, c: jk.rnea(model, a, b, c)))(Q, QD, QDD))
     _assert_same(got32, ref, rel=TOL_F32_REL)
 
 
@@ -186,11 +195,19 @@ def test_armature_of_a_revolute_model():
     _assert_same(got, _reference(model, Q, QD, QDD))
 
 
-def test_ball_free_gradients_equal_the_cores():
-    """jvp and grad through the kernel (quaternion normalisation included) equal the core's."""
+def _gradient_tree():
     model = _ball_free_tree(7, ("free", "ball", "revolute"))
-    Q, QD, QDD = _ball_free_states(model, 8, 7)
-    W = np.random.default_rng(7).normal(size=(8, model.nv))
+    return model, _ball_free_states(model, 8, 7)
+
+
+def test_ball_free_gradients_equal_the_cores():
+    """grad through the kernel (quaternion normalisation included) equals the core's, at random
+    states and at the identity quaternions (the neutral configuration), where it is finite."""
+    model, (Q, QD, QDD) = _gradient_tree()
+    # one batch: 8 random states, then the same velocities at the neutral configuration
+    Q = np.concatenate([Q, np.tile(np.asarray(jk.neutral(model)), (8, 1))])
+    QD, QDD = np.concatenate([QD, QD]), np.concatenate([QDD, QDD])
+    W = np.random.default_rng(7).normal(size=(16, model.nv))
 
     def loss(fn):
         return lambda a, b, c: jnp.sum(W * fn(a, b, c))
@@ -200,21 +217,18 @@ def test_ball_free_gradients_equal_the_cores():
     g_fast = jax.jit(jax.grad(fast, argnums=(0, 1, 2)))(Q, QD, QDD)
     g_core = jax.grad(core, argnums=(0, 1, 2))(Q, QD, QDD)
     for a, b in zip(g_fast, g_core):
+        assert np.all(np.isfinite(np.asarray(a)))
         _assert_same(a, np.asarray(b))
+
+
+def test_ball_free_jvp_equals_the_cores():
+    model, (Q, QD, QDD) = _gradient_tree()
     dQ = np.random.default_rng(8).normal(size=Q.shape)
     _, t_fast = jax.jvp(lambda a: batched.rnea(model, a, QD, QDD, chunk=4), (Q,), (dQ,))
     t_core = jax.jvp(
         lambda a: jax.vmap(lambda x, y, z: jk.rnea(model, x, y, z))(a, QD, QDD), (Q,), (dQ,)
     )[1]
     _assert_same(t_fast, np.asarray(t_core))
-    # at the identity quaternions (the neutral configuration) the gradient is finite, and the
-    # core's
-    Q0 = np.tile(np.asarray(jk.neutral(model)), (8, 1))
-    g0_fast = jax.jit(jax.grad(fast, argnums=(0, 1, 2)))(Q0, QD, QDD)
-    g0_core = jax.grad(core, argnums=(0, 1, 2))(Q0, QD, QDD)
-    for a, b in zip(g0_fast, g0_core):
-        assert np.all(np.isfinite(np.asarray(a)))
-        _assert_same(a, np.asarray(b))
 
 
 def test_large_ball_free_mass_matrix_scan_matches_mujoco():
