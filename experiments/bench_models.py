@@ -2,18 +2,22 @@
 
 Batched inverse dynamics (RNEA) and mass matrix (CRBA) of ``jaxkin/data/mjcf/humanoid.xml``:
 
-- jaxkin: ``jax.jit(jax.vmap(jk.rnea))`` / ``jax.jit(jax.vmap(jk.mass_matrix))`` on the Model of
-  ``jk.Model.from_mjcf`` (MuJoCo's qpos/qvel layout);
+- jaxkin: ``jaxkin.batched.rnea`` (the batch-last column kernel, both devices when the entry
+  point makes two; the headline ``states_per_s_jaxkin``), ``jax.jit(jax.vmap(jk.rnea))``
+  (``states_per_s_jaxkin_vmap``) and ``jax.jit(jax.vmap(jk.mass_matrix))`` on the Model of
+  ``jk.Model.from_mjcf`` (MuJoCo's qpos/qvel layout); the states are split over the local
+  devices beforehand (``inputs_sharded``), so every jitted path (MJX's too) uses them all;
 - Pinocchio: the model of ``pin.buildModelFromMJCF`` from the same file, ``pin.rnea`` /
   ``pin.crba`` in a Python loop and ``pin.rneaInParallel`` (C++ threads); its free-flyer state
   is converted once, outside the timing (quaternion order, body-frame linear velocity);
-- MuJoCo: ``mj_inverse`` in a Python loop (constraints, springs and dampers disabled, so that it
-  computes the same rigid-body dynamics) and ``mj_crb`` + ``mj_fullM`` for the mass matrix;
+- MuJoCo: ``mj_inverse`` in a Python loop (constraints, contacts, springs, dampers and sensors
+  disabled, so that it computes the same rigid-body dynamics and nothing else) and ``mj_crb`` + ``mj_fullM`` for the mass matrix;
 - MJX: ``jit(vmap(mjx.inverse))`` when ``mujoco.mjx`` is installed.
 
 Every peer's torques are compared with jaxkin's on the same states (``max_abs_diff_*``). The
 function returns a flat dict of ``rnea_humanoid.*`` keys (rates in states per second, wall time;
-ratios = jaxkin's rate / the peer's).
+``ratio_vs_<peer>`` = the batched kernel's rate / the peer's, ``ratio_vmap_vs_<peer>`` = the
+vmapped core's).
 """
 
 from __future__ import annotations
@@ -92,8 +96,10 @@ def humanoid_benchmark(
         mjx: include MJX (when installed).
         seed: the random states' seed.
     Returns:
-        dict of ``rnea_humanoid.*`` keys: ``states_per_s_<engine>``,
-        ``mass_matrix_states_per_s_<engine>``, ``ratio_vs_<engine>`` (jaxkin rate / peer rate),
+        dict of ``rnea_humanoid.*`` keys: ``states_per_s_<engine>`` (``jaxkin``: the batched
+        kernel, also ``jaxkin_batched``; ``jaxkin_vmap``: ``jit(vmap(jk.rnea))``),
+        ``mass_matrix_states_per_s_<engine>``, ``ratio_vs_<engine>`` (batched kernel rate / peer rate; ``ratio_vmap_vs_<engine>`` the
+        vmapped core's),
         ``max_abs_diff_vs_<engine>`` (N m), ``compile_s_jaxkin_*``, the model's sizes, and
         ``skipped.<engine>`` reasons.
     """
@@ -102,6 +108,7 @@ def humanoid_benchmark(
     import mujoco
 
     import jaxkin as jk
+    from jaxkin import batched
     from jaxkin.data_paths import external_dir
     from jaxkin.io.mjcf import rigid_body_only
 
@@ -121,23 +128,46 @@ def humanoid_benchmark(
     Q, V, A = _states(model, batch, seed)
     nl = min(loop_n, batch)
 
-    # jaxkin
+    # jaxkin: the batched kernel (the model closed over, its numbers folded) and the vmapped core
+    f_fast = jax.jit(lambda Q, V, A: batched.rnea(model, Q, V, A))
     f_rnea = jax.jit(jax.vmap(lambda q, v, a: jk.rnea(model, q, v, a)))
     f_M = jax.jit(jax.vmap(lambda q: jk.mass_matrix(model, q)))
     Qj, Vj, Aj = (jnp.asarray(x, model.origin.dtype) for x in (Q, V, A))
+    # the states split over the local devices beforehand (as rneaInParallel's input is laid out
+    # beforehand): jit(vmap(...)) of the core, of the mass matrix and of MJX then runs on every
+    # device, like the batched kernel (its shard_map); without it they run on one
+    nd = len(jax.local_devices())
+    if batch % nd == 0:
+        Qj, Vj, Aj = (batched.shard_batch(x) for x in (Qj, Vj, Aj))
+    s[P + "inputs_sharded"] = batch % nd == 0
     t = time.perf_counter()
     tau = np.asarray(jax.block_until_ready(f_rnea(Qj, Vj, Aj)))
     s[P + "compile_s_jaxkin_rnea"] = time.perf_counter() - t
     t = time.perf_counter()
     M = np.asarray(jax.block_until_ready(f_M(Qj)))
     s[P + "compile_s_jaxkin_mass_matrix"] = time.perf_counter() - t
-    rate = batch / _best(lambda: f_rnea(Qj, Vj, Aj), repeats)
+    t = time.perf_counter()
+    tau_fast = np.asarray(jax.block_until_ready(f_fast(Qj, Vj, Aj)))
+    s[P + "compile_s_jaxkin_batched"] = time.perf_counter() - t
+    s[P + "max_abs_diff_batched_vs_vmap"] = float(np.abs(tau_fast - tau).max())
+    s[P + "max_abs_tau"] = float(np.abs(tau).max())  # the scale of the differences (N m)
+    rate_vmap = batch / _best(lambda: f_rnea(Qj, Vj, Aj), repeats)
+    rate = batch / _best(lambda: f_fast(Qj, Vj, Aj), repeats)
     rate_M = batch / _best(lambda: f_M(Qj), repeats)
     s[P + "states_per_s_jaxkin"] = rate
+    s[P + "states_per_s_jaxkin_batched"] = rate
+    s[P + "states_per_s_jaxkin_vmap"] = rate_vmap
+    s[P + "ratio_batched_vs_vmap"] = rate / rate_vmap
+    s[P + "jaxkin_devices"] = len(jax.local_devices())
     s[P + "mass_matrix_states_per_s_jaxkin"] = rate_M
 
-    # MuJoCo loop
+    # MuJoCo loop. Contacts and sensors off too: neither enters qfrc_inverse once constraints are
+    # disabled, and MJX (3.17) fails on them: its acceleration-stage sensors (the humanoid's
+    # touch sensors) gather contact forces from efc_force, which is empty without constraints
+    # ("Slice size at index 0 in gather op is out of range" in mjx.inverse)
     mm = rigid_body_only(mujoco.MjModel.from_xml_path(path))
+    D = mujoco.mjtDisableBit
+    mm.opt.disableflags |= int(D.mjDSBL_CONTACT | D.mjDSBL_SENSOR)
     d = mujoco.MjData(mm)
     tau_mj = np.empty((nl, model.nv))
     best = math.inf
@@ -150,6 +180,7 @@ def humanoid_benchmark(
         best = min(best, time.perf_counter() - t)
     s[P + "states_per_s_mujoco_loop"] = nl / best
     s[P + "max_abs_diff_vs_mujoco"] = float(np.abs(tau_mj - tau[:nl]).max())
+    s[P + "max_abs_diff_batched_vs_mujoco"] = float(np.abs(tau_mj - tau_fast[:nl]).max())
     Mm = np.zeros((model.nv, model.nv))
     best = math.inf
     err = 0.0
@@ -231,6 +262,7 @@ def humanoid_benchmark(
     for peer in ("pinocchio_loop", "pinocchio_parallel", "mujoco_loop", "mjx"):
         if P + f"states_per_s_{peer}" in s:
             s[P + f"ratio_vs_{peer}"] = rate / s[P + f"states_per_s_{peer}"]
+            s[P + f"ratio_vmap_vs_{peer}"] = rate_vmap / s[P + f"states_per_s_{peer}"]
     for peer in ("pinocchio_loop", "mujoco_loop"):
         if P + f"mass_matrix_states_per_s_{peer}" in s:
             s[P + f"mass_matrix_ratio_vs_{peer}"] = (
