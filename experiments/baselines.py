@@ -76,28 +76,36 @@ def budgeted_de(
     bounds = [tuple(b) for b in bounds]
     npop = popsize * len(bounds)
     counts = {"batches": 0, "designs": 0}
-    cache: dict = {}
+    cache: dict = {}  # row bytes -> (f, c) of the last batch evaluated
 
     def evaluate(X):  # X (d, S) or (d,) -> (f (S,), c (n_constraints, S)) or f alone
         X = np.asarray(X, float)
         if X.ndim == 1:
             out = evaluate(X[:, None])
             return (out[0][0], out[1][:, 0]) if n_constraints else out[0]
-        key = X.tobytes()
-        if key not in cache:  # the objective and the constraints of one batch share a call
-            S = X.shape[1]
+        S = X.shape[1]
+        if S == 0:  # scipy asks for the objective of the feasible members, possibly none
+            f = np.zeros(0)
+            return (f, np.zeros((n_constraints, 0))) if n_constraints else f
+        keys = [x.tobytes() for x in X.T]
+        if not all(k in cache for k in keys):
+            # the objective and the constraints of one generation share a call: scipy asks for
+            # the constraints of every trial, then the objective of the feasible ones (a subset)
             Xp = np.concatenate([X.T, np.repeat(X.T[:1], max(npop - S, 0), 0)])
             res = batch(Xp)
             counts["batches"] += 1
             counts["designs"] += S
             f, c = res if n_constraints else (res, None)
-            f = np.asarray(f)[:S]
+            f = np.asarray(f, float)[:S]
             if reject_nonfinite:
                 f = np.where(np.isfinite(f), f, np.inf)
+            c = None if c is None else np.asarray(c, float)[:S]
             cache.clear()
-            cache[key] = (f, None if c is None else np.asarray(c)[:S].T)
-        f, c = cache[key]
-        return (f, c) if n_constraints else f
+            cache.update({k: (f[i], None if c is None else c[i]) for i, k in enumerate(keys)})
+        f = np.array([cache[k][0] for k in keys])
+        if not n_constraints:
+            return f
+        return f, np.stack([cache[k][1] for k in keys], axis=1)
 
     t0 = time.perf_counter()
     trace = []
