@@ -273,7 +273,7 @@ class ALResult(NamedTuple):
         mu: () the final penalty parameter.
         max_violation: () max(0, max_i c_i(params)).
         stationarity: () |grad_x (f + lambda . c)| at params and the final multipliers (2-norm
-            over every leaf).
+            over every leaf; the projected-gradient residual with ``project``).
         history: (outer, 3) per outer iteration: f, max violation, stationarity (after the inner
             minimisation of that iteration, at its updated multipliers).
         converged: () bool: max_violation <= tol, stationarity <= gtol, the complementarity
@@ -311,6 +311,14 @@ def _tree_norm(tree):
     return jnp.sqrt(sum(jnp.sum(jnp.square(g)) for g in jax.tree_util.tree_leaves(tree)))
 
 
+def _residual(x, g, project):
+    """g, or the projected-gradient step x - project(x - g) (zero at a KKT point on the set)."""
+    if project is None:
+        return g
+    sub = lambda a, b: a - b  # noqa: E731
+    return jax.tree_util.tree_map(sub, x, project(jax.tree_util.tree_map(sub, x, g)))
+
+
 def augmented_lagrangian(
     fun,
     params0,
@@ -325,12 +333,15 @@ def augmented_lagrangian(
     tol: float = 1e-3,
     gtol: float = 1e-2,
     nonfinite: str = "entry",
+    project=None,
+    warm_start: bool = False,
 ) -> ALResult:
     """Minimise f(x) subject to c(x) <= 0 by the augmented Lagrangian, ``fun(x) = (f, c)``.
 
     Outer iteration k (lax.scan, ``outer`` times) minimises L_A(x) = f(x) + psi(c(x), lam_k, mu_k)
     (:func:`al_penalty`) with ``inner`` steps of ``optimizer`` from the last iterate (a fresh
-    optimizer state each time, so a learning-rate schedule restarts), then updates the
+    optimizer state each time, so a learning-rate schedule restarts; with ``warm_start`` the state
+    carries over and one schedule spans all outer x inner steps), then updates the
     multipliers lam_(k+1) = max(0, lam_k + mu_k c(x_k)) (Nocedal-Wright 17.67 for inequalities)
     and multiplies mu by ``mu_growth`` (up to ``mu_max``) when the largest violation is above
     ``tol`` and did not fall below a quarter of the previous one. Each outer iteration costs inner + 1 evaluations of
@@ -350,6 +361,14 @@ def augmented_lagrangian(
         tol: feasibility, complementarity and objective-change tolerance of ``converged``.
         gtol: stationarity tolerance of ``converged`` (units of grad f).
         nonfinite: as in :func:`minimize` (default "entry").
+        project: optional projection onto a closed convex set X (e.g. a box,
+            ``lambda x: jnp.clip(x, lo, hi)``), applied after every optimizer update (projected
+            steps: the problem becomes min f s.t. c <= 0, x in X). The stationarity is then the
+            projected-gradient residual |x - project(x - grad_x(f + lambda . c))|, zero exactly at
+            a KKT point of the problem with X (Nocedal-Wright section 16.7 for a box); without
+            ``project`` it is |grad_x(f + lambda . c)|.
+        warm_start: keep the optimizer state (moments, step count of a schedule) across the
+            multiplier updates instead of restarting it (default False).
 
     Returns:
         :class:`ALResult`.
@@ -392,18 +411,19 @@ def augmented_lagrangian(
         is_update = (k % period) == inner
         g_opt, _ = _finite_grads(f + al_penalty(c, lam_, mu_), g, nonfinite)
         upd, new_state = optimizer.update(g_opt, state, x)
-        x_new = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(is_update, a, b), x, optax.apply_updates(x, upd)
-        )
+        moved = optax.apply_updates(x, upd)
+        if project is not None:
+            moved = project(moved)
+        x_new = jax.tree_util.tree_map(lambda a, b: jnp.where(is_update, a, b), x, moved)
         new_state = jax.tree_util.tree_map(
-            lambda a, b: jnp.where(is_update, a, b), state0, new_state
+            lambda a, b: jnp.where(is_update, a, b), state if warm_start else state0, new_state
         )
         v = jnp.maximum(jnp.max(c), 0.0)
         grow = jnp.minimum(mu_ * mu_growth, mu_max)
         mu_new = jnp.where(is_update & (v > tol) & (v > 0.25 * v_prev), grow, mu_)
         lam_new = jnp.where(is_update & jnp.isfinite(w), w, lam_)
         v_new = jnp.where(is_update, v, v_prev)
-        row = jnp.stack([f, v, _tree_norm(g)])
+        row = jnp.stack([f, v, _tree_norm(_residual(x, g, project))])
         return (x_new, new_state, lam_new, mu_new, v_new), (row, c)
 
     inf = jnp.asarray(jnp.inf, dt)

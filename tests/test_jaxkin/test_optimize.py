@@ -135,6 +135,33 @@ def test_augmented_lagrangian_converges_to_the_kkt_point():
     assert float(r.multipliers[0]) == 0.0 and float(jnp.max(r.history[:, 1])) == 0.0
 
 
+def test_augmented_lagrangian_with_a_box_projection_and_warm_start():
+    # the problem above with x <= 1.2 by projection: the KKT point is (1.2, 0.8) with lambda =
+    # 0.4 (2 (y - 1) = -lambda; in x the gradient -1.2 + 0.4 < 0 pushes against the bound, so the
+    # projected-gradient residual is 0 there while the plain gradient is not)
+    def run(x0):
+        opt = optax.adam(optax.exponential_decay(0.05, 10 * 150, 0.01))
+        return optimize.augmented_lagrangian(
+            _al_problem,
+            x0,
+            opt,
+            outer=10,
+            inner=150,
+            tol=1e-3,
+            gtol=1e-2,
+            project=lambda x: jnp.clip(x, -10.0, jnp.array([1.2, 10.0])),
+            warm_start=True,
+        )
+
+    starts = jnp.array([[0.0, 0.0], [1.2, 3.0], [-2.0, 4.0], [1.0, -1.0]])
+    res = jax.jit(jax.vmap(run))(starts)
+    np.testing.assert_allclose(res.params, np.tile([1.2, 0.8], (4, 1)), atol=TOL_AL_X)
+    np.testing.assert_allclose(res.multipliers[:, 0], 0.4, atol=TOL_AL_LAM)
+    assert bool(jnp.all(res.params[:, 0] <= 1.2))  # every iterate projected
+    assert bool(jnp.all(res.converged))
+    assert float(jnp.max(res.stationarity)) <= 1e-2
+
+
 def test_al_penalty_matches_its_closed_form_and_gradient():
     c = jnp.array([0.3, -0.2, -2.0])
     lam = jnp.array([1.0, 0.5, 0.1])
