@@ -63,29 +63,27 @@ class Config:
     leg_I_r: float = 0.25
     leg_s_r: float = 0.25
     e6_step_deg: float = 15.0
-    e6_iterations: int = 40
-    e6_learning_rate: float = 0.005  # m per step (Adam)
-    e6_temperature: float = 0.01  # smooth-min temperature, fraction of the value scale
-    e6_max_shift: float = 0.15  # m, largest move of an attachment point
+    e6_temperature: float = 0.01  # smooth-min temperature of the objective, relative units
+    e6_lever_temperature_m: float = 0.001  # smooth max of the lever-sign constraints over the grid
+    e6_length_temperature_m: float = 0.001  # smooth max / min of the lengths over the grid
+    e6_max_shift: float = 0.15  # m, largest move of an attachment coordinate (the box)
     e6_length_ratio: float = 2.6  # max(l)/min(l) allowed per actuator over the grid
-    e6_starts: int = 256  # multistart: the source's geometry + random ones within e6_max_shift
-    e6_chunk: int = 64  # starts per compiled call (every chunk runs the same vmapped program)
-    e6_seed: int = 0
-    e6_conv_window: int = 10  # converged: objective change over the last e6_conv_window steps ...
-    e6_conv_tol: float = 1e-4  # ... <= e6_conv_tol x max(1, |objective|)
     e6_feas_tol: float = 1e-3  # relative tolerance of the exact length-ratio and shift checks
-    e6_de_time_factor: float = 1.0  # differential_evolution budget / the gradient multistart's
+    # E6 optimisation: the augmented Lagrangian (jaxkin.optimize.augmented_lagrangian) from
+    # e6_starts starts at once under vmap (start 0 the source's geometry, the others uniform in
+    # the box); 0 starts: only the design gradients at the source
+    e6_starts: int = 1024
+    e6_chunk: int = 1024  # starts per compiled call (every chunk runs the same vmapped program)
+    e6_seed: int = 0
+    e6_outer: int = 8  # multiplier updates
+    e6_inner: int = 6  # projected Adam steps per multiplier update (state kept across updates)
+    e6_learning_rate: float = 0.05  # Adam, in the normalised variables y in [-1, 1]
+    e6_lr_final_fraction: float = 0.01  # exponential decay of the rate over all the steps
+    e6_mu0: float = 10.0  # initial penalty parameter (grows x4 while infeasible)
+    e6_tol: float = 1e-3  # feasibility / complementarity / objective-change tolerance (KKT test)
+    e6_gtol: float = 1e-3  # projected-gradient residual tolerance of the Lagrangian (KKT test)
+    e6_de_time_factor: float = 1.0  # differential_evolution budget / the augmented Lagrangian's
     e6_de_popsize: int = 5  # differential_evolution population (per variable)
-    # E6 as a constrained problem (augmented Lagrangian, jaxkin.optimize.augmented_lagrangian):
-    # maximise the mean smooth worst case subject to the lever-sign and length-ratio constraints,
-    # the shifts boxed by a sigmoid map (|shift| <= e6_max_shift holds exactly); 0 starts: skipped
-    e6_al_starts: int = 0
-    e6_al_outer: int = 6  # multiplier updates
-    e6_al_inner: int = 25  # Adam steps per multiplier update
-    e6_al_learning_rate: float = 0.05  # Adam, in the boxed (sigmoid) variables
-    e6_al_mu0: float = 10.0  # initial penalty parameter (grows x4 while infeasible)
-    e6_al_tol: float = 1e-3  # feasibility tolerance of the scaled constraints (see _e6_al)
-    e6_al_gtol: float = 1e-2  # stationarity tolerance (gradient of the Lagrangian)
     chunk: int = (
         2048  # postures per jit call (all grids padded to it: one compilation per structure)
     )
@@ -111,25 +109,32 @@ class Config:
             raise ValueError("config key 'weights' must be a non-empty list of numbers > 0")
         if min(self.weights) <= 0:
             raise ValueError(f"config key 'weights' must be > 0, got {self.weights}")
-        if self.e6_iterations < 0 or self.chunk < 1:
-            raise ValueError("config keys 'e6_iterations' >= 0 and 'chunk' >= 1 required")
+        if self.chunk < 1:
+            raise ValueError(f"config key 'chunk' must be >= 1, got {self.chunk}")
         if self.e6_starts < 0 or self.e6_chunk < 1 or self.e6_de_popsize < 1:
             raise ValueError(
                 "config keys 'e6_starts' >= 0, 'e6_chunk' >= 1 and 'e6_de_popsize' >= 1 required"
             )
-        if self.e6_al_starts < 0 or self.e6_al_outer < 1 or self.e6_al_inner < 1:
-            raise ValueError(
-                "config keys 'e6_al_starts' >= 0, 'e6_al_outer' >= 1 and 'e6_al_inner' >= 1 required"
-            )
-        for k in ("e6_al_learning_rate", "e6_al_mu0", "e6_al_tol", "e6_al_gtol"):
+        if self.e6_outer < 1 or self.e6_inner < 1:
+            raise ValueError("config keys 'e6_outer' >= 1 and 'e6_inner' >= 1 required")
+        for k in (
+            "e6_temperature",
+            "e6_lever_temperature_m",
+            "e6_length_temperature_m",
+            "e6_max_shift",
+            "e6_length_ratio",
+            "e6_learning_rate",
+            "e6_mu0",
+            "e6_tol",
+            "e6_gtol",
+            "e6_de_time_factor",
+        ):
             if not getattr(self, k) > 0:
                 raise ValueError(f"config key {k!r} must be > 0, got {getattr(self, k)}")
-        if (
-            self.e6_starts
-            and self.e6_iterations
-            and not 1 <= self.e6_conv_window <= self.e6_iterations
-        ):
-            raise ValueError("config key 'e6_conv_window' must be in [1, e6_iterations]")
+        if not 0 < self.e6_lr_final_fraction <= 1:
+            raise ValueError(
+                f"config key 'e6_lr_final_fraction' must be in (0, 1], got {self.e6_lr_final_fraction}"
+            )
 
 
 def _designs(ra, cfg, **kw):
@@ -327,26 +332,60 @@ def _sizing(ra, design, grid, cfg, chunk):
 
 # ----------------------------------------------------------------------------- E6
 
+E6_SIGN_TOL_M = 1e-3  # a lever arm may cross zero by this much and still count as "sign kept"
+E6_LEVER_SCALE_M = 0.01  # the lever-sign constraints are scaled to units of 1 cm
 
-def e6_problem(ra, cfg, base):
+
+@dataclasses.dataclass(frozen=True)
+class E6Problem:
+    """The E6 design problem in normalised variables y in [-1, 1]^d (see :func:`e6_problem`).
+
+    Attributes:
+        fc: y -> (f (), c (m,)): the objective (minimised) and the aggregated smooth constraints.
+        exact: y -> dict of the exact (non-smooth) quantities on the grid.
+        geom: y -> {leg name: (P, Q)} attachment points (m).
+        z0: (d,) the source's attachment coordinates (m); z = z0 + e6_max_shift * y.
+        lever_index: (m_lever, 2) the (actuator, joint) of each lever-sign constraint.
+        source: dict of the source's grid values (F, V, A, lev, L) and the gradient of f at y = 0
+            w.r.t. the geometry pytree.
+    """
+
+    fc: object
+    exact: object
+    geom: object
+    z0: np.ndarray
+    lever_index: np.ndarray
+    source: dict
+
+
+def e6_problem(ra, cfg, base) -> E6Problem:
     """The E6 design problem on the grid of step cfg.e6_step_deg around the design ``base``.
 
-    Returns:
-        (objective, geom0, grid_values, sign0): ``objective(geom) -> (value, worst)`` with geom a
-        dict {leg name: (P (2,), Q (2,))} of attachment points (m) and worst the three smooth
-        worst cases (load, velocity, acceleration) relative to base's minima; value =
-        -mean(worst) + the lever-sign, length-ratio and shift penalties. ``geom0`` is base's
-        geometry; ``grid_values(geom) -> (F, V, A, lever arms, lengths)`` over the grid;
-        ``sign0`` (N_A, 2) the sign of each mean lever arm at geom0 (0 where it is ~0).
+    Variables: the attachment points P, Q of every leg, z = z0 + e6_max_shift * y with y in the
+    box [-1, 1]^d (so |shift| <= e6_max_shift per coordinate). Objective (minimised): f = -(mean
+    of the three smooth worst cases, load, velocity and acceleration capability, each relative to
+    the source's grid minimum), the worst case a 'sum' soft min (a lower bound of the minimum,
+    temperature e6_temperature) over the grid. Constraints c <= 0, one per lever arm and one per
+    actuator, each aggregated over the grid by a 'sum' soft max (an upper bound of the maximum,
+    so c <= 0 implies the exact grid constraint):
+
+    - lever sign: every lever arm G_q^A[a, j] with a nonzero sign at the source keeps that sign at
+      every posture, c = softmax_n(-sign0 * lever_n) / E6_LEVER_SCALE_M (temperature
+      e6_lever_temperature_m);
+    - length ratio: softmax_n(l_n) / softmin_n(l_n) / e6_length_ratio - 1 <= 0 (temperature
+      e6_length_temperature_m).
+
+    One jit-compiled call evaluates the source's grid (the scales of the objective, the signs of
+    its lever arms) and the gradient of f there (``source['grad']``, a geometry pytree).
     """
     import jax
     import jax.numpy as jnp
+    from jax.flatten_util import ravel_pytree
 
     from jaxkin import optimize
 
     _, _, grid = _grid(cfg, cfg.e6_step_deg)
     grid = jnp.asarray(grid)
-    names = [leg.name for leg in base.legs]
 
     def with_geom(geom):
         legs = tuple(
@@ -354,137 +393,105 @@ def e6_problem(ra, cfg, base):
         )
         return base.replace(legs=legs)
 
+    def point(d, q):
+        F, V, A = ra.capacities(d, q)
+        k = ra.kic_all(d, q)
+        return F, V, A, k.G_A, k.lengths
+
     def grid_values(geom):
         d = with_geom(geom)
-        F, V, A = jax.vmap(lambda q: ra.capacities(d, q))(grid)
-        lev = jax.vmap(lambda q: ra.kic(d, q)[2])(grid)  # (n, N_A, 2)
-        L = jax.vmap(lambda q: ra.kic_all(d, q).lengths)(grid)
-        return F, V, A, lev, L
+        return jax.vmap(lambda q: point(d, q))(grid)  # F, V, A (n,), lever (n, N_A, 2), L (n, N_A)
 
-    geom0 = {leg.name: (leg.P, leg.Q) for leg in base.legs}
-    F0, V0, A0, lev0, L0 = jax.jit(grid_values)(geom0)
-    scale = (jnp.min(F0), jnp.min(V0), jnp.min(A0))
-    sign0 = jnp.sign(jnp.where(jnp.abs(jnp.mean(lev0, 0)) > 1e-9, jnp.mean(lev0, 0), 0.0))
-
-    def objective(geom):
-        F, V, A, lev, L = grid_values(geom)
+    def smooth_f(F, V, A, scale):
         t = cfg.e6_temperature
         worst = [optimize.soft_min(x / s, t, normalization="sum") for x, s in zip((F, V, A), scale)]
-        # lever-sign constraint: each actuator keeps the sign of its lever arms everywhere
-        sign_pen = jnp.sum(jax.nn.relu(-sign0[None] * lev) ** 2) * 1e3
-        ratio = jnp.max(L, 0) / jnp.min(L, 0)
-        ratio_pen = jnp.sum(jax.nn.relu(ratio - cfg.e6_length_ratio) ** 2) * 10.0
-        shift = sum(
-            jnp.sum(jax.nn.relu(jnp.abs(geom[n][i] - geom0[n][i]) - cfg.e6_max_shift) ** 2)
-            for n in names
-            for i in (0, 1)
-        )
-        return -(worst[0] + worst[1] + worst[2]) / 3 + sign_pen + ratio_pen + 1e3 * shift, worst
+        return -(worst[0] + worst[1] + worst[2]) / 3
 
-    return objective, geom0, grid_values, sign0
+    def at_source(geom):
+        def f_of(g):
+            F, V, A, lev, L = grid_values(g)
+            scale = [jax.lax.stop_gradient(jnp.min(x)) for x in (F, V, A)]
+            return smooth_f(F, V, A, scale), (F, V, A, lev, L)
+
+        (f, vals), grad = jax.value_and_grad(f_of, has_aux=True)(geom)
+        return f, vals, grad
+
+    geom0 = {leg.name: (leg.P, leg.Q) for leg in base.legs}
+    f0, (F0, V0, A0, lev0, L0), grad0 = jax.jit(at_source)(geom0)
+    scale = (jnp.min(F0), jnp.min(V0), jnp.min(A0))
+    mean_lev = np.asarray(jnp.mean(lev0, 0))
+    sign0 = np.sign(np.where(np.abs(mean_lev) > 1e-9, mean_lev, 0.0))
+    lever_index = np.argwhere(sign0 != 0)
+    sel = jnp.asarray(sign0[sign0 != 0])
+    ia, ij = jnp.asarray(lever_index[:, 0]), jnp.asarray(lever_index[:, 1])
+    z0, unravel = ravel_pytree(geom0)
+    z0 = np.asarray(z0)
+
+    def geom(y):
+        return unravel(jnp.asarray(z0) + cfg.e6_max_shift * y)
+
+    def signed_levers(lev):  # (n, m_lever) lever arms in the direction of their source sign (m)
+        return lev[:, ia, ij] * sel[None]
+
+    def fc(y):
+        F, V, A, lev, L = grid_values(geom(y))
+        tl, tL = cfg.e6_lever_temperature_m, cfg.e6_length_temperature_m
+        c_lever = -optimize.soft_min(signed_levers(lev), tl, axis=0, normalization="sum")
+        L_max = optimize.soft_max(L, tL, axis=0, normalization="sum")
+        L_min = optimize.soft_min(L, tL, axis=0, normalization="sum")
+        c_ratio = L_max / L_min / cfg.e6_length_ratio - 1.0
+        return smooth_f(F, V, A, scale), jnp.concatenate([c_lever / E6_LEVER_SCALE_M, c_ratio])
+
+    def exact(y):
+        F, V, A, lev, L = grid_values(geom(y))
+        worst = jnp.stack([jnp.min(x) / s for x, s in zip((F, V, A), scale)])
+        return {
+            "worst": worst,
+            "worst_mean": jnp.mean(worst),
+            "min_signed_lever_m": jnp.min(signed_levers(lev)),
+            "length_ratio_max": jnp.max(jnp.max(L, 0) / jnp.min(L, 0)),
+            "max_shift_m": cfg.e6_max_shift * jnp.max(jnp.abs(y)),
+        }
+
+    source = dict(F=F0, V=V0, A=A0, lev=lev0, L=L0, f=f0, grad=grad0)
+    return E6Problem(fc, exact, geom, z0, lever_index, source)
 
 
-E6_SIGN_TOL_M = 1e-3  # a lever arm may cross zero by this much and still count as "sign kept"
-
-
-def _e6(ra, cfg, base, out):
-    """E6: design gradients at base and cfg.e6_iterations Adam steps (optimize.minimize)."""
-    import jax
+def e6_solver(prob: E6Problem, cfg):
+    """The E6 optimiser of one start, y0 -> :class:`jaxkin.optimize.ALResult`: the augmented
+    Lagrangian with projected Adam steps in the box [-1, 1]^d, the Adam state warm-started across
+    the cfg.e6_outer multiplier updates under one exponentially decaying learning rate
+    (e6_learning_rate -> e6_lr_final_fraction x it over all e6_outer x e6_inner steps). Pure:
+    ``jax.vmap`` of it runs many starts at once."""
     import jax.numpy as jnp
     import optax
 
     from jaxkin import optimize
 
-    objective, geom0, grid_values, sign0 = e6_problem(ra, cfg, base)
-    names = list(geom0)
-    F0, V0, A0, _, _ = jax.jit(grid_values)(geom0)
-    vg = jax.jit(jax.value_and_grad(objective, has_aux=True))
-    (obj0, _), g0 = vg(geom0)
-    gnorm = {n: float(jnp.sqrt(jnp.sum(g0[n][0] ** 2) + jnp.sum(g0[n][1] ** 2))) for n in names}
-    # history: the objective at the start, then before every update (as optimize records it)
-    hist = [float(obj0)]
-    geom = geom0
-    multi = {}
-    if cfg.e6_starts > 0 and cfg.e6_iterations > 0:
-        # start 0 of the multistart is this run (the source's geometry, the same optimizer and
-        # steps): one compilation instead of two
-        multi, geom, hist0 = _e6_multistart(cfg, objective, geom0, grid_values, sign0, out)
-        hist += [float(v) for v in hist0]
-    elif cfg.e6_iterations > 0:
-        run = jax.jit(
-            lambda g: optimize.minimize(
-                lambda p: objective(p)[0],
-                g,
-                optax.adam(cfg.e6_learning_rate),
-                cfg.e6_iterations,
-                progress="E6",
-            )
+    total = cfg.e6_outer * cfg.e6_inner
+    opt = optax.adam(optax.exponential_decay(cfg.e6_learning_rate, total, cfg.e6_lr_final_fraction))
+
+    def one_start(y):
+        return optimize.augmented_lagrangian(
+            prob.fc,
+            y,
+            opt,
+            outer=cfg.e6_outer,
+            inner=cfg.e6_inner,
+            mu0=cfg.e6_mu0,
+            tol=cfg.e6_tol,
+            gtol=cfg.e6_gtol,
+            project=lambda x: jnp.clip(x, -1.0, 1.0),
+            warm_start=True,
         )
-        res = run(geom0)
-        geom = res.params
-        hist += [float(v) for v in res.history]
-    (obj1, _), _ = vg(geom)
-    F1, V1, A1, lev1, L1 = jax.jit(grid_values)(geom)
-    rows = []
-    for n in names:
-        for i in (0, 1):
-            a, b = np.asarray(geom0[n][i]), np.asarray(geom[n][i])
-            rows.append((names.index(n) + 1, i, a[0], a[1], b[0], b[1]))
-    rows = np.array(rows)
-    write_csv(out / "e6_geometry.csv", dict(actuator=rows[:, 0], point_is_Q=rows[:, 1], x0_m=rows[:, 2],
-                                           y0_m=rows[:, 3], x_opt_m=rows[:, 4], y_opt_m=rows[:, 5]))  # fmt: skip
-    write_csv(
-        out / "e6_history.csv", dict(iteration=np.arange(len(hist)), objective=np.array(hist))
-    )
-    # smallest lever arm (m) in the direction of its initial sign (negative = a sign flip)
-    signed = np.asarray(lev1 * sign0[None])
-    signed = signed[:, np.asarray(sign0) != 0]
-    min_signed = float(signed.min())
-    res = {
-        "e6_objective_initial": float(obj0),
-        "e6_objective_final": float(obj1),
-        "e6_load_min_initial_N": float(jnp.min(F0)),
-        "e6_load_min_final_N": float(jnp.min(F1)),
-        "e6_vel_min_initial_mps": float(jnp.min(V0)),
-        "e6_vel_min_final_mps": float(jnp.min(V1)),
-        "e6_acc_min_initial_mps2": float(jnp.min(A0)),
-        "e6_acc_min_final_mps2": float(jnp.min(A1)),
-        "e6_min_signed_lever_m": min_signed,
-        "e6_lever_signs_kept": bool(min_signed >= -E6_SIGN_TOL_M),
-        "e6_length_ratio_max_final": float(jnp.max(jnp.max(L1, 0) / jnp.min(L1, 0))),
-        "e6_grad_finite": bool(all(np.isfinite(v) for v in gnorm.values())),
-    }
-    for n, v in gnorm.items():
-        res[f"e6_grad_norm_{n}"] = v
-    res.update(multi)
-    return res, hist
 
-
-def _e6_exact(cfg, grid_values, geom0, sign0, scale):
-    """The exact (non-smooth) E6 quantities of a geometry on the E6 grid: the min of each
-    capability relative to the source's (what the smooth min approximates), the smallest lever
-    arm in the direction of its initial sign, the largest length ratio and the largest shift."""
-    import jax.numpy as jnp
-
-    def exact(geom):
-        F, V, A, lev, L = grid_values(geom)
-        worst = jnp.stack([jnp.min(x) / s for x, s in zip((F, V, A), scale)])
-        signed = jnp.where(sign0[None] != 0, lev * sign0[None], jnp.inf)
-        shift = jnp.max(
-            jnp.stack([jnp.max(jnp.abs(geom[n][i] - geom0[n][i])) for n in geom0 for i in (0, 1)])
-        )
-        return {
-            "worst": worst,
-            "worst_mean": jnp.mean(worst),
-            "min_signed_lever_m": jnp.min(signed),
-            "length_ratio_max": jnp.max(jnp.max(L, 0) / jnp.min(L, 0)),
-            "max_shift_m": shift,
-        }
-
-    return exact
+    return one_start
 
 
 def _e6_feasible(cfg, ex):
+    """The exact re-check: every lever arm keeps its sign within E6_SIGN_TOL_M at every grid
+    posture, every length ratio <= e6_length_ratio and every shift <= e6_max_shift (both within
+    e6_feas_tol relative)."""
     return (
         (np.asarray(ex["min_signed_lever_m"]) >= -E6_SIGN_TOL_M)
         & (np.asarray(ex["length_ratio_max"]) <= cfg.e6_length_ratio * (1 + cfg.e6_feas_tol))
@@ -492,283 +499,207 @@ def _e6_feasible(cfg, ex):
     )
 
 
-def _e6_multistart(cfg, objective, geom0, grid_values, sign0, out):
-    """E6 from cfg.e6_starts starts at once (optimize.multistart under vmap, chunked): start 0 is
-    the source's geometry, the others uniform within e6_max_shift of it; every final geometry
-    re-checked exactly (min over the grid, lever signs, length ratios, shifts); then
-    scipy.optimize.differential_evolution on the same objective in the same box with the same
-    wall time."""
-    import time
+def _e6(ra, cfg, base, out):
+    """E6: design gradients at the source's geometry, then the constrained optimisation of the
+    attachment points by the augmented Lagrangian from cfg.e6_starts starts at once (vmap), every
+    optimum re-checked exactly, and differential evolution on the same problem with the same
+    wall time.
 
-    import jax
-    import jax.numpy as jnp
-    import optax
-    from jax.flatten_util import ravel_pytree
+    The augmented Lagrangian (jaxkin.optimize.augmented_lagrangian) runs projected Adam steps
+    in the box [-1, 1]^d (``project``), warm-started across the e6_outer multiplier updates under
+    one exponentially decaying learning rate (e6_learning_rate -> e6_lr_final_fraction x it over
+    all e6_outer x e6_inner steps). Converged (its KKT test): max violation <= e6_tol,
+    projected-gradient residual of the Lagrangian <= e6_gtol, complementarity |lambda_i c_i| <=
+    e6_tol and objective change over the last multiplier update <= e6_tol. Start 0 is the
+    source's geometry, the others uniform in the box.
 
-    from experiments.baselines import budgeted_de
-    from jaxkin import optimize
-
-    z0, unravel = ravel_pytree(geom0)
-    z0 = np.asarray(z0)
-    F0, V0, A0, _, _ = jax.jit(grid_values)(geom0)
-    scale = (jnp.min(F0), jnp.min(V0), jnp.min(A0))
-    exact = _e6_exact(cfg, grid_values, geom0, sign0, scale)
-    rng = np.random.default_rng(cfg.e6_seed)
-    n = cfg.e6_starts
-    Z0 = np.concatenate(
-        [z0[None], z0 + cfg.e6_max_shift * rng.uniform(-1.0, 1.0, (n - 1, z0.size))]
-    )
-
-    def loss(z):
-        return objective(unravel(z))[0]
-
-    run = jax.jit(
-        lambda zs: optimize.multistart(
-            loss, zs, optax.adam(cfg.e6_learning_rate), cfg.e6_iterations
-        )
-    )
-    t0 = time.perf_counter()
-    res = _chunks(run, Z0, cfg.e6_chunk, "E6 starts")
-    wall = time.perf_counter() - t0
-    Z, hist = np.asarray(res.params), np.asarray(res.history)
-    f_hist = np.concatenate([hist, np.asarray(res.loss)[:, None]], axis=1)
-    # one compiled batch (npop rows) for the exact check and the baseline's generations
-    npop = cfg.e6_de_popsize * z0.size
-
-    def one(z):
-        value, aux = objective(unravel(z))
-        return {
-            "objective": value,
-            "smooth_worst_mean": jnp.mean(jnp.stack(aux)),
-            **exact(unravel(z)),
-        }
-
-    both = jax.jit(jax.vmap(one))
-    ex = _chunks(both, Z, npop, "E6 exact check")
-    f = np.asarray(ex["objective"])
-    feas = _e6_feasible(cfg, ex) & np.isfinite(f)
-    w = cfg.e6_conv_window
-    conv = np.isfinite(f) & (
-        np.abs(f_hist[:, -1] - f_hist[:, -1 - w]) <= cfg.e6_conv_tol * np.maximum(1.0, np.abs(f))
-    )
-    pool = np.nonzero(feas)[0] if feas.any() else np.nonzero(np.isfinite(f))[0]
-    best = int(pool[np.argmin(f[pool])])
-    fo = f[feas]
-    r = {
-        "e6_n_starts": int(n),
-        "e6_n_variables": int(z0.size),
-        "e6_wall_s": wall,
-        "e6_evaluations": int(n * (cfg.e6_iterations + 1)),
-        "e6_converged_fraction": float(np.mean(conv)),
-        "e6_feasible_fraction": float(np.mean(feas)),
-        "e6_objective_best": float(f[best]),
-        "e6_best_start": best,
-        "e6_best_exact_feasible": bool(feas[best]),
-        "e6_optima_objective_median": float(np.median(fo)) if fo.size else float("nan"),
-        "e6_optima_objective_max": float(fo.max()) if fo.size else float("nan"),
-    }
-    for k, v in ex.items():
-        if k == "worst":
-            for j, name in enumerate(("load", "vel", "acc")):
-                r[f"e6_best_exact_{name}_rel"] = float(v[best][j])
-        elif k == "smooth_worst_mean":
-            r["e6_best_smooth_worst_mean"] = float(v[best])
-        elif k != "objective":
-            r[f"e6_best_exact_{k}"] = float(v[best])
-
-    # the gradient-free practice: the same objective, the box |shift| <= e6_max_shift
-    budget = wall * cfg.e6_de_time_factor
-    de = budgeted_de(
-        lambda Xp: np.asarray(both(jnp.asarray(Xp))["objective"]),
-        [(a - cfg.e6_max_shift, a + cfg.e6_max_shift) for a in z0],
-        budget,
-        popsize=cfg.e6_de_popsize,
-        maxiter=100000,
-        seed=cfg.e6_seed,
-    )
-    wall_de = de.wall_s
-    exb = jax.tree_util.tree_map(
-        lambda v: np.asarray(v)[0], both(jnp.asarray(np.repeat(np.asarray(de.x)[None], npop, 0)))
-    )
-    r.update(
-        {
-            "e6_baseline.method": "scipy.optimize.differential_evolution",
-            "e6_baseline.objective_best": de.fun,
-            "e6_baseline.wall_s": wall_de,
-            "e6_baseline.budget_s": budget,
-            "e6_baseline.evaluations": de.evaluations,
-            # "budget" (stopped at the wall-time budget) or "converged" (equal energies)
-            "e6_baseline.stopped_by": de.stopped_by,
-            "e6_baseline.generations": de.generations,
-            "e6_baseline.exact_feasible": bool(_e6_feasible(cfg, exb)),
-            "e6_baseline.exact_worst_mean": float(exb["worst_mean"]),
-            "e6_baseline.exact_min_signed_lever_m": float(exb["min_signed_lever_m"]),
-            "e6_baseline.exact_length_ratio_max": float(exb["length_ratio_max"]),
-        }
-    )
-    write_csv(
-        out / "e6_optima.csv",
-        {
-            "start": np.arange(n),
-            "objective": f,
-            "converged": conv.astype(float),
-            "exact_feasible": feas.astype(float),
-            "exact_worst_mean": np.asarray(ex["worst_mean"]),
-            "min_signed_lever_m": np.asarray(ex["min_signed_lever_m"]),
-            "length_ratio_max": np.asarray(ex["length_ratio_max"]),
-            "max_shift_m": np.asarray(ex["max_shift_m"]),
-        },
-    )
-    return r, unravel(jnp.asarray(Z[0])), hist[0]
-
-
-E6_LEVER_SCALE_M = 0.01  # the lever-sign constraints are scaled to units of 1 cm
-
-
-def _e6_al(ra, cfg, base, out):
-    """E6 as a constrained problem, solved by the augmented Lagrangian from cfg.e6_al_starts
-    starts at once, with the gradient-free practice beside it.
-
-    Variables: the attachment points z = z0 + e6_max_shift (2 sigmoid(u) - 1) (the shift box
-    holds exactly). Objective (minimised): f = -(mean of the three smooth worst cases relative
-    to the source's minima), the same 'sum' soft min as the penalty form. Constraints c <= 0: every
-    lever arm keeps its initial sign at every grid posture, c = -sign0 * lever / E6_LEVER_SCALE_M,
-    and every actuator's length ratio, c = ratio / e6_length_ratio - 1. Start 0 is the source's
-    geometry, the others uniform within the box (the penalty multistart's draw). Every optimum is
-    re-checked exactly (the min over the grid, the sign and ratio checks of the penalty form); the
-    baseline is scipy.optimize.differential_evolution on the same f with the same constraints
-    (aggregated per lever / actuator by their max: the same feasible set) in the same box, with
-    the same wall time.
+    Returns:
+        (summary dict, history rows of the best start (outer, 3)).
     """
     import time
 
     import jax
     import jax.numpy as jnp
-    import optax
-    from jax.flatten_util import ravel_pytree
 
     from experiments.baselines import budgeted_de
-    from jaxkin import optimize
 
-    objective, geom0, grid_values, sign0 = e6_problem(ra, cfg, base)
-    z0, unravel = ravel_pytree(geom0)
-    z0 = np.asarray(z0)
-    lo, hi = z0 - cfg.e6_max_shift, z0 + cfg.e6_max_shift
-    F0, V0, A0, _, _ = jax.jit(grid_values)(geom0)
-    scale = (jnp.min(F0), jnp.min(V0), jnp.min(A0))
-    exact = _e6_exact(cfg, grid_values, geom0, sign0, scale)
+    t_prob = time.perf_counter()
+    prob = e6_problem(ra, cfg, base)
+    t_prob = time.perf_counter() - t_prob
+    src = prob.source
+    names = [leg.name for leg in base.legs]
+    d = prob.z0.size
+    gnorm = {
+        n: float(jnp.sqrt(jnp.sum(src["grad"][n][0] ** 2) + jnp.sum(src["grad"][n][1] ** 2)))
+        for n in names
+    }
+    res = {
+        "e6_n_variables": int(d),
+        "e6_objective_initial": float(src["f"]),
+        "e6_load_min_initial_N": float(jnp.min(src["F"])),
+        "e6_vel_min_initial_mps": float(jnp.min(src["V"])),
+        "e6_acc_min_initial_mps2": float(jnp.min(src["A"])),
+        "e6_grad_finite": bool(all(np.isfinite(v) for v in gnorm.values())),
+        "e6_source_compile_and_eval_s": t_prob,
+    }
+    for n, v in gnorm.items():
+        res[f"e6_grad_norm_{n}"] = v
+    if cfg.e6_starts == 0:
+        return res, np.zeros((0, 3))
 
-    def f_and_c(z):
-        geom = unravel(z)
-        _, worst = objective(geom)
-        _, _, _, lev, L = grid_values(geom)
-        c_sign = -sign0[None] * lev / E6_LEVER_SCALE_M  # (n, N_A, 2)
-        c_ratio = jnp.max(L, 0) / jnp.min(L, 0) / cfg.e6_length_ratio - 1.0  # (N_A,)
-        return -(worst[0] + worst[1] + worst[2]) / 3, c_sign, c_ratio
-
-    def fun(u):
-        f, c_sign, c_ratio = f_and_c(optimize.box(u, lo, hi))
-        return f, jnp.concatenate([c_sign.ravel(), c_ratio])
-
+    n = cfg.e6_starts
     rng = np.random.default_rng(cfg.e6_seed)
-    n = cfg.e6_al_starts
-    Z0 = np.concatenate(
-        [z0[None], z0 + cfg.e6_max_shift * rng.uniform(-1.0, 1.0, (n - 1, z0.size))]
-    )
-    U0 = np.asarray(optimize.unbox(Z0, lo, hi))
-    run = jax.jit(
-        jax.vmap(
-            lambda u: optimize.augmented_lagrangian(
-                fun,
-                u,
-                optax.adam(cfg.e6_al_learning_rate),
-                outer=cfg.e6_al_outer,
-                inner=cfg.e6_al_inner,
-                mu0=cfg.e6_al_mu0,
-                tol=cfg.e6_al_tol,
-                gtol=cfg.e6_al_gtol,
-            )
-        )
-    )
+    Y0 = np.concatenate([np.zeros((1, d)), rng.uniform(-1.0, 1.0, (n - 1, d))])
+    one_start = e6_solver(prob, cfg)
+    ch = min(cfg.e6_chunk, n)
     t0 = time.perf_counter()
-    res = _chunks(run, U0, cfg.e6_chunk, "E6 augmented Lagrangian")
+    run = jax.jit(jax.vmap(one_start)).lower(jnp.asarray(Y0[:ch])).compile()
+    t_compile = time.perf_counter() - t0
+    al = _chunks(run, Y0, ch, "E6 augmented Lagrangian")
     wall = time.perf_counter() - t0
-    Z = np.asarray(optimize.box(jnp.asarray(res.params), lo, hi))
+    Y = np.asarray(al.params)
 
-    def one(z):
-        f, c_sign, c_ratio = f_and_c(z)
-        c_agg = jnp.concatenate([jnp.max(c_sign, 0).ravel(), c_ratio])
-        return {"f": f, "c": c_agg, **exact(unravel(z))}
+    # the exact re-check (and the baseline's generations): one compiled batch of npop rows
+    npop = cfg.e6_de_popsize * d
 
-    npop = cfg.e6_de_popsize * z0.size
-    both = jax.jit(jax.vmap(one))
-    ex = _chunks(both, Z, npop, "E6 AL exact check")
+    def check(y):
+        f, c = prob.fc(y)
+        return {"f": f, "c": c, **prob.exact(y)}
+
+    t1 = time.perf_counter()
+    batch = jax.jit(jax.vmap(check)).lower(jnp.zeros((npop, d))).compile()
+    t_batch_compile = time.perf_counter() - t1
+    ex = _chunks(batch, Y, npop, "E6 exact check")
     f = np.asarray(ex["f"])
     feas = _e6_feasible(cfg, ex) & np.isfinite(f)
-    conv = np.asarray(res.converged, bool) & np.isfinite(f)
+    conv = np.asarray(al.converged, bool) & np.isfinite(f)
     pool = np.nonzero(feas)[0] if feas.any() else np.nonzero(np.isfinite(f))[0]
     best = int(pool[np.argmin(f[pool])])
     fo = f[feas]
+    near = feas & (f <= f[best] + 0.01 * abs(f[best]))  # within 1 % of the best feasible
+    pct = lambda q: float(np.percentile(fo, q)) if fo.size else float("nan")  # noqa: E731
+    Zs = prob.z0[None] + cfg.e6_max_shift * Y
     r = {
-        "e6_al.method": "jaxkin.optimize.augmented_lagrangian (Adam inner loops)",
+        "e6_al.method": "jaxkin.optimize.augmented_lagrangian (projected Adam, warm-started)",
         "e6_al.n_starts": int(n),
-        "e6_al.n_constraints": int(np.asarray(res.constraints).shape[1]),
+        "e6_al.n_constraints": int(np.asarray(al.constraints).shape[1]),
         "e6_al.wall_s": wall,
-        "e6_al.evaluations": int(n * cfg.e6_al_outer * (cfg.e6_al_inner + 1)),
+        "e6_al.compile_s": t_compile,
+        "e6_al.evaluations": int(n * cfg.e6_outer * (cfg.e6_inner + 1)),
         "e6_al.converged_fraction": float(np.mean(conv)),
         "e6_al.feasible_fraction": float(np.mean(feas)),
         "e6_al.converged_feasible_fraction": float(np.mean(conv & feas)),
+        "e6_al.smooth_feasible_fraction": float(
+            np.mean(np.asarray(al.max_violation) <= cfg.e6_tol)
+        ),
+        "e6_al.stationarity_median": float(np.median(np.asarray(al.stationarity))),
+        "e6_al.stationarity_p90": float(np.percentile(np.asarray(al.stationarity), 90)),
         "e6_al.objective_start0_final": float(f[0]),
         "e6_al.start0_exact_feasible": bool(feas[0]),
+        "e6_al.start0_converged": bool(conv[0]),
         "e6_al.objective_best": float(f[best]),
         "e6_al.best_start": best,
         "e6_al.best_exact_feasible": bool(feas[best]),
-        "e6_al.best_max_violation": float(np.asarray(res.max_violation)[best]),
-        "e6_al.optima_objective_min": float(fo.min()) if fo.size else float("nan"),
-        "e6_al.optima_objective_median": float(np.median(fo)) if fo.size else float("nan"),
-        "e6_al.optima_objective_max": float(fo.max()) if fo.size else float("nan"),
-        "e6_al.optima_within_1pct_of_best": int(np.sum(fo <= f[best] + 0.01 * abs(f[best])))
-        if fo.size
-        else 0,
+        "e6_al.best_converged": bool(conv[best]),
+        "e6_al.best_max_violation": float(np.asarray(al.max_violation)[best]),
+        "e6_al.best_stationarity": float(np.asarray(al.stationarity)[best]),
+        "e6_al.optima_objective_min": pct(0),
+        "e6_al.optima_objective_p10": pct(10),
+        "e6_al.optima_objective_median": pct(50),
+        "e6_al.optima_objective_p90": pct(90),
+        "e6_al.optima_objective_max": pct(100),
+        "e6_al.optima_within_1pct_of_best": int(np.sum(near)),
+        # spread of the near-best designs: the largest coordinate range among them (m)
+        "e6_al.optima_within_1pct_design_range_m": float(np.max(np.ptp(Zs[near], axis=0)))
+        if near.any()
+        else float("nan"),
+        "e6_al.check_compile_s": t_batch_compile,
     }
     for k in ("worst_mean", "min_signed_lever_m", "length_ratio_max", "max_shift_m"):
         r[f"e6_al.best_exact_{k}"] = float(np.asarray(ex[k])[best])
-    for j, name in enumerate(("load", "vel", "acc")):
+    for j, name in enumerate(INDEX_KEYS):
         r[f"e6_al.best_exact_{name}_rel"] = float(np.asarray(ex["worst"])[best][j])
 
-    # the gradient-free practice on the same constrained problem, the same wall time
+    def one_row(y):  # the batch on a single design (padded to npop rows)
+        o = batch(jnp.asarray(np.repeat(np.asarray(y, float)[None], npop, 0)))
+        return jax.tree_util.tree_map(lambda v: np.asarray(v)[0], o)
+
+    ex0 = one_row(np.zeros(d))
+    r["e6_al.objective_source"] = float(ex0["f"])
+    r["e6_al.source_exact_feasible"] = bool(_e6_feasible(cfg, ex0))
+    r["e6_al.source_max_constraint"] = float(np.max(ex0["c"]))
+
+    # the gradient-free practice on the same f and c (the same box), the same wall time
     de = budgeted_de(
-        lambda Xp: (lambda o: (np.asarray(o["f"]), np.asarray(o["c"])))(both(jnp.asarray(Xp))),
-        list(zip(lo, hi)),
+        lambda Xp: (lambda o: (np.asarray(o["f"]), np.asarray(o["c"])))(batch(jnp.asarray(Xp))),
+        [(-1.0, 1.0)] * d,
         wall * cfg.e6_de_time_factor,
         popsize=cfg.e6_de_popsize,
         maxiter=100000,
         seed=cfg.e6_seed,
-        n_constraints=int(np.asarray(ex["c"]).shape[1]),
+        n_constraints=r["e6_al.n_constraints"],
         reject_nonfinite=True,
     )
-    exb = jax.tree_util.tree_map(
-        lambda v: np.asarray(v)[0], both(jnp.asarray(np.repeat(np.asarray(de.x)[None], npop, 0)))
-    )
-    ex0 = jax.tree_util.tree_map(
-        lambda v: np.asarray(v)[0], both(jnp.asarray(np.repeat(z0[None], npop, 0)))
-    )
-    r["e6_al.objective_source"] = float(ex0["f"])
-    r["e6_al.source_exact_feasible"] = bool(_e6_feasible(cfg, ex0))
-    r["e6_al.source_max_constraint"] = float(np.max(ex0["c"]))
+    exb = one_row(de.x)
+    de_feas = bool(_e6_feasible(cfg, exb))
     r.update(
         {
-            "e6_al.baseline.method": "scipy.optimize.differential_evolution (constraints)",
-            "e6_al.baseline.objective_best": de.fun,
-            "e6_al.baseline.wall_s": de.wall_s,
-            "e6_al.baseline.budget_s": de.budget_s,
-            "e6_al.baseline.evaluations": de.evaluations,
-            "e6_al.baseline.generations": de.generations,
-            "e6_al.baseline.stopped_by": de.stopped_by,
-            "e6_al.baseline.exact_feasible": bool(_e6_feasible(cfg, exb)),
-            "e6_al.baseline.exact_worst_mean": float(exb["worst_mean"]),
-            "e6_al.baseline.max_constraint": float(np.max(exb["c"])),
+            "baseline.method": "scipy.optimize.differential_evolution (constraints)",
+            "baseline.objective_best": de.fun,
+            "baseline.wall_s": de.wall_s,
+            "baseline.budget_s": de.budget_s,
+            "baseline.evaluations": de.evaluations,
+            "baseline.generations": de.generations,
+            "baseline.stopped_by": de.stopped_by,
+            "baseline.max_constraint": float(np.max(exb["c"])),
+            "baseline.exact_feasible": de_feas,
+            "baseline.exact_worst_mean": float(exb["worst_mean"]),
+            "baseline.exact_min_signed_lever_m": float(exb["min_signed_lever_m"]),
+            "baseline.exact_length_ratio_max": float(exb["length_ratio_max"]),
         }
+    )
+    # which method wins: the better exactly feasible optimum (lower f); a tie within 1e-3
+    fa = float(f[best]) if feas[best] else np.inf
+    fb = float(de.fun) if de_feas else np.inf
+    if not (np.isfinite(fa) or np.isfinite(fb)):
+        winner = "neither (no exactly feasible optimum)"
+    elif np.isfinite(fa) and np.isfinite(fb) and abs(fa - fb) <= 1e-3 * max(1.0, abs(fa)):
+        winner = "tie"
+    else:
+        winner = "augmented_lagrangian" if fa < fb else "differential_evolution"
+    r["e6.winner"] = winner
+
+    # the source's geometry and the best optimum, exactly on the grid
+    wb = np.asarray(ex["worst"])[best]  # relative to the source's minima
+    r.update(
+        {
+            "e6_objective_final": float(f[best]),
+            "e6_load_min_final_N": float(wb[0] * res["e6_load_min_initial_N"]),
+            "e6_vel_min_final_mps": float(wb[1] * res["e6_vel_min_initial_mps"]),
+            "e6_acc_min_final_mps2": float(wb[2] * res["e6_acc_min_initial_mps2"]),
+            "e6_min_signed_lever_m": r["e6_al.best_exact_min_signed_lever_m"],
+            "e6_lever_signs_kept": bool(r["e6_al.best_exact_min_signed_lever_m"] >= -E6_SIGN_TOL_M),
+            "e6_length_ratio_max_final": r["e6_al.best_exact_length_ratio_max"],
+        }
+    )
+    g0, gb = prob.geom(jnp.zeros(d)), prob.geom(jnp.asarray(Y[best]))
+    rows = []
+    for k, nm in enumerate(names):
+        for i in (0, 1):
+            a, b = np.asarray(g0[nm][i]), np.asarray(gb[nm][i])
+            rows.append((k + 1, i, a[0], a[1], b[0], b[1]))
+    rows = np.array(rows)
+    write_csv(out / "e6_geometry.csv", dict(actuator=rows[:, 0], point_is_Q=rows[:, 1], x0_m=rows[:, 2],
+                                           y0_m=rows[:, 3], x_opt_m=rows[:, 4], y_opt_m=rows[:, 5]))  # fmt: skip
+    hist = np.asarray(al.history)[best]
+    write_csv(
+        out / "e6_history.csv",
+        dict(
+            outer=np.arange(1, len(hist) + 1),
+            objective=hist[:, 0],
+            max_violation=hist[:, 1],
+            stationarity=hist[:, 2],
+        ),
     )
     write_csv(
         out / "e6_al_optima.csv",
@@ -777,48 +708,16 @@ def _e6_al(ra, cfg, base, out):
             "objective": f,
             "converged": conv.astype(float),
             "exact_feasible": feas.astype(float),
-            "max_violation": np.asarray(res.max_violation, float),
+            "max_violation": np.asarray(al.max_violation, float),
+            "stationarity": np.asarray(al.stationarity, float),
             "exact_worst_mean": np.asarray(ex["worst_mean"]),
             "min_signed_lever_m": np.asarray(ex["min_signed_lever_m"]),
             "length_ratio_max": np.asarray(ex["length_ratio_max"]),
             "max_shift_m": np.asarray(ex["max_shift_m"]),
         },
     )
-    return r
-
-
-def _e6_al_note(cfg, s):
-    if "e6_al.n_starts" not in s:
-        return "E6 constrained (augmented Lagrangian): not run (e6_al_starts = 0)."
-    f = lambda k: f"{s[k]:.4g}" if isinstance(s.get(k), float) else str(s.get(k))
-    return (
-        f"E6 constrained: maximise the mean smooth worst case subject to {s['e6_al.n_constraints']} "
-        f"constraints (every lever arm keeps its sign at every grid posture, in units of "
-        f"{E6_LEVER_SCALE_M * 100:g} cm; every length ratio <= {cfg.e6_length_ratio:g}), the "
-        f"shifts boxed to {cfg.e6_max_shift:g} m by a sigmoid map; jaxkin.optimize."
-        f"augmented_lagrangian from {s['e6_al.n_starts']} starts at once ({cfg.e6_al_outer} "
-        f"multiplier updates x {cfg.e6_al_inner} Adam steps, learning rate "
-        f"{cfg.e6_al_learning_rate:g}, mu0 {cfg.e6_al_mu0:g}), {f('e6_al.wall_s')} s, "
-        f"{s['e6_al.evaluations']} evaluations. Converged (violation <= {cfg.e6_al_tol:g}, "
-        f"stationarity <= {cfg.e6_al_gtol:g}, complementarity, objective change) "
-        f"{f('e6_al.converged_fraction')}; exactly feasible (the checks above) "
-        f"{f('e6_al.feasible_fraction')}. Best feasible (start {s['e6_al.best_start']}): "
-        f"objective {f('e6_al.objective_best')} (the source's geometry: "
-        f"{f('e6_al.objective_source')}, exactly feasible {s['e6_al.source_exact_feasible']}, "
-        f"largest scaled constraint {f('e6_al.source_max_constraint')}; start 0, from it, ends at "
-        f"{f('e6_al.objective_start0_final')}, feasible {s['e6_al.start0_exact_feasible']}), "
-        f"exact worst-case mean {f('e6_al.best_exact_worst_mean')} (load "
-        f"{f('e6_al.best_exact_load_rel')}, velocity {f('e6_al.best_exact_vel_rel')}, acceleration "
-        f"{f('e6_al.best_exact_acc_rel')} x the source's minima), largest length ratio "
-        f"{f('e6_al.best_exact_length_ratio_max')}, smallest signed lever "
-        f"{f('e6_al.best_exact_min_signed_lever_m')} m. Differential evolution on the same "
-        f"constrained problem (scipy's constraint handling, the same box, the same wall time): "
-        f"objective {f('e6_al.baseline.objective_best')} after {f('e6_al.baseline.wall_s')} s, "
-        f"{s['e6_al.baseline.evaluations']} evaluations, {s['e6_al.baseline.generations']} "
-        f"generations, exactly feasible {s['e6_al.baseline.exact_feasible']} (largest constraint "
-        f"{f('e6_al.baseline.max_constraint')}), exact worst-case mean "
-        f"{f('e6_al.baseline.exact_worst_mean')}."
-    )
+    res.update(r)
+    return res, hist
 
 
 def _chunks(fn, X, chunk, desc):
@@ -1060,8 +959,6 @@ def run(cfg: Config, out: Path) -> dict:
     # E6 design gradients and optimisation
     e6, hist = _e6(ra, cfg, d4, out)
     summary.update(e6)
-    if cfg.e6_al_starts > 0:
-        summary.update(_e6_al(ra, cfg, d4, out))
 
     # E7 exact load capacity (zonogon) vs min-norm
     for k in ("biarticular", "redundant2", "redundant4"):
@@ -1078,11 +975,19 @@ def run(cfg: Config, out: Path) -> dict:
         _figures(out, cfg, maps, t1, t2, (hx, hy), sing)
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-        ax.plot(hist)
-        ax.set_xlabel("Adam iteration")
-        ax.set_ylabel("objective (-mean smooth worst case)")
-        figure(out / "e6_history.png", fig)
+        if len(hist):
+            fig, ax = plt.subplots(figsize=(5, 3.5))
+            x = np.arange(1, len(hist) + 1)
+            ax.plot(x, hist[:, 0], "o-", label="objective")
+            ax.set_xlabel("multiplier update (best start)")
+            ax.set_ylabel("objective (-mean smooth worst case)")
+            ax2 = ax.twinx()
+            ax2.semilogy(x, np.maximum(hist[:, 1], 1e-12), "r.--", label="max violation")
+            ax2.semilogy(x, np.maximum(hist[:, 2], 1e-12), "g.--", label="KKT residual")
+            ax2.set_ylabel("max violation, projected-gradient residual")
+            fig.legend(fontsize=7)
+            fig.tight_layout()
+            figure(out / "e6_history.png", fig)
     _notes(out, cfg, summary)
     return summary
 
@@ -1128,12 +1033,8 @@ def _notes(out, cfg, s):
         lines.append(f"| a{n} | " + " | ".join(f(f"size_a{n}_{c}_N") for c in CRITERIA) + " |")
     lines += [
         "",
-        f"E6: worst-case (grid {cfg.e6_step_deg:g} deg) load {f('e6_load_min_initial_N')} -> {f('e6_load_min_final_N')} N, velocity "
-        f"{f('e6_vel_min_initial_mps')} -> {f('e6_vel_min_final_mps')} m/s, acceleration {f('e6_acc_min_initial_mps2')} -> "
-        f"{f('e6_acc_min_final_mps2')} m/s^2 after {cfg.e6_iterations} Adam steps (lever signs kept within {E6_SIGN_TOL_M * 1e3:g} mm: {s['e6_lever_signs_kept']}; smallest signed lever {f('e6_min_signed_lever_m')} m).",
-        _e6_multistart_note(cfg, s),
+        _e6_note(cfg, s),
         "",
-        _e6_al_note(cfg, s),
         f"E7: exact (zonogon) / min-norm load capacity, median: redundant2 {f('e7_ratio_median_redundant2')}, redundant4 "
         f"{f('e7_ratio_median_redundant4')}, bi-articular {f('e7_ratio_median_biarticular')} (must be 1: non-redundant).",
         "",
@@ -1143,27 +1044,72 @@ def _notes(out, cfg, s):
     (out / "notes.md").write_text("\n".join(lines) + "\n")
 
 
-def _e6_multistart_note(cfg, s):
-    if "e6_n_starts" not in s:
-        return "E6 multistart: not run (e6_starts = 0 or e6_iterations = 0)."
-    f = lambda k: f"{s[k]:.4g}" if isinstance(s.get(k), float) else str(s.get(k))
+def _e6_note(cfg, s):
+    f = lambda k: f"{s[k]:.4g}" if isinstance(s.get(k), float) else str(s.get(k))  # noqa: E731
+    head = (
+        f"E6: design gradients of the mean smooth worst case at the source's geometry (grid "
+        f"{cfg.e6_step_deg:g} deg) finite: {s['e6_grad_finite']}."
+    )
+    if "e6_al.n_starts" not in s:
+        return head + " Optimisation not run (e6_starts = 0)."
+    win = {
+        "augmented_lagrangian": "the augmented Lagrangian wins (a lower exactly feasible objective)",
+        "differential_evolution": "differential evolution wins (a lower exactly feasible objective)",
+        "tie": "a tie (the two exactly feasible optima within 0.1 %)",
+    }.get(s["e6.winner"], s["e6.winner"])
     return (
-        f"E6 multistart: {s['e6_n_starts']} starts at once (optimize.multistart under vmap, "
-        f"{cfg.e6_chunk} per compiled call; start 0 = the source's geometry, the others uniform "
-        f"within {cfg.e6_max_shift:g} m of it, seed {cfg.e6_seed}), {cfg.e6_iterations} Adam steps "
-        f"each, {f('e6_wall_s')} s, {s['e6_evaluations']} objective+gradient evaluations; converged "
-        f"(objective change over the last {cfg.e6_conv_window} steps <= {cfg.e6_conv_tol:g}) "
-        f"{f('e6_converged_fraction')}, exactly feasible (smallest signed lever >= "
-        f"-{E6_SIGN_TOL_M * 1e3:g} mm, length ratio <= {cfg.e6_length_ratio:g} and shift <= "
-        f"{cfg.e6_max_shift:g} m within {cfg.e6_feas_tol:g} relative, exact min over the grid) "
-        f"{f('e6_feasible_fraction')}. Best feasible (start {s['e6_best_start']}): objective "
-        f"{f('e6_objective_best')} (smooth worst-case mean {f('e6_best_smooth_worst_mean')}, exact "
-        f"{f('e6_best_exact_worst_mean')}: load {f('e6_best_exact_load_rel')}, velocity "
-        f"{f('e6_best_exact_vel_rel')}, acceleration {f('e6_best_exact_acc_rel')} x the source's "
-        f"minima). Gradient-free baseline (scipy.optimize.differential_evolution, the same objective "
-        f"in the box |shift| <= {cfg.e6_max_shift:g} m, population {cfg.e6_de_popsize} x "
-        f"{s['e6_n_variables']}, the same wall time): objective {f('e6_baseline.objective_best')} after "
-        f"{f('e6_baseline.wall_s')} s, {s['e6_baseline.evaluations']} evaluations, "
-        f"{s['e6_baseline.generations']} generations; exact worst-case mean "
-        f"{f('e6_baseline.exact_worst_mean')}, exactly feasible {s['e6_baseline.exact_feasible']}."
+        head + f" Constrained optimisation of the {s['e6_n_variables']} attachment coordinates: "
+        f"maximise the mean of the three smooth worst cases (relative to the source's minima) "
+        f"subject to {s['e6_al.n_constraints']} constraints, each a conservative smooth maximum "
+        f"over the grid (the 'sum' soft max bounds the maximum from above, so a point feasible for "
+        f"it is feasible for the exact grid constraint): every lever arm keeps its sign at the "
+        f"source (units of {E6_LEVER_SCALE_M * 100:g} cm, temperature "
+        f"{cfg.e6_lever_temperature_m * 1e3:g} mm) and every length ratio <= "
+        f"{cfg.e6_length_ratio:g} (temperature {cfg.e6_length_temperature_m * 1e3:g} mm); the shifts "
+        f"in the box |shift| <= {cfg.e6_max_shift:g} m by projection. jaxkin.optimize."
+        f"augmented_lagrangian from {s['e6_al.n_starts']} starts at once (vmap, {cfg.e6_chunk} per "
+        f"call; start 0 the source's geometry, the others uniform in the box, seed {cfg.e6_seed}): "
+        f"{cfg.e6_outer} multiplier updates x {cfg.e6_inner} projected Adam steps, the Adam state "
+        f"kept across the updates, learning rate {cfg.e6_learning_rate:g} decaying to "
+        f"{cfg.e6_lr_final_fraction:g} x it, mu0 {cfg.e6_mu0:g}; {f('e6_al.wall_s')} s (of which "
+        f"compilation {f('e6_al.compile_s')} s), {s['e6_al.evaluations']} evaluations of f, c and "
+        f"their VJP. KKT test (converged): max violation <= {cfg.e6_tol:g}, projected-gradient "
+        f"residual of the Lagrangian <= {cfg.e6_gtol:g} (median {f('e6_al.stationarity_median')}, "
+        f"90th percentile {f('e6_al.stationarity_p90')}), complementarity <= {cfg.e6_tol:g} and "
+        f"objective change over the last update <= {cfg.e6_tol:g}: converged "
+        f"{f('e6_al.converged_fraction')}, feasible for the smooth constraints "
+        f"{f('e6_al.smooth_feasible_fraction')}, exactly feasible (every optimum re-checked on the "
+        f"grid: smallest signed lever >= -{E6_SIGN_TOL_M * 1e3:g} mm, length ratio and shift within "
+        f"{cfg.e6_feas_tol:g} relative) {f('e6_al.feasible_fraction')}, both "
+        f"{f('e6_al.converged_feasible_fraction')}. Spread of the exactly feasible optima: "
+        f"objective min {f('e6_al.optima_objective_min')}, 10th percentile "
+        f"{f('e6_al.optima_objective_p10')}, median {f('e6_al.optima_objective_median')}, 90th "
+        f"{f('e6_al.optima_objective_p90')}, max {f('e6_al.optima_objective_max')}; "
+        f"{s['e6_al.optima_within_1pct_of_best']} starts within 1 % of the best, their designs "
+        f"spanning up to {f('e6_al.optima_within_1pct_design_range_m')} m per coordinate. Best "
+        f"(start {s['e6_al.best_start']}, converged {s['e6_al.best_converged']}): objective "
+        f"{f('e6_al.objective_best')} (the source's geometry {f('e6_al.objective_source')}, exactly "
+        f"feasible {s['e6_al.source_exact_feasible']}, largest constraint "
+        f"{f('e6_al.source_max_constraint')}), exact worst cases load "
+        f"{f('e6_al.best_exact_load_rel')}, velocity {f('e6_al.best_exact_vel_rel')}, acceleration "
+        f"{f('e6_al.best_exact_acc_rel')} x the source's ({f('e6_load_min_initial_N')} -> "
+        f"{f('e6_load_min_final_N')} N, {f('e6_vel_min_initial_mps')} -> "
+        f"{f('e6_vel_min_final_mps')} m/s, {f('e6_acc_min_initial_mps2')} -> "
+        f"{f('e6_acc_min_final_mps2')} m/s^2), largest length ratio "
+        f"{f('e6_al.best_exact_length_ratio_max')}, smallest signed lever "
+        f"{f('e6_al.best_exact_min_signed_lever_m')} m. Differential evolution on the same f and "
+        f"c (scipy's constraint handling, the same box, a budget of the same wall time, its batch "
+        f"compiled beforehand, {f('e6_al.check_compile_s')} s not counted): objective "
+        f"{f('baseline.objective_best')} after {f('baseline.wall_s')} s, "
+        f"{s['baseline.evaluations']} evaluations, {s['baseline.generations']} generations, "
+        f"exactly feasible {s['baseline.exact_feasible']} (largest constraint "
+        f"{f('baseline.max_constraint')}), exact worst-case mean "
+        f"{f('baseline.exact_worst_mean')}. Verdict: {win}. Why: each augmented-Lagrangian start "
+        f"follows the gradient of f and c ({cfg.e6_outer * (cfg.e6_inner + 1)} evaluations per "
+        f"start) while differential evolution spends its evaluations on a population of "
+        f"{cfg.e6_de_popsize} x {s['e6_n_variables']} without gradients "
+        f"({s['baseline.generations']} generations in the same time); the gradient starts cover "
+        f"many basins at once, while DE's feasibility rules rank any feasible design above every "
+        f"infeasible one, so its population first has to find the feasible set (the source's "
+        f"geometry is exactly feasible: {s['e6_al.source_exact_feasible']})."
     )

@@ -2,19 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import jax
 import numpy as np
 import pytest
 
-from experiments.redundant_arm import e6_problem
+from experiments.redundant_arm import _e6_feasible, e6_problem, e6_solver
 from experiments.runner import load, run_study
 from jaxkin.mechanisms import redundant_arm as ra
 
-# central differences of the E6 objective (O(1) values) with h = 1e-6 m: O(h^2) truncation
-# (curvatures up to ~1e2 / m^2 near the penalties) + O(eps / h) round-off
+# central differences of the E6 objective and constraints (O(1) values) in the normalised
+# variables y (1 = 0.15 m) with h = 1e-6: O(h^2) truncation (curvatures up to ~1e3 from the
+# soft min / max temperatures, 1 % and 1 mm) + O(eps / h) round-off
 TOL_E6_FD, H_E6 = 1e-6, 1e-6
+# a feasible start stays feasible: the final largest smooth constraint <= the solver's tolerance
+TOL_E6_FEAS = 1e-3
 
 VARIANTS = (
     "serial_equivalent_lever",
@@ -58,44 +62,49 @@ def test_summary_keys_and_values(smoke):
     assert s["e7_exact_ge_minnorm_redundant4"] and s["e7_exact_ge_minnorm_redundant2"]
     assert abs(s["e7_ratio_median_biarticular"] - 1.0) < 1e-8
     assert s["e6_grad_finite"]
-    # E6 multistart: start 0 is the study's single run (the source's geometry), so the best
-    # exactly-feasible start is no worse than it when start 0 is feasible
+    # E6 constrained optimisation (augmented Lagrangian): counts, exact re-check, the baseline
     _, cfg, _, _ = load("redundant_arm", smoke=True)
-    assert s["e6_n_starts"] == cfg.e6_starts
-    assert s["e6_evaluations"] == cfg.e6_starts * (cfg.e6_iterations + 1)
-    for k in ("e6_converged_fraction", "e6_feasible_fraction"):
+    assert s["e6_al.n_starts"] == cfg.e6_starts
+    assert s["e6_al.evaluations"] == cfg.e6_starts * cfg.e6_outer * (cfg.e6_inner + 1)
+    # 8 lever arms with a sign at the source (4 single-joint legs, 2 two-joint legs) + 6 ratios
+    assert s["e6_al.n_constraints"] == 14
+    for k in (
+        "e6_al.converged_fraction",
+        "e6_al.feasible_fraction",
+        "e6_al.smooth_feasible_fraction",
+        "e6_al.converged_feasible_fraction",
+    ):
         assert 0.0 <= s[k] <= 1.0
-    rows = np.genfromtxt(out / "e6_optima.csv", delimiter=",", names=True)
-    assert rows.size == cfg.e6_starts
-    np.testing.assert_allclose(rows["objective"][0], s["e6_objective_final"], rtol=1e-9)
-    if rows["exact_feasible"][0]:
-        assert s["e6_objective_best"] <= s["e6_objective_final"] + 1e-12
-    assert s["e6_objective_best"] == pytest.approx(rows["objective"][s["e6_best_start"]])
-    # the exact min over the grid is >= the smooth ('sum') min of every capability
-    assert s["e6_best_exact_worst_mean"] >= s["e6_best_smooth_worst_mean"] - 1e-12
-    assert s["e6_baseline.method"] == "scipy.optimize.differential_evolution"
-    assert s["e6_baseline.evaluations"] >= cfg.e6_de_popsize * s["e6_n_variables"]
-    assert s["e6_baseline.budget_s"] > 0
-    stopped = s["e6_baseline.wall_s"] >= s["e6_baseline.budget_s"]
-    assert stopped == (s["e6_baseline.stopped_by"] == "budget")
-    assert s["e6_baseline.budget_s"] == pytest.approx(cfg.e6_de_time_factor * s["e6_wall_s"])
-    assert np.isfinite(s["e6_baseline.objective_best"])
-    # E6 constrained (augmented Lagrangian): counts, exact re-check, the baseline beside it
-    assert s["e6_al.n_starts"] == cfg.e6_al_starts
-    assert s["e6_al.evaluations"] == cfg.e6_al_starts * cfg.e6_al_outer * (cfg.e6_al_inner + 1)
-    for k in ("e6_al.converged_fraction", "e6_al.feasible_fraction"):
-        assert 0.0 <= s[k] <= 1.0
+    assert s["e6_al.converged_feasible_fraction"] <= min(
+        s["e6_al.converged_fraction"], s["e6_al.feasible_fraction"]
+    )
     al = np.genfromtxt(out / "e6_al_optima.csv", delimiter=",", names=True)
-    assert al.size == cfg.e6_al_starts
+    assert al.size == cfg.e6_starts
     assert s["e6_al.objective_best"] == pytest.approx(al["objective"][s["e6_al.best_start"]])
-    # the shifts are boxed: the exact shift check holds for every start by construction
+    assert s["e6_objective_final"] == s["e6_al.objective_best"]
+    # the shifts are projected onto the box: the exact shift check holds for every start
     assert np.all(al["max_shift_m"] <= cfg.e6_max_shift + 1e-12)
     assert s["e6_al.objective_start0_final"] == pytest.approx(al["objective"][0])
     if al["exact_feasible"][0]:  # the best feasible start is no worse than start 0
         assert s["e6_al.objective_best"] <= al["objective"][0] + 1e-12
+    if s["e6_al.best_exact_feasible"]:
+        assert s["e6_al.objective_best"] == pytest.approx(s["e6_al.optima_objective_min"])
+    # the conservative smooth constraints: smooth-feasible (within e6_tol) implies exactly feasible
+    smooth_ok = al["max_violation"] <= 0.0
+    assert np.all(al["exact_feasible"][smooth_ok] == 1.0)
     assert isinstance(s["e6_al.source_exact_feasible"], bool)
-    assert s["e6_al.baseline.budget_s"] == pytest.approx(cfg.e6_de_time_factor * s["e6_al.wall_s"])
-    assert s["e6_al.baseline.evaluations"] >= cfg.e6_de_popsize * s["e6_n_variables"]
+    assert s["baseline.method"].startswith("scipy.optimize.differential_evolution")
+    assert s["baseline.budget_s"] == pytest.approx(cfg.e6_de_time_factor * s["e6_al.wall_s"])
+    stopped = s["baseline.wall_s"] >= s["baseline.budget_s"]
+    assert stopped == (s["baseline.stopped_by"] == "budget")
+    assert s["baseline.evaluations"] >= cfg.e6_de_popsize * s["e6_n_variables"]
+    assert np.isfinite(s["baseline.objective_best"])
+    assert s["e6.winner"] in (
+        "augmented_lagrangian",
+        "differential_evolution",
+        "tie",
+        "neither (no exactly feasible optimum)",
+    )
     on_disk = json.loads((out / "summary.json").read_text())
     assert set(on_disk) == set(s)
     for f in ("maps.csv", "sizing.csv", "stats.csv", "notes.md", "maps_joint.png", "maps_hand.png"):
@@ -109,32 +118,56 @@ def test_config_errors():
         load("redundant_arm", overrides={"stepdeg": 1.0})
 
 
-@pytest.mark.slow  # ~35 s: compiles the E6 objective and its gradient (12 postures, 6 legs)
-def test_e6_design_gradient_matches_finite_differences():
-    # E6 follows jax.grad of its objective w.r.t. the attachment points: check it against central
-    # differences along random directions, at the study's start and at a displaced geometry where
-    # the shift penalty (moves > e6_max_shift) is active
+@pytest.fixture(scope="module")
+def e6_smoke():
     _, cfg, _, _ = load("redundant_arm", smoke=True)
     base = ra.Design.paper("redundant4", workspace_deg=(cfg.theta1_deg, cfg.theta2_deg))
-    objective, geom0, _, _ = e6_problem(ra, cfg, base)
-    value = jax.jit(lambda g: objective(g)[0])
-    grad = jax.jit(jax.grad(lambda g: objective(g)[0]))
+    return cfg, e6_problem(ra, cfg, base)
+
+
+@pytest.mark.slow  # ~40 s: compiles the E6 objective, constraints and their VJP (12 postures)
+def test_e6_gradient_matches_finite_differences(e6_smoke):
+    # E6 follows the VJP of f and c w.r.t. the normalised attachment coordinates: check f and a
+    # random combination of the constraints against central differences along random
+    # directions, at the source's design (y = 0) and at a displaced design inside the box
+    cfg, prob = e6_smoke
+    d = prob.z0.size
     rng = np.random.default_rng(7)
+    m = len(prob.lever_index) + 6
+    wc = rng.normal(size=m)
 
-    def along(g, v, t):
-        return jax.tree_util.tree_map(lambda x, d: x + t * d, g, v)
+    def scalar(y):
+        f, c = prob.fc(y)
+        return jax.numpy.stack([f, c @ wc])
 
-    def random_dir():
-        return jax.tree_util.tree_map(lambda x: rng.normal(size=np.shape(x)), geom0)
-
-    far = along(geom0, random_dir(), 0.1)
-    for g in (geom0, far):
-        grads = grad(g)
+    value = jax.jit(scalar)
+    jac = jax.jit(jax.jacrev(scalar))
+    for y in (np.zeros(d), 0.5 * rng.uniform(-1.0, 1.0, d)):
+        J = np.asarray(jac(y))
+        assert np.all(np.isfinite(J))
         for _ in range(2):
-            v = random_dir()
-            ad = sum(
-                float(np.sum(np.asarray(a) * b))
-                for a, b in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(v))
-            )
-            fd = (float(value(along(g, v, H_E6))) - float(value(along(g, v, -H_E6)))) / (2 * H_E6)
-            assert abs(fd - ad) <= TOL_E6_FD * max(1.0, abs(ad)), (fd, ad)
+            v = rng.normal(size=d)
+            ad = J @ v
+            fd = (np.asarray(value(y + H_E6 * v)) - np.asarray(value(y - H_E6 * v))) / (2 * H_E6)
+            np.testing.assert_allclose(fd, ad, rtol=0, atol=TOL_E6_FD * max(1.0, np.abs(ad).max()))
+
+
+@pytest.mark.slow  # ~60 s: compiles the constraint batch and the E6 solver (12 postures)
+def test_e6_feasible_start_stays_feasible(e6_smoke):
+    # from a start inside the (conservative smooth) feasible set the augmented Lagrangian ends
+    # feasible, exactly on the grid too, and no worse than the start
+    cfg, prob = e6_smoke
+    d = prob.z0.size
+    rng = np.random.default_rng(3)
+    Y = np.concatenate([np.zeros((1, d)), 0.5 * rng.uniform(-1.0, 1.0, (63, d))])
+    fc = jax.jit(jax.vmap(prob.fc))
+    f, c = (np.asarray(x) for x in fc(Y))
+    ok = np.nonzero(np.max(c, axis=1) <= -0.01)[0]  # strictly inside, by 1 % of the units
+    assert ok.size, "no feasible start among 64 random designs (half the box)"
+    y0 = Y[ok[np.argmin(f[ok])]]
+    solve = jax.jit(e6_solver(prob, dataclasses.replace(cfg, e6_outer=3, e6_inner=5)))
+    r = solve(y0)
+    assert float(r.max_violation) <= TOL_E6_FEAS
+    assert float(r.objective) <= float(np.min(f[ok])) + TOL_E6_FEAS
+    ex = jax.jit(prob.exact)(np.asarray(r.params))
+    assert bool(_e6_feasible(cfg, ex))
