@@ -75,8 +75,8 @@ class Config:
     e6_starts: int = 1024
     e6_chunk: int = 1024  # starts per compiled call (every chunk runs the same vmapped program)
     e6_seed: int = 0
-    e6_outer: int = 8  # multiplier updates
-    e6_inner: int = 6  # projected Adam steps per multiplier update (state kept across updates)
+    e6_outer: int = 20  # multiplier updates
+    e6_inner: int = 25  # projected Adam steps per multiplier update (state kept across updates)
     e6_learning_rate: float = 0.05  # Adam, in the normalised variables y in [-1, 1]
     e6_lr_final_fraction: float = 0.01  # exponential decay of the rate over all the steps
     e6_mu0: float = 10.0  # initial penalty parameter (grows x4 while infeasible)
@@ -1104,12 +1104,43 @@ def _e6_note(cfg, s):
         f"{s['baseline.evaluations']} evaluations, {s['baseline.generations']} generations, "
         f"exactly feasible {s['baseline.exact_feasible']} (largest constraint "
         f"{f('baseline.max_constraint')}), exact worst-case mean "
-        f"{f('baseline.exact_worst_mean')}. Verdict: {win}. Why: each augmented-Lagrangian start "
-        f"follows the gradient of f and c ({cfg.e6_outer * (cfg.e6_inner + 1)} evaluations per "
-        f"start) while differential evolution spends its evaluations on a population of "
-        f"{cfg.e6_de_popsize} x {s['e6_n_variables']} without gradients "
-        f"({s['baseline.generations']} generations in the same time); the gradient starts cover "
-        f"many basins at once, while DE's feasibility rules rank any feasible design above every "
-        f"infeasible one, so its population first has to find the feasible set (the source's "
-        f"geometry is exactly feasible: {s['e6_al.source_exact_feasible']})."
+        f"{f('baseline.exact_worst_mean')}. Verdict: {win}. " + _e6_reading(cfg, s)
     )
+
+
+def _e6_reading(cfg, s):
+    """What the E6 numbers say (convergence, the exact re-check, the baseline), from s alone."""
+    f = lambda k: f"{s[k]:.3g}" if isinstance(s.get(k), float) else str(s.get(k))  # noqa: E731
+    conv = s["e6_al.converged_fraction"]
+    parts = []
+    if conv == 0.0:
+        parts.append(
+            f"No start passes the KKT test: the projected-gradient residual of the Lagrangian "
+            f"stays at a median {f('e6_al.stationarity_median')} (tolerance {cfg.e6_gtol:g}) while "
+            f"the learning rate has decayed to {cfg.e6_lr_final_fraction:g} x its start, so the "
+            f"iterates stop moving before a KKT point of the smooth problem: the optima are "
+            f"approximate, and their spread mixes different basins with unfinished runs."
+        )
+    else:
+        parts.append(
+            f"{f('e6_al.converged_fraction')} of the starts pass the KKT test (median residual "
+            f"{f('e6_al.stationarity_median')})."
+        )
+    parts.append(
+        f"Exact re-check: {f('e6_al.smooth_feasible_fraction')} of the optima are feasible for "
+        f"the (conservative) smooth constraints within "
+        f"{cfg.e6_tol:g} and {f('e6_al.feasible_fraction')} exactly on the grid (the source's "
+        f"geometry itself is {'' if s['e6_al.source_exact_feasible'] else 'not '}exactly feasible)."
+    )
+    a = -s["e6_al.objective_best"] if s["e6_al.best_exact_feasible"] else float("nan")
+    b = -s["baseline.objective_best"] if s["baseline.exact_feasible"] else float("nan")
+    parts.append(
+        f"At equal wall time ({f('e6_al.wall_s')} s for the augmented Lagrangian, its compilation "
+        f"{f('e6_al.compile_s')} s included; DE's batch compilation not counted) the smooth "
+        f"worst-case means are {a:.4g} (augmented Lagrangian, best of {s['e6_al.n_starts']} "
+        f"starts, {s['e6_al.evaluations']} evaluations with their VJP) and {b:.4g} "
+        f"(differential evolution, one population, {s['baseline.evaluations']} evaluations "
+        f"without gradients, {s['baseline.generations']} generations, stopped by "
+        f"{s['baseline.stopped_by']})."
+    )
+    return " ".join(parts)
