@@ -9,6 +9,8 @@ from experiments.baselines import budgeted_de
 # x0 >= 1.9 in the box [-1, 2]^2: the minimum of |x|^2 on it is (1.9, 0) with f = 3.61; DE with
 # a population of 10 gets within this of it in a few hundred generations
 TOL_DE_F = 0.05
+# the unconstrained minimum (0.5, 0.5, 0.5) after 200 generations of 12
+TOL_DE_X = 1e-3
 
 
 def test_budgeted_de_with_constraints_none_feasible_at_first():
@@ -44,3 +46,15 @@ def test_budgeted_de_with_constraints_none_feasible_at_first():
     assert r.x[0] >= 1.9
     assert abs(r.fun - 3.61) <= TOL_DE_F
     assert r.stopped_by == "converged"
+
+
+def test_budgeted_de_unconstrained_counts_every_design_once():
+    # without constraints scipy asks for the objective of the whole population once per
+    # generation (plus the initial one): one batch call each, popsize * d designs each
+    def batch(X):
+        return np.sum((X - 0.5) ** 2, axis=1)
+
+    r = budgeted_de(batch, [(-1.0, 2.0)] * 3, 30.0, popsize=4, maxiter=200, seed=1)
+    assert r.generations <= r.batches <= r.generations + 1  # scipy counts the last one or not
+    assert r.evaluations == 12 * r.batches
+    np.testing.assert_allclose(r.x, 0.5, atol=TOL_DE_X)
