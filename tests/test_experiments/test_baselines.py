@@ -50,11 +50,13 @@ def test_budgeted_de_with_constraints_none_feasible_at_first():
 
 def test_budgeted_de_unconstrained_counts_every_design_once():
     # without constraints scipy asks for the objective of the whole population once per
-    # generation (plus the initial one): one batch call each, popsize * d designs each
+    # generation (plus the initial one): at most one batch call each, popsize * d designs each
     def batch(X):
         return np.sum((X - 0.5) ** 2, axis=1)
 
     r = budgeted_de(batch, [(-1.0, 2.0)] * 3, 30.0, popsize=4, maxiter=200, seed=1)
-    assert r.generations <= r.batches <= r.generations + 1  # scipy counts the last one or not
+    # (fewer when a generation's trials all repeat designs of the previous call: a converged
+    # population is not evaluated again)
+    assert 1 <= r.batches <= r.generations + 1
     assert r.evaluations == 12 * r.batches
     np.testing.assert_allclose(r.x, 0.5, atol=TOL_DE_X)
