@@ -143,7 +143,11 @@ def _lu_small(A, B=None):
             bp = jnp.einsum("...i,...ij->...j", e, B)
             B = B + d[..., :, None] * (bp - B[..., k, :])[..., None, :]
         sign = jnp.where(p == k, sign, -sign)
-        f = A[..., k + 1 :, k] / A[..., k : k + 1, k]  # multipliers (..., n-k-1)
+        # multipliers (..., n-k-1); a zero pivot (the column below is zero too) gives zero
+        # multipliers, as getrf does, so a singular A has det 0 instead of NaN
+        piv = A[..., k : k + 1, k]
+        zero = piv == 0
+        f = jnp.where(zero, 0.0, A[..., k + 1 :, k] / jnp.where(zero, 1.0, piv))
         A = A.at[..., k + 1 :, :].add(-f[..., :, None] * A[..., k : k + 1, :])
         if B is not None:
             B = B.at[..., k + 1 :, :].add(-f[..., :, None] * B[..., k : k + 1, :])
@@ -163,7 +167,7 @@ def _back_small(U, B):
 
 def _square(A, name):
     A = real_array(A, name)
-    if A.ndim < 2 or A.shape[-1] != A.shape[-2] or A.shape[-1] == 0:
+    if A.ndim < 2 or A.shape[-1] != A.shape[-2]:
         raise ValueError(f"{name} must be a square (..., n, n) matrix, got shape {A.shape}")
     return A
 
@@ -178,13 +182,10 @@ def solve_small(A, B):
     vec = B.ndim == A.ndim - 1
     if B.ndim < 1 or B.shape[-1 if vec else -2] != n:
         raise ValueError(f"B must have shape (..., {n}) or (..., {n}, k), got shape {B.shape}")
-    if n > SMALL_N:
-        return (
-            jnp.linalg.solve(A, B[..., None] if vec else B)[..., 0]
-            if vec
-            else jnp.linalg.solve(A, B)
-        )
     Bm = B[..., None] if vec else B
+    if n > SMALL_N or n == 0:
+        X = jnp.linalg.solve(A, Bm)
+        return X[..., 0] if vec else X
     dtype = jnp.result_type(A, Bm)
     shape = jnp.broadcast_shapes(A.shape[:-2], Bm.shape[:-2])
     A = jnp.broadcast_to(A.astype(dtype), shape + A.shape[-2:])
@@ -198,7 +199,7 @@ def inv_small(A):
     """A^-1 for small square A (..., n, n) (see ``solve_small``)."""
     A = _square(A, "A")
     n = A.shape[-1]
-    if n > SMALL_N:
+    if n > SMALL_N or n == 0:
         return jnp.linalg.inv(A)
     return solve_small(A, jnp.broadcast_to(jnp.eye(n, dtype=A.dtype), A.shape))
 
@@ -207,7 +208,7 @@ def det_small(A):
     """det A for small square A (..., n, n), without a LAPACK call for n <= SMALL_N."""
     A = _square(A, "A")
     n = A.shape[-1]
-    if n > SMALL_N:
+    if n > SMALL_N or n == 0:
         return jnp.linalg.det(A)
     if n == 1:
         return A[..., 0, 0]

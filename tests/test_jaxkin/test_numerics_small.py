@@ -46,6 +46,16 @@ def test_pivoting_handles_a_zero_leading_entry():
     np.testing.assert_allclose(nu.inv_small(P), P.T, atol=1e-15)
 
 
+def test_singular_and_empty_matrices():
+    S = np.array([[1.0, 2.0, 3.0], [2.0, 4.0, 6.0], [0.5, 0.1, 0.2]])  # rank 2
+    S4 = np.zeros((4, 4))
+    S4[:3, :3] = S
+    assert float(nu.det_small(S4)) == 0.0  # zero pivot: det 0 (as getrf), not NaN
+    assert float(nu.det_small(np.zeros((5, 5)))) == 0.0
+    assert nu.solve_small(np.zeros((0, 0)), np.zeros((0, 2))).shape == (0, 2)
+    assert float(nu.det_small(np.zeros((0, 0)))) == 1.0
+
+
 def test_gradients_match_closed_forms():
     rng = np.random.default_rng(5)
     A = jnp.asarray(rng.normal(size=(6, 6)) + 3 * np.eye(6))

@@ -124,6 +124,20 @@ def _case_redundant_arm():
     return jax.vmap(lambda q: ra.capacities(d, q)), (q,)
 
 
+def _case_gait_joint_angles():
+    from jaxkin import spatial
+    from jaxkin.mechanisms.gait_chain import frames
+
+    rng = np.random.default_rng(5)
+    keys = ("R_UB", "R_TH", "R_SH", "R_FT")
+    seg = {
+        k: jnp.stack([spatial.exp_so3(jnp.asarray(w)) for w in rng.uniform(-0.3, 0.3, (B, 3))])
+        for k in keys
+    }
+    seg["O_UB"] = jnp.asarray(rng.normal(size=(B, 3)))
+    return (lambda seg: frames.joint_angles(seg, warn=False)), (seg,)
+
+
 CASES = {
     name[len("_case_") :]: fn for name, fn in dict(globals()).items() if name.startswith("_case_")
 }

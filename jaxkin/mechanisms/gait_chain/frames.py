@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.mechanisms.gait_chain.design import Design, design_from_geometry, mirror_y
-from jaxkin.numerics import concrete
+from jaxkin.numerics import concrete, det_small
 from jaxkin.spatial import matrix_to_euler, safe_norm
 
 __all__ = [
@@ -53,7 +53,7 @@ WARN_C2 = float(np.sin(np.deg2rad(5.0)))
 def orthonormalize(R):
     """The nearest rotation matrix (polar / SVD projection), for (..., 3, 3)."""
     U, _, Vt = jnp.linalg.svd(R)
-    d = jnp.sign(jnp.linalg.det(U @ Vt))
+    d = jnp.sign(det_small(U @ Vt))
     D = jnp.ones(R.shape[:-1], R.dtype).at[..., 2].set(d)
     return (U * D[..., None, :]) @ Vt
 
@@ -180,8 +180,18 @@ def check_segments(segments: Mapping, need_centres: bool = False, batched: bool 
     return out
 
 
+_ROT_KEYS = ("R_UB", "R_TH", "R_SH", "R_FT")
+
+
+def _orthonormalize_segments(seg):
+    """The four segment rotations orthonormalised by one batched SVD (one LAPACK call: independent
+    calls can deadlock XLA:CPU under JAX's default flags, see jaxkin.testing.concurrent_lapack_pairs)."""
+    Rs = jnp.broadcast_arrays(*(jnp.asarray(seg[k]) for k in _ROT_KEYS))
+    return tuple(orthonormalize(jnp.stack(Rs)))
+
+
 def _relative_rotations(seg):
-    R = [orthonormalize(seg[k]) for k in ("R_UB", "R_TH", "R_SH", "R_FT")]
+    R = list(_orthonormalize_segments(seg))
     # eq. 1: P_D R = (G_P R)^T G_D R, with G_G R = I
     return [R[0]] + [jnp.swapaxes(R[i], -1, -2) @ R[i + 1] for i in range(3)]
 
@@ -284,7 +294,7 @@ def static_geometry(static_left: Mapping, static_right: Mapping | None = None) -
                 out[k].append(mirror_y(out[k][0]))
             continue
         seg = check_segments(s, need_centres=True)
-        R = {k: orthonormalize(seg[k]) for k in ("R_UB", "R_TH", "R_SH", "R_FT")}
+        R = dict(zip(_ROT_KEYS, _orthonormalize_segments(seg)))
 
         def local(Rk, a, b):
             return jnp.mean(jnp.einsum("tji,tj->ti", Rk, b - a), axis=0)
