@@ -29,7 +29,8 @@ import jax.numpy as jnp
 
 import jaxkin as jk
 from impact.external import coordinate_mask, impulse_response
-from jaxkin.model import Model, check_q
+from jaxkin.model import Model, check_body, check_model, check_q
+from jaxkin.numerics import real_array
 
 __all__ = ["joint_impulses", "contact_wrench"]
 
@@ -47,12 +48,11 @@ def contact_wrench(
             impulse [moment about the contact point; force], world frame.
         contact_point: (3,) the contact point in the body's frame (m).
     """
-    if not isinstance(contact_body, int) or not 0 <= contact_body < model.nb:
-        raise ValueError(
-            f"contact_body must be an integer index in [0, {model.nb}), got {contact_body!r}"
-        )
+    check_model(model)
+    contact_body = check_body(model, contact_body, "contact_body")
     q = check_q(model, q)
-    P = jnp.asarray(contact_impulse, dtype=q.dtype)
+    contact_point = real_array(contact_point, "contact_point", (3,))
+    P = real_array(contact_impulse, "contact_impulse").astype(q.dtype)
     if P.shape not in ((3,), (6,)):
         raise ValueError(
             "contact_impulse must be a (3,) force impulse or a (6,) wrench impulse "
@@ -105,8 +105,11 @@ def joint_impulses(
         with k = 3 or 6 the impulse's size: ``wrenches = S @ P`` when ``dqd`` is the response
         to P.
     """
+    check_model(model)
     q = check_q(model, q)
-    dqd = check_q(model, dqd, "dqd")
+    dqd = check_q(model, dqd, "dqd", coords=False)
+    contact_point = real_array(contact_point, "contact_point", (3,))
+    contact_impulse = real_array(contact_impulse, "contact_impulse")
     if jnp.shape(contact_impulse) not in ((3,), (6,)):
         raise ValueError(
             "contact_impulse must be a (3,) force impulse or a (6,) wrench impulse, got shape "
@@ -130,7 +133,10 @@ def joint_impulses(
     # actual one (everything is linear in (dqd, P))
     k = P.shape[0]
     Jc = _contact_jacobian(model0, q, contact_body, contact_point, k)
-    M = jk.mass_matrix(model0, q) if mass_matrix is None else jnp.asarray(mass_matrix, q.dtype)
+    if mass_matrix is None:
+        M = jk.mass_matrix(model0, q)
+    else:
+        M = real_array(mass_matrix, "mass_matrix", (model.nv, model.nv)).astype(q.dtype)
     X = impulse_response(M, Jc, coordinate_mask(locked, model.nb, "locked"))  # dqd = X P
     dq_cols = jnp.concatenate([dqd[None], X.T], axis=0)
     P_cols = jnp.concatenate([P[None], jnp.eye(k, dtype=q.dtype)], axis=0)

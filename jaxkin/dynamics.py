@@ -38,7 +38,8 @@ from jaxkin.kinematics import (
     motion_subspace,
     multi_joint_frame,
 )
-from jaxkin.model import Model, check_q, check_v
+from jaxkin.model import Model, check_model, check_q, check_v
+from jaxkin.numerics import real_array
 from jaxkin.spatial import skew
 
 __all__ = [
@@ -60,7 +61,7 @@ __all__ = [
 def _check_fext(model: Model, f_ext, dtype):
     if f_ext is None:
         return None
-    f_ext = jnp.asarray(f_ext, dtype=dtype)
+    f_ext = real_array(f_ext, "f_ext").astype(dtype)
     if f_ext.shape != (model.nb, 6):
         raise ValueError(
             f"f_ext must have shape ({model.nb}, 6) [moment about the world origin; force], "
@@ -80,6 +81,9 @@ def world_inertia(mass, com, inertia, R, p):
         (m, c (3,), I_c (3, 3)): mass, world COM c = p + R com, world inertia about the COM
         I_c = R inertia R^T.
     """
+    mass, com = real_array(mass, "mass", ()), real_array(com, "com", (3,))
+    inertia = real_array(inertia, "inertia", (3, 3))
+    R, p = real_array(R, "R", (3, 3)), real_array(p, "p", (3,))
     return mass, p + R @ com, R @ inertia @ R.T
 
 
@@ -101,6 +105,8 @@ def body_force(m, c, Ic, V, A):
     Returns:
         (6,) [moment about the world origin; force] (N m, N).
     """
+    m, c, Ic = real_array(m, "m", ()), real_array(c, "c", (3,)), real_array(Ic, "Ic", (3, 3))
+    V, A = real_array(V, "V", (6,)), real_array(A, "A", (6,))
     w, v0 = V[:3], V[3:]
     al, a0 = A[:3], A[3:]
     L = m * (v0 + jnp.cross(w, c))
@@ -135,6 +141,10 @@ UNROLL_MAX_BODIES = 6
 
 def _transmitted(model: Model, q, qd, qdd, f_ext):
     """Inward pass: the wrench each joint transmits (about the world origin) and S, p."""
+    check_model(model)
+    check_q(model, q)
+    check_v(model, qd, "qd")
+    check_v(model, qdd, "qdd")
     if model.nb > UNROLL_MAX_BODIES:
         if model.simple:
             return _transmitted_scan(model, q, qd, qdd, f_ext)
@@ -373,6 +383,7 @@ def mass_matrix(model: Model, q):
         M (nv, nv), symmetric positive definite when every joint moves mass (+ the armature
         on the diagonal when the model has one).
     """
+    check_model(model)
     if not model.simple:
         M = _mass_matrix_general(model, q)
     else:
@@ -449,6 +460,9 @@ def bias_torques(model: Model, q, qd):
 
 def forward_dynamics(model: Model, q, qd, tau, f_ext=None):
     """qdd = M^{-1} (tau - C qd - g + J^T f_ext), by a Cholesky solve of the CRBA mass matrix."""
+    check_model(model)
+    check_q(model, q)
+    qd, tau = check_v(model, qd, "qd"), check_v(model, tau, "tau")
     M = mass_matrix(model, q)
     b = rnea(model, q, qd, jnp.zeros_like(jnp.asarray(qd)), f_ext)
     L = jnp.linalg.cholesky(M)

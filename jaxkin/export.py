@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxkin.model import Model
+from jaxkin.model import Model, check_model
+from jaxkin.numerics import concrete, real_array
 
 __all__ = ["to_mjcf", "to_osim", "MASS_FLOOR", "OSIM_VERSION", "EULER_ROUNDTRIP_EPS"]
 
@@ -39,6 +40,11 @@ def _quat(Rm):
 
 def _f(v):
     return " ".join(f"{float(x):.17g}" for x in np.ravel(v))
+
+
+def _check_name(name):
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"name must be a non-empty string, got {name!r}")
 
 
 def to_mjcf(model: Model, name: str = "model", timestep: float = 0.001) -> str:
@@ -66,6 +72,11 @@ def to_mjcf(model: Model, name: str = "model", timestep: float = 0.001) -> str:
     Ball and free joints are written as MuJoCo ``ball`` / ``free`` joints (the same qpos/qvel
     conventions, see :class:`jaxkin.Joint`); the model's ``armature`` is written per joint.
     """
+    check_model(model)
+    _check_name(name)
+    t = concrete(real_array(timestep, "timestep", ()), float)
+    if t is None or not (np.isfinite(t) and t > 0):
+        raise ValueError(f"timestep must be a positive finite number of seconds, got {timestep!r}")
     nb = model.nb
     axis = np.asarray(model.axis, float)
     origin = np.asarray(model.origin, float)
@@ -291,6 +302,7 @@ def to_osim(model: Model, name: str = "model") -> str:
         SpatialTransform, TransformAxis, PhysicalOffsetFrame and Body (inertia about the mass
         center, [Ixx Iyy Izz Ixy Ixz Iyz]), simtk-confluence.stanford.edu / opensim.stanford.edu.
     """
+    check_model(model)
     import re
 
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.\-]+", name):

@@ -10,7 +10,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from jaxkin.kinematics import body_frames, joint_frames, point_acceleration
-from jaxkin.model import Model, check_q
+from jaxkin.model import Model, check_body, check_model, check_q, check_v
+from jaxkin.numerics import real_array
 
 __all__ = ["point_jacobian", "body_jacobian", "point_jdot_qdot", "FRAMES"]
 
@@ -18,8 +19,8 @@ FRAMES = ("world", "body")
 
 
 def _check(model: Model, body: int, frame: str):
-    if not isinstance(body, int) or not 0 <= body < model.nb:
-        raise ValueError(f"body must be an integer index in [0, {model.nb}), got {body!r}")
+    check_model(model)
+    check_body(model, body)
     if frame not in FRAMES:
         raise ValueError(f"frame must be one of {FRAMES}, got {frame!r}")
 
@@ -37,6 +38,7 @@ def point_jacobian(model: Model, q, body: int, point=(0.0, 0.0, 0.0), frame: str
         J (3, nv) (columns in the qvel layout for ball/free joints).
     """
     _check(model, body, frame)
+    point = real_array(point, "point", (3,))
     if not model.simple:
         Rs, ps, _, S = body_frames(model, q)
         x = ps[body] + Rs[body] @ jnp.asarray(point, dtype=Rs[0].dtype)
@@ -116,4 +118,5 @@ def body_jacobian(model: Model, q, body: int, frame: str = "world"):
 def point_jdot_qdot(model: Model, q, qd, body: int, point=(0.0, 0.0, 0.0)):
     """Jdot(q, qd) qd of :func:`point_jacobian` (world frame): the point's acceleration at qdd = 0."""
     _check(model, body, "world")
-    return point_acceleration(model, q, qd, jnp.zeros_like(jnp.asarray(qd)), body, point)
+    qd = check_v(model, qd, "qd")
+    return point_acceleration(model, q, qd, jnp.zeros_like(qd), body, point)

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.model import Model, check_q, check_v
+from jaxkin.model import Model, check_body, check_model, check_q, check_v
 from jaxkin.numerics import real_array
 from jaxkin.spatial import quat_to_matrix, rot_axis, skew
 
@@ -93,6 +93,17 @@ def joint_frame(
         (R (3, 3), p (3,), s (3,)): the body's world orientation, origin (m) and unit joint
         axis, world frame.
     """
+    if (R_parent is None) != (p_parent is None):
+        raise ValueError("R_parent and p_parent must both be arrays or both None (the world)")
+    if R_parent is not None:
+        R_parent = real_array(R_parent, "R_parent", (3, 3))
+        p_parent = real_array(p_parent, "p_parent", (3,))
+    rotation = real_array(rotation, "rotation", (3, 3))
+    origin = real_array(origin, "origin", (3,))
+    axis = real_array(axis, "axis", (3,))
+    q = real_array(q, "q", ())
+    if not isinstance(revolute, bool | np.bool_):
+        revolute = real_array(revolute, "revolute", ()) != 0  # a traced kind (lax.scan)
     # joint frame at zero displacement
     if rot_identity:
         Rf = R_parent
@@ -226,6 +237,7 @@ def joint_frames(model: Model, q):
         prismatic displacement), s (nb, 3) unit joint axes (zero rows for ball/free joints),
         world frame.
     """
+    check_model(model)
     if not model.simple:
         Rs, ps, ss, _ = body_frames(model, q)
         return jnp.stack(Rs), jnp.stack(ps), jnp.stack(ss)
@@ -273,6 +285,9 @@ def motion_axis(p, s, revolute):
     Returns:
         S (6,) [angular; linear]: the body's spatial velocity at the world origin per unit rate.
     """
+    p, s = real_array(p, "p", (3,)), real_array(s, "s", (3,))
+    if not isinstance(revolute, bool | np.bool_):
+        revolute = real_array(revolute, "revolute", ()) != 0
     if isinstance(revolute, (bool, np.bool_)):
         if revolute:
             return jnp.concatenate([s, jnp.cross(p, s)])
@@ -284,6 +299,9 @@ def motion_axis(p, s, revolute):
 
 def motion_subspace(model: Model, p, s):
     """World-frame motion subspaces S (nb, 6) = [s; p x s] (revolute) or [0; s] (prismatic)."""
+    check_model(model)
+    p = real_array(p, "p", (model.nb, 3))
+    s = real_array(s, "s", (model.nb, 3))
     return jnp.stack(
         [motion_axis(p[i], s[i], model.kinds[i] == "revolute") for i in range(model.nb)]
     )
@@ -309,6 +327,13 @@ def motion_step(S, qd, qdd, V_parent, A_parent):
     Returns:
         (V (6,), A (6,) or None).
     """
+    S, qd = real_array(S, "S", (6,)), real_array(qd, "qd", ())
+    if qdd is not None:
+        qdd = real_array(qdd, "qdd", ())
+    if V_parent is not None:
+        V_parent = real_array(V_parent, "V_parent", (6,))
+    if A_parent is not None:
+        A_parent = real_array(A_parent, "A_parent", (6,))
     vJ = S * qd
     V = vJ if V_parent is None else V_parent + vJ
     if qdd is None:
@@ -350,6 +375,9 @@ def body_motion(model: Model, q, qd, qdd=None, base_acceleration=None) -> BodyMo
         :class:`BodyMotion`; the accelerations (including ``base_acceleration``) give the
         classical point accelerations by :func:`point_acceleration`'s formula.
     """
+    check_model(model)
+    if base_acceleration is not None:
+        base_acceleration = real_array(base_acceleration, "base_acceleration", (6,))
     if not model.simple:
         return _body_motion_general(model, q, qd, qdd, base_acceleration)
     qd = check_q(model, qd, "qd")
@@ -427,12 +455,16 @@ def body_velocities(model: Model, q, qd):
 
 def point_position(model: Model, q, body: int, point):
     """World position of ``point`` (body frame, m) on ``body``."""
+    check_model(model)
+    body, point = check_body(model, body), real_array(point, "point", (3,))
     R, p = forward_kinematics(model, q)
     return p[body] + R[body] @ jnp.asarray(point, dtype=R.dtype)
 
 
 def point_velocity(model: Model, q, qd, body: int, point):
     """World velocity (m/s) of ``point`` (body frame) on ``body``."""
+    check_model(model)
+    body, point = check_body(model, body), real_array(point, "point", (3,))
     x = point_position(model, q, body, point)
     V = body_velocities(model, q, qd)[body]
     return V[3:] + jnp.cross(V[:3], x)
@@ -440,6 +472,10 @@ def point_velocity(model: Model, q, qd, body: int, point):
 
 def point_acceleration(model: Model, q, qd, qdd, body: int, point):
     """World (classical) acceleration of ``point`` on ``body`` (no gravity), m/s^2."""
+    check_model(model)
+    body, point = check_body(model, body), real_array(point, "point", (3,))
+    if qdd is None:
+        raise ValueError("qdd must be a real array of shape (nv,), got None")
     R, p, _, _, V, A = body_motion(model, q, qd, qdd)
     x = p[body] + R[body] @ jnp.asarray(point, dtype=R.dtype)
     w, v0 = V[body][:3], V[body][3:]

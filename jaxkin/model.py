@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.numerics import concrete
+from jaxkin.numerics import concrete, real_array
 
 __all__ = ["Joint", "Body", "Model", "JOINT_KINDS"]
 
@@ -371,11 +371,26 @@ class Model:
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
 
 
+def check_model(model, name: str = "model") -> None:
+    """ValueError naming ``name`` unless ``model`` is a :class:`Model` (for function entries)."""
+    if not isinstance(model, Model):
+        raise ValueError(f"{name} must be a jaxkin.Model, got {type(model).__name__}")
+
+
+def check_body(model: Model, body, name: str = "body") -> int:
+    """``body`` as a static body index in [0, nb); ValueError naming ``name`` otherwise."""
+    if isinstance(body, bool) or not isinstance(body, int | np.integer) or not 0 <= body < model.nb:
+        raise ValueError(f"{name} must be an integer index in [0, {model.nb}), got {body!r}")
+    return int(body)
+
+
 def check_q(model: Model, x, name: str = "q", coords: bool | None = None):
-    """x as an array of shape (nq,) (= (nb,) without ball/free joints); ValueError naming
-    ``name`` otherwise. For a velocity-like argument of a model with ball/free joints use
+    """x as a real array of shape (nq,) (= (nb,) without ball/free joints); ValueError naming
+    ``name`` otherwise (also for None, strings, complex input; ``model`` not a Model names
+    model). For a velocity-like argument of a model with ball/free joints use
     :func:`check_v` (``coords``: True for a configuration, default ``name == "q"``)."""
-    x = jnp.asarray(x)
+    check_model(model)
+    x = real_array(x, name)
     coords = name == "q" if coords is None else coords
     n = model.nq if coords else model.nv
     if x.shape != (n,):
@@ -388,8 +403,9 @@ def check_q(model: Model, x, name: str = "q", coords: bool | None = None):
 
 
 def check_v(model: Model, x, name: str = "qd"):
-    """x as an array of shape (nv,); ValueError naming ``name`` otherwise."""
-    x = jnp.asarray(x)
+    """x as a real array of shape (nv,); ValueError naming ``name`` otherwise."""
+    check_model(model)
+    x = real_array(x, name)
     if x.shape != (model.nv,):
         raise ValueError(
             f"{name} must have shape (nv,) = ({model.nv},) for this model (no batch axis: use "

@@ -91,17 +91,25 @@ def resolve(J, Jdot_qd, udd, A=None, y=None, damping=1e-3, task_damping=0.0):
     Returns:
         (qdd (n,), eps (n,) the null-space vector, N (n, n)).
     """
-    J = jnp.asarray(J)
+    J = real_array(J, "J")
+    if J.ndim != 2:
+        raise ValueError(f"J must be a 2-D (m, n) task Jacobian, got shape {J.shape}")
+    Jdot_qd = real_array(Jdot_qd, "Jdot_qd", (J.shape[0],))
+    udd = real_array(udd, "udd", (J.shape[0],))
+    task_damping = real_array(task_damping, "task_damping", ())
     Jp = damped_pinv(J, task_damping)
     N = jnp.eye(J.shape[1], dtype=J.dtype) - Jp @ J
     qdd0 = Jp @ (jnp.asarray(udd) - jnp.asarray(Jdot_qd))  # eq. (32), particular part
     if A is None:
         return qdd0, jnp.zeros_like(qdd0), N
-    A = jnp.atleast_2d(jnp.asarray(A, dtype=J.dtype))
-    y = jnp.atleast_1d(jnp.asarray(y, dtype=J.dtype))
+    if y is None:
+        raise ValueError("y must be a real array of shape (r,) when A is given, got None")
+    A = jnp.atleast_2d(real_array(A, "A").astype(J.dtype))
+    y = jnp.atleast_1d(real_array(y, "y").astype(J.dtype))
     if A.shape[1] != J.shape[1] or y.shape != (A.shape[0],):
         raise ValueError(
-            f"A must have shape (r, {J.shape[1]}) and y shape (r,), got {A.shape} and {y.shape}"
+            f"A must have shape (r, {J.shape[1]}) (as many columns as J) and y shape (r,), got "
+            f"{A.shape} and {y.shape}"
         )
     eps = damped_pinv(A @ N, damping) @ (y - A @ qdd0)  # corrected eq. (33)
     return qdd0 + N @ eps, eps, N
@@ -122,6 +130,34 @@ def zmp_constraint(mass, inertia, com_x, com_z, Jx, Jz, hx, hz, Jpsi, x_msp, g):
     Returns:
         (J_m (n,), b ()).
     """
+    mass = real_array(mass, "mass")
+    if mass.ndim != 1:
+        raise ValueError(f"mass must be a real array of shape (K,), got shape {mass.shape}")
+    (K,) = mass.shape
+
+    def like(v, nm, shape, ref):
+        v = real_array(v, nm)
+        if v.shape != shape:
+            raise ValueError(f"{nm} must have shape {shape} to match {ref}, got {v.shape}")
+        return v
+
+    inertia, com_x, com_z, hx, hz = (
+        like(v, nm, (K,), f"mass {mass.shape}")
+        for v, nm in (
+            (inertia, "inertia"),
+            (com_x, "com_x"),
+            (com_z, "com_z"),
+            (hx, "hx"),
+            (hz, "hz"),
+        )
+    )
+    Jx = real_array(Jx, "Jx")
+    if Jx.ndim != 2 or Jx.shape[0] != K:
+        raise ValueError(f"Jx must have shape (K, n) = ({K}, n) to match mass, got {Jx.shape}")
+    n = Jx.shape[1]
+    Jz = like(Jz, "Jz", (K, n), f"Jx {Jx.shape}")
+    Jpsi = like(Jpsi, "Jpsi", (K, n), f"Jx {Jx.shape}")
+    x_msp, g = real_array(x_msp, "x_msp", ()), real_array(g, "g", ())
     dx = com_x - x_msp
     J_m = (mass * dx) @ Jz - (mass * com_z) @ Jx + inertia @ Jpsi
     b = jnp.sum(mass * (hz + g) * dx) - jnp.sum(mass * hx * com_z)

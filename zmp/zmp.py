@@ -23,10 +23,11 @@ References:
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from jaxkin.dynamics import world_inertia
 from jaxkin.kinematics import body_motion
-from jaxkin.model import Model
+from jaxkin.model import Model, check_model, check_q, check_v
 from jaxkin.numerics import real_array
 from jaxkin.spatial import safe_div
 
@@ -48,6 +49,9 @@ def inertial_wrench(model: Model, q, qd, qdd):
     Returns:
         (6,) world frame: ``sum_k [c_k x f_k - dH_k; f_k]`` with ``f_k = m_k (g - a_ck)``.
     """
+    check_model(model)
+    q = check_q(model, q)
+    qd, qdd = check_v(model, qd, "qd"), check_v(model, qdd, "qdd")
     R, p, _, _, V, A = body_motion(model, q, qd, qdd)
     g = model.gravity.astype(R.dtype)
     n = jnp.zeros(3, R.dtype)
@@ -110,6 +114,12 @@ def zmp(model: Model, q, qd, qdd, planar: bool = False, ground_height=0.0):
     Returns:
         x () if ``planar`` else (x, y) (2,), m, world frame.
     """
+    check_model(model)
+    q = check_q(model, q)
+    qd, qdd = check_v(model, qd, "qd"), check_v(model, qdd, "qdd")
+    if not isinstance(planar, bool | np.bool_):
+        raise ValueError(f"planar must be a bool, got {planar!r}")
+    ground_height = real_array(ground_height, "ground_height", ())
     w = inertial_wrench(model, q, qd, qdd)
     p = zmp_from_wrench(w[3:], w[:3], ground_height=ground_height)
     return p[0] if planar else p

@@ -91,6 +91,12 @@ class Design:
         return cls(B=0.0) if variant == "uci" else cls(B=0.06)
 
 
+def _check_design(design):
+    """ValueError naming ``design`` unless it is a haptic_rivals.Design."""
+    if not isinstance(design, Design):
+        raise ValueError(f"design must be a haptic_rivals.Design, got {type(design).__name__}")
+
+
 class RivalIK(NamedTuple):
     theta: jax.Array  # (6,) rad
     valid: jax.Array  # () bool
@@ -106,6 +112,7 @@ class RivalIK(NamedTuple):
 
 def ik_full(design: Design, p, R) -> RivalIK:
     """Closed-form IK of a rival leg set (spec 11.2), all intermediates."""
+    _check_design(design)
     p, R = check_pose(p, R)
     dt = p.dtype
     L1, L2, Bm, R0, R1 = (
@@ -151,6 +158,7 @@ def ik_full(design: Design, p, R) -> RivalIK:
 
 def ik(design: Design, p, R):
     """Closed-form IK: (theta (6,) rad, valid () bool)."""
+    _check_design(design)
     s = ik_full(design, p, R)
     return s.theta, s.valid
 
@@ -160,6 +168,7 @@ def jacobian(design: Design, p, R):
 
     Row = [t^T, ((E_i - P) x t)^T] / W, t = (E_i - elbow)/L2, W = m_i.((E_i - motor) x t).
     """
+    _check_design(design)
     p, R = check_pose(p, R)
     s = ik_full(design, p, R)
     L2 = jnp.asarray(design.L2, p.dtype)
@@ -173,6 +182,7 @@ def jacobian(design: Design, p, R):
 
 def jacobian_ik(design: Design, p, R):
     """Rival Jacobian by forward-mode differentiation of the IK (check of :func:`jacobian`)."""
+    _check_design(design)
     p, R = check_pose(p, R)
 
     def th(xi):
@@ -190,6 +200,7 @@ def feasibility(
     Returns:
         dict ``reach``, ``above``, ``ball``, ``conditioning``, ``feasible`` (each () bool).
     """
+    _check_design(design)
     s = ik_full(design, p, R)
     dt = s.E.dtype
     L1, L2 = jnp.asarray(design.L1, dt), jnp.asarray(design.L2, dt)
@@ -212,6 +223,7 @@ def feasibility(
 
 def feasible(design: Design, p, R, **kw):
     """() bool: the rival pose is feasible (keywords as :func:`feasibility`)."""
+    _check_design(design)
     return feasibility(design, p, R, **kw)["feasible"]
 
 
@@ -221,6 +233,7 @@ def reference_pose(design: Design, dtype=float):
     theta_R = 45 deg, theta_L = 135 deg, beta = 0: the tip is at in-plane height
     L1 sin 45 + sqrt(L2^2 - (B/2 + L1 cos 45)^2) above M_i, with R = I and p on the axis.
     """
+    _check_design(design)
     L1, L2, Bm = (jnp.asarray(x, dtype) for x in (design.L1, design.L2, design.B))
     c = jnp.cos(jnp.asarray(np.pi / 4, dtype))
     z = L1 * c + safe_sqrt(L2 * L2 - (0.5 * Bm + L1 * c) ** 2, _TINY)

@@ -38,7 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import jaxkin as jk
-from jaxkin.numerics import concrete
+from jaxkin.numerics import concrete, real_array
 
 __all__ = [
     "Design",
@@ -133,7 +133,7 @@ def _check_design(design: Design):
 
 
 def _check_q(q, n=6, name="q"):
-    q = jnp.asarray(q)
+    q = real_array(q, name)
     if q.shape != (n,):
         raise ValueError(
             f"{name} must have shape ({n},) (no batch axis: use jax.vmap), got {q.shape}"

@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import closure, spatial
-from jaxkin.numerics import safe_sqrt
+from jaxkin.numerics import real_array, safe_sqrt
 
 __all__ = [
     "Design",
@@ -94,7 +94,18 @@ def check_length(name, value, positive=True):
 def leg_angles_as_arrays(design, names=("delta", "eps")):
     """Check the per-leg angle fields ``names`` of a frozen design (shape (3,), radians) and store
     concrete tuples/lists as float arrays; traced values pass unchecked. Raises ValueError naming
-    the field."""
+    the field (``design`` itself when it is not a design dataclass with those fields)."""
+    if not isinstance(names, tuple | list) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"names must be a tuple of design field names, got {names!r}")
+    if (
+        not dataclasses.is_dataclass(design)
+        or isinstance(design, type)
+        or not all(hasattr(design, n) for n in names)
+    ):
+        raise ValueError(
+            f"design must be a mechanism Design with the angle fields {tuple(names)}, got "
+            f"{type(design).__name__}"
+        )
     for name in names:
         v = getattr(design, name)
         if isinstance(v, (tuple, list, np.ndarray)):
@@ -168,14 +179,20 @@ class Design:
         return self.R0 - self.SL1
 
 
+def _check_design(design):
+    """ValueError naming ``design`` unless it is a pantograph_haptic.Design."""
+    if not isinstance(design, Design):
+        raise ValueError(f"design must be a pantograph_haptic.Design, got {type(design).__name__}")
+
+
 def _dtype(*xs):
     return jnp.result_type(*[jnp.asarray(x) for x in xs], float)
 
 
 def check_pose(p, R):
     """(p (3,), R (3, 3)) as arrays of one float dtype; ValueError naming p or R on a bad shape."""
-    p = jnp.asarray(p)
-    R = jnp.asarray(R)
+    p = real_array(p, "p")
+    R = real_array(R, "R")
     if p.shape != (3,):
         raise ValueError(f"p must have shape (3,) (metres, base frame), got {p.shape}")
     if R.shape != (3, 3):
@@ -185,12 +202,16 @@ def check_pose(p, R):
 
 
 def _check_branch(branch):
-    if isinstance(branch, bool) or branch not in BRANCHES:
+    if (
+        isinstance(branch, bool)
+        or not isinstance(branch, int | np.integer)
+        or branch not in BRANCHES
+    ):
         raise ValueError(f"branch must be 0 (working root) or 1 (other root), got {branch!r}")
 
 
 def _check_theta(theta):
-    theta = jnp.asarray(theta)
+    theta = real_array(theta, "theta")
     if theta.shape != (6,):
         raise ValueError(
             f"theta must have shape (6,) (th11, th21, th12, th22, th13, th23 in rad), got {theta.shape}"
@@ -270,6 +291,7 @@ def ik_full(design: Design, p, R, branch: int = 0) -> IKSolution:
     Returns:
         IKSolution; at unreachable poses every value stays finite and ``valid`` is False.
     """
+    _check_design(design)
     _check_branch(branch)
     p, R = check_pose(p, R)
     dt = p.dtype
@@ -344,6 +366,7 @@ def ik(design: Design, p, R, branch: int = 0):
     Returns:
         (theta (6,) rad ordered (th11, th21, th12, th22, th13, th23), valid () bool).
     """
+    _check_design(design)
     sol = ik_full(design, p, R, branch)
     return sol.theta, sol.valid
 
@@ -364,6 +387,7 @@ def reciprocal_screws(design: Design, p, R, branch: int = 0):
         (t (3, 2, 3) unit line directions [leg, motor], W (3, 2) = n_i.((Q_i - M'_i) x t), m,
         sol the IKSolution).
     """
+    _check_design(design)
     sol = ik_full(design, p, R, branch)
     Q, E = sol.Q, sol.E
     nN = jnp.cross(Q - E, sol.h)  # (P23) normal of the plane through Q and the alpha axis
@@ -391,6 +415,7 @@ def jacobian(design: Design, p, R, branch: int = 0):
     Returns:
         J (6, 6), columns multiplying (v_P; omega) in {b}, lengths in metres.
     """
+    _check_design(design)
     p, R = check_pose(p, R)
     t, W, sol = reciprocal_screws(design, p, R, branch)
     mom = jnp.cross((sol.Q - p)[:, None, :], t)
@@ -404,6 +429,7 @@ def jacobian_ik(design: Design, p, R, branch: int = 0):
 
     Column k perturbs v_P (k < 3) or omega by a left rotation increment exp([xi]x) R (k >= 3).
     """
+    _check_design(design)
     p, R = check_pose(p, R)
 
     def th(xi):
@@ -421,6 +447,7 @@ def singularity_measures(design: Design, p, R, branch: int = 0) -> dict:
         ``min_s`` (the smallest s_i of (P2); 0 at the bar-normal case), ``min_line_angle`` (the
         smallest angle between the two lines of a leg, rad).
     """
+    _check_design(design)
     p, R = check_pose(p, R)
     t, W, sol = reciprocal_screws(design, p, R, branch)
     mom = jnp.cross((sol.Q - p)[:, None, :], t)
@@ -509,6 +536,7 @@ def feasibility(
     Returns:
         dict F1..F7 and ``feasible`` (their conjunction).
     """
+    _check_design(design)
     sol = ik_full(design, p, R, branch)
     dt = sol.Q.dtype
     L1, L2, L3 = (jnp.asarray(x, dt) for x in (design.L1, design.L2, design.L3))
@@ -541,6 +569,7 @@ def feasibility(
 
 def feasible(design: Design, p, R, **kw):
     """() bool: the pose passes the feasibility test of spec 9.1 (keywords as :func:`feasibility`)."""
+    _check_design(design)
     return feasibility(design, p, R, **kw)["feasible"]
 
 
@@ -583,6 +612,7 @@ def feasibility_margins(
     References:
         Spec pantograph_haptic.md 9.1 (the checks), 3.2 (P2) (s_i).
     """
+    _check_design(design)
     sol = ik_full(design, p, R, branch)
     p, R = check_pose(p, R)
     dt = sol.Q.dtype
@@ -634,6 +664,7 @@ def smooth_feasible(design: Design, p, R, temperature=0.02, **kw):
     Returns:
         () the smooth margin.
     """
+    _check_design(design)
     m = jnp.concatenate(list(feasibility_margins(design, p, R, **kw).values()))
     return -temperature * jax.nn.logsumexp(-m / temperature)
 
@@ -647,6 +678,7 @@ def sphere_centres(design: Design, theta):
     Returns:
         (Q (3, 3) m, ok () bool: L2 >= L1 |sin theta_p| on every leg).
     """
+    _check_design(design)
     theta = _check_theta(theta)
     dt = theta.dtype
     L1, L2 = jnp.asarray(design.L1, dt), jnp.asarray(design.L2, dt)
@@ -686,6 +718,7 @@ def distance_residual(design: Design, alpha, Q):
     Returns:
         (F (3,) m^2, J_F (3, 3) = dF/dalpha).
     """
+    _check_design(design)
     oQ, doQ = _oQ(design, alpha)
     F, rows = [], []
     for j, k in _PAIRS:
@@ -707,6 +740,7 @@ def _triangle_frame(X):
 
 def pose_from_alpha(design: Design, alpha, Q):
     """(P10-P16, corrected): the pose (p, R) that carries the handle triangle oQ(alpha) onto Q."""
+    _check_design(design)
     oQ, _ = _oQ(design, alpha)
     Fo = _triangle_frame(oQ)
     Fb = _triangle_frame(Q)
@@ -720,6 +754,7 @@ def assembly_mode(design: Design, alpha, Q):
 
     Two solutions with different labels are separated by a direct-kinematic singularity.
     """
+    _check_design(design)
     _, JF = distance_residual(design, alpha, Q)
     return jnp.sign(jnp.linalg.det(JF))
 
@@ -735,6 +770,7 @@ def reference_pose(design: Design, dtype=None):
     Returns:
         (p (3,), R (3, 3), alpha (3,)).
     """
+    _check_design(design)
     dt = dtype or _dtype(design.L1)
     L1, L2, L3 = (jnp.asarray(x, dt) for x in (design.L1, design.L2, design.L3))
     c0 = (jnp.asarray(design.R1, dt) - jnp.asarray(design.RQ, dt)) / L3
@@ -749,6 +785,7 @@ def reference_pose(design: Design, dtype=None):
 
 def reference_mode(design: Design, dtype=None):
     """Assembly-mode label of the reference configuration theta_ref."""
+    _check_design(design)
     _, _, alpha = reference_pose(design, dtype)
     Q, _ = sphere_centres(design, reference_theta(alpha.dtype))
     return assembly_mode(design, alpha, Q)
@@ -756,6 +793,7 @@ def reference_mode(design: Design, dtype=None):
 
 def cold_start_alpha(design: Design, theta):
     """Cold-start seed of spec 4.4: handle parallel to the base above the centroid of the Q_i."""
+    _check_design(design)
     theta = _check_theta(theta)
     dt = theta.dtype
     Q, _ = sphere_centres(design, theta)
@@ -870,6 +908,7 @@ def fk_solve(
         FKResult. Derivatives of p and R with respect to theta and the design are the implicit
         ones (dx = J^-1 dtheta), not derivatives of the iterations.
     """
+    _check_design(design)
     _check_mode(mode)
     theta = _check_theta(theta)
     dt = theta.dtype
@@ -942,6 +981,7 @@ def fk(
     on the working branch, or (mode="reference", the default) when the solution found lies in a
     different assembly mode from the reference configuration. See :func:`fk_solve`.
     """
+    _check_design(design)
     r = fk_solve(design, theta, guess, mode=mode, max_iter=max_iter, tol=tol, theta_tol=theta_tol)
     return r.p, r.R, r.converged
 
@@ -963,6 +1003,7 @@ def fk_continuation(
     previous alpha, starting from the closed-form reference alpha. ``converged`` of the result
     also requires every intermediate step to have been validated.
     """
+    _check_design(design)
     theta = _check_theta(theta)
     dt = theta.dtype
     if not isinstance(n_steps, int) or n_steps < 1:
@@ -1002,6 +1043,7 @@ def fk_multistart(
     Seeds alpha on an n_grid^3 grid of +-span around the reference alpha and keeps the validated
     solution whose p is closest to ``p_ref`` (default: the reference pose).
     """
+    _check_design(design)
     theta = _check_theta(theta)
     dt = theta.dtype
     if not isinstance(n_grid, int) or n_grid < 1:

@@ -41,6 +41,7 @@ import numpy as np
 import jaxkin as jk
 from jaxkin import indices
 from jaxkin import kic as _kic
+from jaxkin.numerics import real_array
 
 __all__ = [
     "VARIANTS",
@@ -278,6 +279,12 @@ class Design:
         )  # fmt: skip
 
 
+def _check_design(design):
+    """ValueError naming ``design`` unless it is a redundant_arm.Design."""
+    if not isinstance(design, Design):
+        raise ValueError(f"design must be a redundant_arm.Design, got {type(design).__name__}")
+
+
 def _scale_leg(leg: Leg, s):
     """Spec 10-E5 lever scaling: base points radially, forearm points, upper-arm lateral offsets."""
     P = leg.P * s if leg.proximal == 0 else leg.P * jnp.array([1.0, s])
@@ -287,11 +294,13 @@ def _scale_leg(leg: Leg, s):
 
 def scale_levers(design: Design, s) -> Design:
     """The design with lever offsets scaled by s (spec 10-E5; the serial capacity is not changed)."""
+    _check_design(design)
     return design.replace(legs=tuple(_scale_leg(leg, s) for leg in design.legs))
 
 
 def with_leg_masses(design: Design, m_c=20.0, I_c=0.5, s_c=0.25, m_r=10.0, I_r=0.25, s_r=0.25):
     """The design with the same cylinder and rod inertia on every leg (spec 2.2, 10-E5 defaults)."""
+    _check_design(design)
     f = lambda x: jnp.asarray(x, float)
     legs = tuple(
         dataclasses.replace(leg, m_c=f(m_c), I_c=f(I_c), s_c=f(s_c), m_r=f(m_r), I_r=f(I_r),
@@ -306,6 +315,7 @@ def rotate(design: Design, alpha) -> Design:
 
     Postures map as theta1 -> theta1 + alpha (spec T8); body-fixed points are unchanged.
     """
+    _check_design(design)
     c, s = jnp.cos(alpha), jnp.sin(alpha)
     R = jnp.array([[c, -s], [s, c]])
     legs = tuple(
@@ -317,6 +327,7 @@ def rotate(design: Design, alpha) -> Design:
 
 def limits(design: Design):
     """(N_A,) actuator capacities: N for linear actuators, N m for the serial arm's revolutes."""
+    _check_design(design)
     if design.revolute:
         return jnp.asarray(design.torque_limit)
     return jnp.stack([jnp.asarray(leg.limit) for leg in design.legs])
@@ -331,7 +342,7 @@ def _rot(a):
 
 
 def _check_q(q):
-    q = jnp.asarray(q)
+    q = real_array(q, "q")
     if q.shape != (2,):
         raise ValueError(
             f"q must have shape (2,) = (theta1, theta2) rad (no batch axis: use jax.vmap), got {q.shape}"
@@ -350,6 +361,7 @@ def point_kic(design: Design, q, body: int, p):
     Returns:
         (x (2,) m base frame, G (2, 2) = dx/dq, H (2, 2, 2)).
     """
+    _check_design(design)
     q = _check_q(q)
     dt = q.dtype
     p = jnp.asarray(p, dt)
@@ -389,6 +401,7 @@ class LegKIC(NamedTuple):
 
 def leg_kic(design: Design, q, leg: Leg) -> LegKIC:
     """Length, angle and their first- and second-order KICs of one leg (spec 3.3, closed form)."""
+    _check_design(design)
     q = _check_q(q)
     dt = q.dtype
     P, GP, HP = point_kic(design, q, leg.proximal, leg.P)
@@ -431,6 +444,7 @@ class ArmKIC(NamedTuple):
 
 def kic_all(design: Design, q) -> ArmKIC:
     """Hand, actuator and open-tree KICs with respect to q = (theta1, theta2) (spec 3.2-3.3)."""
+    _check_design(design)
     q = _check_q(q)
     dt = q.dtype
     u, J, H_u = point_kic(design, q, 2, jnp.stack([design.l2, 0.0 * design.l2]))
@@ -456,6 +470,7 @@ def kic_all(design: Design, q) -> ArmKIC:
 
 def kic(design: Design, q):
     """(J = G_q^u (2, 2), H_qq^u (2, 2, 2), G_q^A (N_A, 2), H_qq^A (N_A, 2, 2)) at q."""
+    _check_design(design)
     k = kic_all(design, q)
     return k.J, k.H_u, k.G_A, k.H_A
 
@@ -470,6 +485,7 @@ def build(design: Design) -> jk.Model:
     proximal body) and a rod (prismatic l along the cylinder). Coordinates phi as in
     :class:`ArmKIC`.
     """
+    _check_design(design)
     z = jnp.zeros((), jnp.asarray(design.l1).dtype)
     joints = [
         jk.Joint("revolute", _AXIS, -1),
@@ -539,6 +555,7 @@ def dynamics(design: Design, q, chart=None):
     Returns:
         (I* (2, 2), P* (2, 2, 2), tau_g (2,)): tau = I* qdd + qd^T P* qd + tau_g in the chart.
     """
+    _check_design(design)
     return _dyn(design, _chart(design, q, chart))
 
 
@@ -560,6 +577,7 @@ def hand_dynamics(design: Design, q, chart=None):
         ud^T P*_uuu ud + T_u^g (+ the force on the environment). ok is False at a hand
         singularity (arrays replaced by finite stand-ins).
     """
+    _check_design(design)
     k = _chart(design, q, chart)
     Iq, Pq, tq = _dyn(design, k)
     Gi, Hi, ok = _guarded_inverse(k.J, k.H_u)
@@ -588,6 +606,7 @@ def actuator_loads(design: Design, q, chart=None):
     Returns:
         (G_Au (2, N_A): T_A = G_Au^T T_u, tau_g_A (N_A,), valid (bool: Gram matrix regular)).
     """
+    _check_design(design)
     k = _chart(design, q, chart)
     _, _, tq = _dyn(design, k)
     D, ok = _distribution(design, k.G_A)
@@ -610,6 +629,7 @@ def actuator_dynamics(design: Design, q, chart=None):
     Returns:
         (I*_Au (N_A, 2), P*_Auu (N_A, 2, 2), tau_g_A (N_A,), G_Au (2, N_A), valid, hand_ok).
     """
+    _check_design(design)
     return _actuator(design, q, chart)[:6]
 
 
@@ -621,6 +641,7 @@ def capacities_detail(design: Design, q, chart=None) -> dict:
     ``tau_g_A``, ``G_Au``, ``valid`` (Gram matrix regular), ``hand_ok`` (J regular),
     ``lengths``, ``G_A`` (w.r.t. the chart).
     """
+    _check_design(design)
     I_Au, P_Auu, tg, G_Au, ok, hand_ok, k, Gi = _actuator(design, q, chart)
     lim = limits(design).astype(tg.dtype)
     W = design.W.astype(tg.dtype)
@@ -635,6 +656,7 @@ def capacities_detail(design: Design, q, chart=None) -> dict:
 
 def capacities(design: Design, q):
     """(load N, velocity m/s, acceleration m/s^2) capability indices at q (spec 6; W from design)."""
+    _check_design(design)
     d = capacities_detail(design, q)
     return d["load"].value, d["velocity"].value, d["acceleration"].value
 
@@ -644,6 +666,7 @@ def capacities(design: Design, q):
 
 def workspace_grid(design: Design, step_deg: float = 1.0, theta2_min_deg=None):
     """(n, 2) grid of postures over the design's workspace box, end points included (rad)."""
+    _check_design(design)
     ws = np.asarray(design.workspace, float)
     if theta2_min_deg is not None:
         ws = ws.copy()
@@ -658,6 +681,7 @@ def workspace_grid(design: Design, step_deg: float = 1.0, theta2_min_deg=None):
 def sizing_at(design: Design, q, F_req=100.0, V_req=1.0, A_req=2.0):
     """Per-posture required capacities (spec 7): dict of (N_A,) arrays gravity, load, vel_paper,
     vel_tight, acc (independent of the current limits)."""
+    _check_design(design)
     I_Au, P_Auu, tg, G_Au, ok, hand_ok = actuator_dynamics(design, q)
     W = design.W.astype(tg.dtype)
     bad = ~(ok & hand_ok)
@@ -683,6 +707,7 @@ def size_actuators(design: Design, grid, F_req=100.0, V_req=1.0, A_req=2.0, mode
         vel_tight, acc and velocity (= vel_<mode>). Evaluated with ``jax.vmap``; call it outside
         ``jit`` or inside, as you like.
     """
+    _check_design(design)
     if mode not in indices.SIZING_VELOCITY_MODES:
         raise ValueError(f"mode must be one of {indices.SIZING_VELOCITY_MODES}, got {mode!r}")
     grid = jnp.asarray(grid)

@@ -52,7 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import closure, spatial
-from jaxkin.numerics import concrete, guard, safe_sqrt
+from jaxkin.numerics import concrete, guard, real_array, safe_sqrt
 
 __all__ = [
     "Design",
@@ -180,8 +180,13 @@ def _check_design(design):
 
 
 def _check_shape(name, x, shape):
-    if jnp.shape(x) != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {jnp.shape(x)}")
+    try:
+        sh = jnp.shape(x) if x is not None and not isinstance(x, str | bytes) else None
+    except (TypeError, ValueError):
+        sh = None
+    if sh != shape:
+        raise ValueError(f"{name} must have shape {shape}, got {sh if sh is not None else x!r}")
+    real_array(x, name, shape)  # the dtype: real (complex, strings, objects named)
 
 
 def branch_sigma(branch) -> tuple[int, int, int]:
@@ -260,6 +265,7 @@ def plate_axes_local(design):
 def plate_axes(design, R):
     """Plate axes s3^(m) = R v_m as rows (3, 3), world frame (paper eq. 17)."""
     V = plate_axes_local(design)
+    _check_shape("R", R, (3, 3))
     return jnp.stack([R @ V[m] for m in range(3)])
 
 
@@ -622,6 +628,8 @@ def plate_wrenches(
         )
     if not isinstance(parallel_axis, bool):
         raise ValueError(f"parallel_axis must be a Python bool, got {parallel_axis!r}")
+    _check_shape("plate_offset", plate_offset, ())
+    _check_shape("g", g, ())
     lever = subject.com_height + plate_offset
     Ip = jnp.stack([subject.Ixx, subject.Iyy, subject.Izz]).astype(_dtype(R))
     if parallel_axis:
@@ -640,7 +648,7 @@ def plate_wrenches(
 
 
 def _as_vec3(name, x, dtype):
-    x = jnp.asarray(x, dtype)
+    x = real_array(x, name).astype(dtype)
     if x.shape == ():
         return jnp.broadcast_to(x, (3,))
     _check_shape(name, x, (3,))
@@ -712,6 +720,7 @@ def damper_subject_torque(design, R, omega, damping, branch=0, sign="physical"):
     if sign not in ("physical", "paper"):
         raise ValueError(f"sign must be 'physical' or 'paper', got {sign!r}")
     _check_shape("omega", omega, (3,))
+    _check_shape("damping", damping, ())
     G = jacobian(design, R, branch)
     T = damping * (G.T @ (G @ omega))
     return T if sign == "physical" else -T
@@ -722,6 +731,7 @@ def damper_subject_torque(design, R, omega, damping, branch=0, sign="physical"):
 
 def plate_from_axes(design, S3):
     """R = [n o a] from all three plate axes (paper eq. 18, 120 deg spacing). S3 rows (3, 3)."""
+    _check_design(design)
     _check_shape("S3", S3, (3, 3))
     sa3, ca3 = jnp.sin(design.alpha3), jnp.cos(design.alpha3)
     n = (S3[1] - S3[2]) / (jnp.sqrt(3.0) * sa3)
@@ -738,6 +748,8 @@ def _orthonormalize(R, steps=2):
 
 def plate_from_two_axes(design, g1, g2):
     """R = [g1 g2 g1xg2][v1 v2 v1xv2]^{-1}, re-orthonormalised (spec 4.2); exact if g1.g2 = k3."""
+    _check_shape("g1", g1, (3,))
+    _check_shape("g2", g2, (3,))
     V = plate_axes_local(design).astype(_dtype(g1))
     v1, v2 = V[0], V[1]
     Gm = jnp.stack([g1, g2, jnp.cross(g1, g2)], axis=1)
@@ -809,6 +821,10 @@ def select_by_theta13(design, R_candidates, valid, th13, branch=0):
         (R (3, 3), valid): valid is False when no candidate is valid.
     """
     _check_shape("R_candidates", R_candidates, (2, 3, 3))
+    _check_shape("valid", valid, (2,))
+    if not jnp.issubdtype(jnp.result_type(valid), jnp.bool_):
+        raise ValueError(f"valid must be a (2,) bool array, got dtype {jnp.result_type(valid)}")
+    _check_shape("th13", th13, ())
     errs = []
     for i in range(2):
         th, ok = ik(design, R_candidates[i], branch)
@@ -881,8 +897,9 @@ def fk_track(design, theta_in, R0=None, iters=30):
     _check_design(design)
     _check_shape("theta_in", theta_in, (3,))
     dtype = _dtype(theta_in)
+    if R0 is not None:
+        _check_shape("R0", R0, (3, 3))
     R0 = jnp.eye(3, dtype=dtype) if R0 is None else jnp.asarray(R0, dtype)
-    _check_shape("R0", R0, (3, 3))
     if not isinstance(iters, int) or iters < 1:
         raise ValueError(f"iters must be a positive int, got {iters!r}")
     tol = 1e-10 if dtype == jnp.float64 else 1e-4

@@ -181,3 +181,119 @@ def test_configuration_names_bad_arguments():
     q1 = cfg.integrate(m, _QFB, _VFB, 0.5)
     np.testing.assert_allclose(cfg.difference(m, _QFB, q1), 0.5 * _VFB, rtol=0, atol=1e-6)
     assert jk.random_configuration is cfg.random_configuration
+
+
+def test_core_model_functions_name_bad_arguments():
+    """Entry checks of the Model-taking core (found by the fuzz examples of fuzz_examples.py)."""
+    import jaxkin as jk
+    from jaxkin import dynamics, kinematics
+
+    from .fuzz_examples import _F3, _Q3, _QD3, _QDD3, chain3
+
+    m = chain3()
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        jk.rnea(None, _Q3, _QD3, _QDD3)  # was AttributeError
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        jk.mass_matrix(None, _Q3)  # was AttributeError ('NoneType' has no attribute 'simple')
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        jk.forward_kinematics(None, _Q3)
+    with pytest.raises(ValueError, match="q must be a real array"):
+        jk.point_jacobian(m, "abc", 2)  # was TypeError from inside JAX
+    with pytest.raises(ValueError, match="qd must be a real array"):
+        jk.kinetic_energy(m, _Q3, _QD3 + 1j)
+    with pytest.raises(ValueError, match=r"qdd must have shape \(nv,\)"):
+        jk.rnea(m, _Q3, _QD3, _QDD3[:2])
+    with pytest.raises(ValueError, match="qdd must be a real array"):
+        jk.rnea(m, _Q3, _QD3, None)  # was TypeError ('NoneType' object is not subscriptable)
+    with pytest.raises(ValueError, match=r"point must be a real array of shape \(3,\)"):
+        jk.point_position(m, _Q3, 2, np.zeros(2))  # was TypeError from dot_general
+    with pytest.raises(ValueError, match="body must be an integer index"):
+        jk.point_velocity(m, _Q3, _QD3, np.ones(2), np.zeros(3))  # was a silent broadcast
+    with pytest.raises(ValueError, match="f_ext must be a real array"):
+        jk.rnea(m, _Q3, _QD3, _QDD3, "abc")
+    with pytest.raises(ValueError, match="tau must have shape"):
+        jk.forward_dynamics(m, _Q3, _QD3, np.zeros(2), _F3)  # was TypeError from the solve
+    with pytest.raises(ValueError, match=r"base_acceleration must be a real array of shape \(6,\)"):
+        kinematics.body_motion(m, _Q3, _QD3, _QDD3, np.zeros(3))
+    with pytest.raises(ValueError, match=r"origin must be a real array of shape \(3,\)"):
+        kinematics.joint_frame(None, None, np.eye(3), None, np.array([0.0, 0.0, 1.0]), 0.3, True)
+    with pytest.raises(ValueError, match="R_parent and p_parent"):
+        kinematics.joint_frame(np.eye(3), None, np.eye(3), np.zeros(3), np.eye(3)[2], 0.3, True)
+    with pytest.raises(ValueError, match=r"q must be a real array of shape \(\)"):
+        kinematics.joint_frame(None, None, np.eye(3), np.zeros(3), np.eye(3)[2], np.ones(2), True)
+    with pytest.raises(ValueError, match=r"V must be a real array of shape \(6,\)"):
+        dynamics.body_force(1.0, np.zeros(3), np.eye(3), np.zeros(3), np.zeros(6))
+    with pytest.raises(ValueError, match=r"R must be a real array of shape \(3, 3\)"):
+        dynamics.world_inertia(1.0, np.zeros(3), np.eye(3), None, np.zeros(3))
+    with pytest.raises(ValueError, match="timestep must be a positive finite number"):
+        jk.export.to_mjcf(m, timestep=-0.001)
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        jk.export.to_osim(None)
+    # values unchanged, still traceable; integer coordinates are promoted to floats
+    tau = jax.jit(lambda q: jk.rnea(m, q, _QD3, _QDD3))(_Q3)
+    np.testing.assert_allclose(tau, jk.rnea(m, _Q3, _QD3, _QDD3), rtol=0, atol=1e-12)
+    R, p = jk.forward_kinematics(m, np.zeros(3, dtype=np.int32))
+    np.testing.assert_allclose(R[0], np.eye(3), rtol=0, atol=0)
+    assert jnp_dtype_is_float(p)
+
+
+def jnp_dtype_is_float(x):
+    return np.issubdtype(np.asarray(x).dtype, np.floating)
+
+
+def test_zmp_and_impact_model_functions_name_bad_arguments():
+    from impact import internal
+    from zmp import nullspace
+
+    from .fuzz_examples import _Q3, _QD3, _QDD3, chain3
+
+    zmp_mod = importlib.import_module("zmp.zmp")
+    m = chain3()
+    with pytest.raises(ValueError, match="qdd must be a real array"):
+        zmp_mod.zmp(m, _Q3, _QD3, None)  # was TypeError
+    with pytest.raises(ValueError, match="q must be a real array"):
+        zmp_mod.zmp(m, _Q3 + 1j, _QD3, _QDD3)  # was a ValueError naming 'force'
+    with pytest.raises(ValueError, match="J must be a 2-D"):
+        nullspace.resolve(np.ones((2, 2, 3)), np.zeros(2), np.zeros(2))  # named 'A' before
+    with pytest.raises(ValueError, match=r"udd must be a real array of shape \(2,\)"):
+        nullspace.resolve(np.ones((2, 3)), np.zeros(2), np.zeros(0))  # was TypeError
+    with pytest.raises(ValueError, match="hz must be a real array"):
+        nullspace.zmp_constraint(
+            *(np.ones(2),) * 4,
+            np.ones((2, 3)),
+            np.ones((2, 3)),
+            np.ones(2),
+            None,
+            np.ones((2, 3)),
+            0.0,
+            9.81,
+        )  # was TypeError
+    with pytest.raises(ValueError, match="contact_point must be a real array"):
+        internal.contact_wrench(m, _Q3, 2, np.ones(3), "abc")  # was a ValueError of float()
+    with pytest.raises(ValueError, match=r"contact_impulse must be a real array"):
+        internal.joint_impulses(m, _Q3, _QD3, 2, None)
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        internal.joint_impulses(None, _Q3, _QD3, 2, np.ones(3))
+
+
+def test_mechanism_entry_checks_name_bad_arguments():
+    from jaxkin.mechanisms import landing_body as lb
+    from jaxkin.mechanisms import pantograph_haptic as ph
+    from jaxkin.mechanisms import redundant_arm as ra
+    from jaxkin.mechanisms import spherical_module as sm
+
+    d = sm.Design()
+    with pytest.raises(ValueError, match="R must"):
+        sm.ik(d, np.eye(3) + 0j)  # was a complex result
+    with pytest.raises(ValueError, match="omega must"):
+        sm.dyad_joint_rates(d, np.eye(3), "abc")
+    dp = ph.Design()
+    p, R, _ = ph.reference_pose(dp)
+    with pytest.raises(ValueError, match="p must be a real array"):
+        ph.ik(dp, None, R)  # was ValueError of jnp.array(None)
+    with pytest.raises(ValueError, match="branch must be 0"):
+        ph.ik(dp, p, R, np.zeros(2))  # was the ambiguous truth value of an array
+    with pytest.raises(ValueError, match="q must be a real array"):
+        lb.link_directions("abc")
+    with pytest.raises(ValueError, match="q must be a real array"):
+        ra.kic(ra.Design.paper("redundant4"), np.array([0.3, 1.5]) + 1j)
