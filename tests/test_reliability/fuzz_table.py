@@ -22,10 +22,8 @@ with a reason), keyed by ``module.qualname`` of its defining module.
 from __future__ import annotations
 
 import collections
-import dataclasses
 import signal
 import warnings
-from collections.abc import Callable
 
 import jax
 import numpy as np
@@ -34,65 +32,20 @@ TIME_LIMIT_S = 60.0
 NEGATIVE_NAMES = ("length", "mass", "inertia", "radius", "height", "dt", "fc_hz", "fs_hz", "T")
 
 
-@dataclasses.dataclass(frozen=True)
-class Fuzz:
-    """A valid call ``example() -> (args dict by parameter name)``; ``only``: parameters to mutate."""
-
-    example: Callable[[], dict]
-    only: tuple = ()
-    positional: tuple = ()  # parameters passed positionally (a *args signature)
-
-
-@dataclasses.dataclass(frozen=True)
-class Covered:
-    by: str
-
-
-@dataclasses.dataclass(frozen=True)
-class Pending:
-    reason: str
-
-
-# ----------------------------------------------------------------------------- examples
-
-_R = np.array([[0.36, 0.48, -0.8], [-0.8, 0.6, 0.0], [0.48, 0.64, 0.6]])
-_V6 = np.array([0.1, -0.2, 0.3, 1.0, 2.0, -0.5])
-_V3 = np.array([0.3, -0.2, 0.5])
-
-
-def _ex(**kw):
-    return lambda: kw
-
-
-_MODELS = {}
-
-
-def _free_ball():
-    """A 2-body tree: a free base and a ball joint (nq = 11, nv = 9), built once."""
-    if not _MODELS:
-        import jaxkin as jk
-
-        _MODELS["m"] = jk.Model.from_tree(
-            [jk.Joint("free"), jk.Joint("ball", parent=0, origin=(0.1, 0.0, 0.3))],
-            [
-                jk.Body(2.0, com=(0.0, 0.0, 0.1), inertia=(0.1, 0.2, 0.3)),
-                jk.Body(1.0, com=(0.0, 0.05, 0.2), inertia=(0.05, 0.05, 0.02)),
-            ],
-        )
-    return _MODELS["m"]
-
-
-_QFB = np.array([0.1, -0.2, 0.3, 0.9, 0.1, -0.3, 0.2, 0.8, 0.2, 0.1, -0.4])
-_QFB = np.concatenate(
-    [_QFB[:3], _QFB[3:7] / np.linalg.norm(_QFB[3:7]), _QFB[7:] / np.linalg.norm(_QFB[7:])]
+from .fuzz_base import (  # noqa: E402  (the entry types and shared examples)
+    _Q4,
+    _QFB,
+    _R,
+    _V3,
+    _V6,
+    _VFB,
+    Covered,
+    Fuzz,
+    Pending,
+    _ex,
+    _free_ball,
+    _model_ex,
 )
-_VFB = np.array([0.1, -0.2, 0.3, 0.5, -0.1, 0.2, 0.3, 0.1, -0.2])
-_Q4 = np.array([0.9, 0.1, -0.3, 0.2]) / np.linalg.norm([0.9, 0.1, -0.3, 0.2])
-
-
-def _model_ex(**kw):
-    return lambda: {"model": _free_ball(), **kw}
-
 
 TABLE: dict = {
     # jaxkin.spatial
@@ -225,10 +178,29 @@ _PENDING_NAMES = {
 }
 
 
+# what the remaining examples need, where the generic reason above does not say it
+_PENDING_REASONS = {
+    "jaxkin.batched.": "multi-device batching (jaxkin/batched.py is another helper's file this "
+    "round): needs batched (N, nq) states and a device list",
+    "jaxkin.data_paths.external_dir": "a path helper (no array input): needs the data folder",
+    "jaxkin.mechanisms.gait_chain.clinical.gait_from_c3d": "needs a C3D trial (reader_fuzz.py "
+    "damages the files themselves)",
+    "jaxkin.mechanisms.gait_chain.markers.read_subject_toml": "needs a TOML file",
+    "jaxkin.optimize.": "needs an optax optimizer and a loss; minimize is fuzzed",
+    "jaxkin.workspace.": "needs a workspace function and a grid (seconds per call)",
+    "jaxkin.sweep.percentiles_from_sketch": "needs a sketch from a sweep's reductions",
+    "jaxkin.smoothing.spline_evaluate": "needs a spline_fit result dict",
+}
+
+
 def pending(names) -> dict:
     """``Pending`` entries for ``names`` (explicit: new functions must be added to PENDING)."""
     out = {}
     for n in names:
+        special = [r for p, r in _PENDING_REASONS.items() if n.startswith(p)]
+        if special:
+            out[n] = Pending(special[0])
+            continue
         reason = next(
             r
             for p, r in sorted(_PENDING_NAMES.items(), key=lambda x: -len(x[0]))
@@ -238,8 +210,15 @@ def pending(names) -> dict:
     return out
 
 
+from .fuzz_examples import EXAMPLES, TODO_FAILURES  # noqa: E402  (core, impact, zmp, mechanisms...)
 from .pending_names import PENDING  # noqa: E402  (the explicit list, generated once)
 
+TABLE.update({k: e for k, e in EXAMPLES.items() if k not in PENDING})
+for _k, _n in TODO_FAILURES.items():
+    TABLE[_k] = Pending(
+        f"example ready (fuzz_examples.EXAMPLES); {_n} fuzz inputs still fail: the library's "
+        "entry checks are to be added"
+    )
 TABLE.update({k: v for k, v in pending(PENDING).items() if k not in TABLE})
 
 # failures in files this branch may not edit (core files); see the report for the fixes
@@ -285,7 +264,9 @@ def _alarm(signum, frame):
     raise _Timeout
 
 
-def classify(fn, kwargs, arg, finite_input, limit_s=TIME_LIMIT_S, positional=()) -> str:
+def classify(
+    fn, kwargs, arg, finite_input, limit_s=TIME_LIMIT_S, positional=(), alias=(), nan_ok=()
+) -> str:
     old = signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, limit_s)
     try:
@@ -293,12 +274,16 @@ def classify(fn, kwargs, arg, finite_input, limit_s=TIME_LIMIT_S, positional=())
             warnings.simplefilter("ignore")
             args = [kwargs[p] for p in positional]
             out = fn(*args, **{k: v for k, v in kwargs.items() if k not in positional})
-            leaves = [np.asarray(x) for x in jax.tree_util.tree_leaves(out)]
+            leaves = [
+                np.asarray(x)
+                for path, x in jax.tree_util.tree_leaves_with_path(out)
+                if not any(f".{f}" in jax.tree_util.keystr(path) for f in nan_ok)
+            ]
     except _Timeout:
         return f"FAIL timeout (> {limit_s} s)"
     except ValueError as e:
         msg = str(e)
-        if arg in msg:
+        if arg in msg or any(a == arg and nm in msg for a, nm in alias):
             return "ValueError naming the argument"
         return f"FAIL ValueError not naming {arg!r}: {msg[:200]}"
     except Exception as e:  # noqa: BLE001 - every other class is a failure
@@ -332,7 +317,8 @@ def failure_key(key: str, arg: str, label: str) -> str:
 def fuzz_function(key: str, fn, entry: Fuzz, max_mutations: int | None = None):
     """[(argument, mutation label, outcome)] for one table entry (the example first)."""
     base = entry.example()
-    results = [("-", "valid example", classify(fn, base, "-", True, positional=entry.positional))]
+    opts = {"positional": entry.positional, "alias": entry.alias, "nan_ok": entry.nan_ok}
+    results = [("-", "valid example", classify(fn, base, "-", True, **opts))]
     todo = []
     for arg, v in base.items():
         if entry.only and arg not in entry.only:
@@ -346,7 +332,7 @@ def fuzz_function(key: str, fn, entry: Fuzz, max_mutations: int | None = None):
         todo = [todo[i] for i in sorted(idx)]
     for arg, label, bad, fin in todo:
         kw = {**base, arg: bad}
-        results.append((arg, label, classify(fn, kw, arg, fin, positional=entry.positional)))
+        results.append((arg, label, classify(fn, kw, arg, fin, **opts)))
     return results
 
 

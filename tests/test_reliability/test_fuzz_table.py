@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from .fuzz_examples import EXAMPLES, TODO_FAILURES
 from .fuzz_table import (
     KNOWN_FAILURES,
     TABLE,
@@ -21,9 +22,11 @@ from .fuzz_table import (
     failure_key,
 )
 from .inventory import public_functions
+from .pending_names import PENDING
 
 _FUNCS = public_functions()
 _FUZZ = sorted(k for k, e in TABLE.items() if isinstance(e, Fuzz))
+_FAST = [k for k in _FUZZ if not TABLE[k].heavy]  # the fast suite's share (heavy: slow campaign)
 
 
 def test_every_public_function_has_an_entry():
@@ -33,12 +36,17 @@ def test_every_public_function_has_an_entry():
     assert not stale, f"fuzz-table entries of no public function: {stale}"
     assert all(isinstance(e, Fuzz | Covered | Pending) for e in TABLE.values())
     assert all(e.reason for e in TABLE.values() if isinstance(e, Pending))
+    # pending_names.PENDING is exactly the Pending entries (it only shrinks as examples pass)
+    assert {k for k, e in TABLE.items() if isinstance(e, Pending)} == set(PENDING)
+    assert set(TODO_FAILURES) <= set(PENDING) and set(TODO_FAILURES) <= set(EXAMPLES)
 
 
 def test_valid_examples_give_finite_results():
-    for key in _FUZZ:
+    for key in _FAST:
         e = TABLE[key]
-        out = classify(_FUNCS[key], e.example(), "-", True, positional=e.positional)
+        out = classify(
+            _FUNCS[key], e.example(), "-", True, positional=e.positional, nan_ok=e.nan_ok
+        )
         assert out == "finite", (key, out)
 
 
@@ -48,13 +56,21 @@ def test_valid_examples_give_finite_results():
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow],
 )
-@given(key=st.sampled_from(_FUZZ), data=st.data())
+@given(key=st.sampled_from(_FAST), data=st.data())
 def test_bad_input_is_finite_or_named(key, data):
     entry = TABLE[key]
     muts = entry_mutations(entry)
     arg, label, bad, fin = data.draw(st.sampled_from(muts))
     kw = {**entry.example(), arg: bad}
-    out = classify(_FUNCS[key], kw, arg, fin, positional=entry.positional)
+    out = classify(
+        _FUNCS[key],
+        kw,
+        arg,
+        fin,
+        positional=entry.positional,
+        alias=entry.alias,
+        nan_ok=entry.nan_ok,
+    )
     if out.startswith("FAIL"):
         assert failure_key(key, arg, label) in KNOWN_FAILURES, out
 
