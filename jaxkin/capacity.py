@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import jax.scipy.linalg
 
-from jaxkin.numerics import safe_sqrt
+from jaxkin.numerics import real_array, safe_sqrt
 
 __all__ = [
     "CapacityResult",
@@ -57,23 +57,46 @@ class CapacityResult(NamedTuple):
     feasible: jax.Array
 
 
-def _w_matrix(W, m, dtype):
+def _w_matrix(W, m, dtype, ref=""):
     if W is None:
         return jnp.eye(m, dtype=dtype)
-    W = jnp.asarray(W, dtype)
+    W = real_array(W, "W").astype(dtype)
     if W.shape != (m, m):
-        raise ValueError(f"W must be an SPD ({m}, {m}) task weighting matrix, got shape {W.shape}")
+        to = f" (to match {ref})" if ref else ""
+        raise ValueError(
+            f"W must be an SPD ({m}, {m}) task weighting matrix{to}, got shape {W.shape}"
+        )
     return W
 
 
-def _vec(name, x, n=None):
-    x = jnp.asarray(x)
+def _vec(name, x, n=None, ref=""):
+    x = real_array(x, name)
     if x.ndim != 1 or (n is not None and x.shape[0] != n):
         want = f"({n},)" if n is not None else "(N_A,)"
+        to = f" to match {ref}" if ref else ""
         raise ValueError(
-            f"{name} must have shape {want} (no batch axis: use jax.vmap), got {x.shape}"
+            f"{name} must have shape {want}{to} (no batch axis: use jax.vmap), got {x.shape}"
         )
     return x
+
+
+def _mat(name, x, what):
+    """``x`` a real non-empty 2-D array, else ValueError naming ``name`` (``what``: its shape)."""
+    x = real_array(x, name)
+    if x.ndim != 2 or 0 in x.shape:
+        raise ValueError(
+            f"{name} must have shape {what} (no batch axis: use jax.vmap), got {x.shape}"
+        )
+    return x
+
+
+def _valid(valid):
+    """``valid`` as a () bool array (a traced flag passes), else ValueError naming valid."""
+    return real_array(valid, "valid", ()) != 0
+
+
+def _scalar(name, x):
+    return real_array(x, name, ())
 
 
 def actuator_margins(tau_g, limit):
@@ -89,7 +112,12 @@ def actuator_margins(tau_g, limit):
         (T_min, T_max, T_ext, feasible), each (N_A,).
     """
     tau_g = _vec("tau_g", tau_g)
-    limit = jnp.broadcast_to(jnp.asarray(limit, tau_g.dtype), tau_g.shape)
+    limit = real_array(limit, "limit").astype(tau_g.dtype)
+    if limit.shape not in ((), tau_g.shape):
+        raise ValueError(
+            f"limit must be a scalar or have shape {tau_g.shape} to match tau_g, got {limit.shape}"
+        )
+    limit = jnp.broadcast_to(limit, tau_g.shape)
     T_min = -limit - tau_g
     T_max = limit - tau_g
     feasible = jnp.abs(tau_g) <= limit
@@ -135,12 +163,10 @@ def load_capacity(G_Au, tau_g, limit, W=None, valid=True) -> CapacityResult:
     Returns:
         :class:`CapacityResult`, value in N (or the unit of T_u).
     """
-    G_Au = jnp.asarray(G_Au)
-    if G_Au.ndim != 2:
-        raise ValueError(f"G_Au must have shape (m, N_A), got {G_Au.shape}")
-    tau_g = _vec("tau_g", tau_g, G_Au.shape[1])
-    W = _w_matrix(W, G_Au.shape[0], G_Au.dtype)
-    return _row_capacity(G_Au.T, tau_g, limit, W, valid)
+    G_Au = _mat("G_Au", G_Au, "(m, N_A)")
+    tau_g = _vec("tau_g", tau_g, G_Au.shape[1], f"G_Au {G_Au.shape}")
+    W = _w_matrix(W, G_Au.shape[0], G_Au.dtype, f"G_Au {G_Au.shape}")
+    return _row_capacity(G_Au.T, tau_g, limit, W, _valid(valid))
 
 
 def acceleration_capacity(I_Au, tau_g, limit, W=None, valid=True) -> CapacityResult:
@@ -154,12 +180,10 @@ def acceleration_capacity(I_Au, tau_g, limit, W=None, valid=True) -> CapacityRes
     Returns:
         :class:`CapacityResult`, value in m/s^2.
     """
-    I_Au = jnp.asarray(I_Au)
-    if I_Au.ndim != 2:
-        raise ValueError(f"I_Au must have shape (N_A, m), got {I_Au.shape}")
-    tau_g = _vec("tau_g", tau_g, I_Au.shape[0])
-    W = _w_matrix(W, I_Au.shape[1], I_Au.dtype)
-    return _row_capacity(I_Au, tau_g, limit, W, valid)
+    I_Au = _mat("I_Au", I_Au, "(N_A, m)")
+    tau_g = _vec("tau_g", tau_g, I_Au.shape[0], f"I_Au {I_Au.shape}")
+    W = _w_matrix(W, I_Au.shape[1], I_Au.dtype, f"I_Au {I_Au.shape}")
+    return _row_capacity(I_Au, tau_g, limit, W, _valid(valid))
 
 
 def pencil_eigen(S, W):
@@ -173,8 +197,11 @@ def pencil_eigen(S, W):
     Returns:
         (lam_min, lam_max, x_min (m,), x_max (m,)) with x^T W x = 1.
     """
-    S = jnp.asarray(S)
+    S = _mat("S", S, "(m, m)")
     m = S.shape[0]
+    if S.shape != (m, m):
+        raise ValueError(f"S must be a square (m, m) matrix, got {S.shape}")
+    W = real_array(W, "W", (m, m)).astype(S.dtype)
     L = jnp.linalg.cholesky(W)
     Li = jax.scipy.linalg.solve_triangular(L, jnp.eye(m, dtype=S.dtype), lower=True)
     A = Li @ (0.5 * (S + S.T)) @ Li.T
@@ -205,10 +232,10 @@ def pencil_eigen(S, W):
 
 
 def _velocity_eigs(P_Auu, W):
-    P_Auu = jnp.asarray(P_Auu)
-    if P_Auu.ndim != 3 or P_Auu.shape[1] != P_Auu.shape[2]:
+    P_Auu = real_array(P_Auu, "P_Auu")
+    if P_Auu.ndim != 3 or P_Auu.shape[1] != P_Auu.shape[2] or 0 in P_Auu.shape:
         raise ValueError(f"P_Auu must have shape (N_A, m, m), got {P_Auu.shape}")
-    W = _w_matrix(W, P_Auu.shape[1], P_Auu.dtype)
+    W = _w_matrix(W, P_Auu.shape[1], P_Auu.dtype, f"P_Auu {P_Auu.shape}")
     return jax.vmap(lambda S: pencil_eigen(S, W))(P_Auu)
 
 
@@ -228,7 +255,8 @@ def velocity_capacity(P_Auu, tau_g, limit, W=None, valid=True) -> CapacityResult
         :class:`CapacityResult`, value in m/s; direction: eigenvector of the binding eigenvalue.
     """
     lo, hi, x_lo, x_hi = _velocity_eigs(P_Auu, W)
-    tau_g = _vec("tau_g", tau_g, lo.shape[0])
+    tau_g = _vec("tau_g", tau_g, lo.shape[0], "P_Auu")
+    valid = _valid(valid)
     T_min, T_max, T_ext, feasible = actuator_margins(tau_g, limit)
     ph, pl = hi > 0, lo < 0
     v2_hi = jnp.where(ph, T_max / jnp.where(ph, hi, 1.0), jnp.inf)
@@ -257,12 +285,13 @@ def zonogon_load_capacity(G_uA, T_min, T_max, W=None, valid=True):
     Returns:
         (value, normal (2,)) the inradius (N) and the unit normal of the binding facet.
     """
-    G_uA = jnp.asarray(G_uA)
-    if G_uA.ndim != 2 or G_uA.shape[1] != 2:
+    G_uA = real_array(G_uA, "G_uA")
+    if G_uA.ndim != 2 or G_uA.shape[1] != 2 or G_uA.shape[0] == 0:
         raise ValueError(f"G_uA must have shape (N_A, 2) (planar task), got {G_uA.shape}")
-    T_min = _vec("T_min", T_min, G_uA.shape[0])
-    T_max = _vec("T_max", T_max, G_uA.shape[0])
+    T_min = _vec("T_min", T_min, G_uA.shape[0], f"G_uA {G_uA.shape}").astype(G_uA.dtype)
+    T_max = _vec("T_max", T_max, G_uA.shape[0], f"G_uA {G_uA.shape}").astype(G_uA.dtype)
     W = _w_matrix(W, 2, G_uA.dtype)
+    valid = _valid(valid)
     Winv = jnp.linalg.inv(W)
     c0 = G_uA.T @ (0.5 * (T_min + T_max))
     r = 0.5 * (T_max - T_min)
@@ -291,9 +320,10 @@ def size_load(G_Au, tau_g, F_req, W=None):
     Returns:
         (N_A,) capacities; take the max over the workspace to size the actuators.
     """
-    G_Au = jnp.asarray(G_Au)
-    tau_g = _vec("tau_g", tau_g, G_Au.shape[1])
-    W = _w_matrix(W, G_Au.shape[0], G_Au.dtype)
+    G_Au = _mat("G_Au", G_Au, "(m, N_A)")
+    tau_g = _vec("tau_g", tau_g, G_Au.shape[1], f"G_Au {G_Au.shape}")
+    W = _w_matrix(W, G_Au.shape[0], G_Au.dtype, f"G_Au {G_Au.shape}")
+    F_req = _scalar("F_req", F_req)
     R = G_Au.T
     return jnp.abs(tau_g) + F_req * safe_sqrt(jnp.sum((R @ jnp.linalg.inv(W)) * R, axis=1))
 
@@ -303,9 +333,10 @@ def size_acceleration(I_Au, tau_g, A_req, W=None):
 
     T^M_n = |tau_g,n| + A_req (r_n W^-1 r_n^T)^(1/2), r_n = row n of I*_Au.
     """
-    I_Au = jnp.asarray(I_Au)
-    tau_g = _vec("tau_g", tau_g, I_Au.shape[0])
-    W = _w_matrix(W, I_Au.shape[1], I_Au.dtype)
+    I_Au = _mat("I_Au", I_Au, "(N_A, m)")
+    tau_g = _vec("tau_g", tau_g, I_Au.shape[0], f"I_Au {I_Au.shape}")
+    W = _w_matrix(W, I_Au.shape[1], I_Au.dtype, f"I_Au {I_Au.shape}")
+    A_req = _scalar("A_req", A_req)
     return jnp.abs(tau_g) + A_req * safe_sqrt(jnp.sum((I_Au @ jnp.linalg.inv(W)) * I_Au, axis=1))
 
 
@@ -322,8 +353,8 @@ def size_velocity(P_Auu, tau_g, V_req, W=None, mode: str = "paper"):
     if mode not in SIZING_VELOCITY_MODES:
         raise ValueError(f"mode must be one of {SIZING_VELOCITY_MODES}, got {mode!r}")
     lo, hi, _, _ = _velocity_eigs(P_Auu, W)
-    tau_g = _vec("tau_g", tau_g, lo.shape[0])
-    v2 = V_req**2
+    tau_g = _vec("tau_g", tau_g, lo.shape[0], "P_Auu")
+    v2 = _scalar("V_req", V_req) ** 2
     if mode == "paper":
         return jnp.abs(tau_g) + v2 * jnp.maximum(jnp.abs(lo), jnp.abs(hi))
     return jnp.maximum(

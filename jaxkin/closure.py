@@ -37,6 +37,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxkin.numerics import real_array
+
 __all__ = ["ClosedChain", "ClosureSolution", "solve", "newton", "newton_solve", "tree_coordinates"]
 
 
@@ -121,7 +123,7 @@ class ClosureSolution(NamedTuple):
 
 
 def _check_vec(name, v, n):
-    v = jnp.asarray(v)
+    v = real_array(v, name)
     if v.shape != (n,):
         raise ValueError(
             f"{name} must have shape ({n},) (no batch axis: use jax.vmap), got {v.shape}"
@@ -232,6 +234,13 @@ def newton_solve(residual, q, x0, params, n_steps: int, damping: float = 1e-12):
     Returns:
         x (n_x,) after the steps (no derivative rule of its own: use :func:`newton`).
     """
+    if not callable(residual):
+        raise ValueError("residual must be callable residual(q, x, params) -> (m,)")
+    if isinstance(n_steps, bool) or not isinstance(n_steps, int | np.integer) or n_steps < 0:
+        raise ValueError(f"n_steps must be an int >= 0, got {n_steps!r}")
+    q, x0 = real_array(q, "q"), real_array(x0, "x0")
+    if x0.ndim != 1 or x0.shape[0] == 0:
+        raise ValueError(f"x0 must have shape (n_x,), got {x0.shape}")
     cfg = _Newton(residual, None, None, int(n_steps), float(damping), None, 0, False, None, 2)
     return _iterate(cfg, q, x0, params)[0]
 
@@ -349,9 +358,10 @@ def newton(
         raise ValueError(f"line_search must be an int >= 0, got {line_search!r}")
     if ord not in (2, jnp.inf):
         raise ValueError(f"ord must be 2 or inf, got {ord!r}")
+    q = real_array(q, "q")
     if retract is None:
-        x0 = jnp.asarray(x0)
-        if x0.ndim != 1:
+        x0 = real_array(x0, "x0")
+        if x0.ndim != 1 or x0.shape[0] == 0:
             raise ValueError(f"x0 must have shape (n_x,) without a retract, got {x0.shape}")
         if not jnp.issubdtype(x0.dtype, jnp.floating):
             x0 = x0.astype(jnp.zeros(()).dtype)
@@ -425,6 +435,8 @@ def solve(chain: ClosedChain, q, params=None, guess=None) -> ClosureSolution:
 
 def tree_coordinates(chain: ClosedChain, q, x):
     """Assemble the spanning-tree coordinate vector phi (n,) from q (n_q,) and x (n_x,)."""
+    if not isinstance(chain, ClosedChain):
+        raise ValueError(f"chain must be a jaxkin.closure.ClosedChain, got {type(chain).__name__}")
     q = _check_vec("q", q, chain.n_q)
     x = _check_vec("x", x, chain.n_x)
     ind = chain.independent if chain.independent is not None else tuple(range(chain.n_q))

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxkin.capacity import (
     SIZING_VELOCITY_MODES,
@@ -32,6 +33,7 @@ from jaxkin.capacity import (
     velocity_capacity,
     zonogon_load_capacity,
 )
+from jaxkin.numerics import real_array
 
 __all__ = [
     "singular_values",
@@ -62,9 +64,27 @@ __all__ = [
 ]
 
 
+def _matrix(J, name: str = "J"):
+    """``J`` as a real non-empty 2-D array (static shape check), or ValueError naming ``name``."""
+    J = real_array(J, name)
+    if J.ndim != 2 or 0 in J.shape:
+        raise ValueError(
+            f"{name} must be a non-empty 2-D matrix (no batch axis: use jax.vmap), got shape "
+            f"{J.shape}"
+        )
+    return J
+
+
+def _check_n_lin(n_lin, lo: int, hi: int):
+    """``n_lin`` a Python int in [lo, hi], else ValueError naming n_lin."""
+    if isinstance(n_lin, bool) or not isinstance(n_lin, int | np.integer) or not lo <= n_lin <= hi:
+        raise ValueError(f"n_lin must be an int in [{lo}, {hi}] (linear columns), got {n_lin!r}")
+    return int(n_lin)
+
+
 def singular_values(J):
-    """Singular values of J, descending."""
-    return jnp.linalg.svd(J, compute_uv=False)
+    """Singular values of J (m, k), descending."""
+    return jnp.linalg.svd(_matrix(J), compute_uv=False)
 
 
 def condition_number(J, eps: float = 1e-300):
@@ -84,6 +104,19 @@ def manipulability(J):
     return jnp.prod(singular_values(J))
 
 
+def _samples(values, mask):
+    """(values (n,) real non-empty, mask None or (n,) bool), or ValueError naming the argument."""
+    values = real_array(values, "values")
+    if values.ndim != 1 or values.shape[0] == 0:
+        raise ValueError(f"values must be a non-empty (n,) array of samples, got {values.shape}")
+    if mask is not None:
+        mask = real_array(mask, "mask")
+        if mask.shape != values.shape:
+            raise ValueError(f"mask must have the shape of values {values.shape}, got {mask.shape}")
+        mask = mask != 0
+    return values, mask
+
+
 def global_average(values, weights=None, mask=None):
     """Workspace average: sum(w v) / sum(w) over the samples where ``mask`` is True.
 
@@ -92,8 +125,13 @@ def global_average(values, weights=None, mask=None):
         weights: (n,) sample weights (e.g. volume elements), default 1.
         mask: (n,) bool, the samples inside the workspace (default all).
     """
-    values = jnp.asarray(values)
-    w = jnp.ones_like(values) if weights is None else jnp.asarray(weights, values.dtype)
+    values, mask = _samples(values, mask)
+    if weights is None:
+        w = jnp.ones_like(values)
+    else:
+        w = real_array(weights, "weights").astype(values.dtype)
+        if w.shape != values.shape:
+            raise ValueError(f"weights must have the shape of values {values.shape}, got {w.shape}")
     if mask is not None:
         w = jnp.where(mask, w, 0.0)
         values = jnp.where(mask, values, 0.0)
@@ -102,8 +140,8 @@ def global_average(values, weights=None, mask=None):
 
 
 def global_min_max(values, mask=None):
-    """(min, max) of ``values`` over the masked samples."""
-    values = jnp.asarray(values)
+    """(min, max) of ``values`` (n,) over the masked samples ((+inf, -inf) when none is)."""
+    values, mask = _samples(values, mask)
     if mask is None:
         return jnp.min(values), jnp.max(values)
     return jnp.min(jnp.where(mask, values, jnp.inf)), jnp.max(jnp.where(mask, values, -jnp.inf))
@@ -118,9 +156,10 @@ def global_min_max(values, mask=None):
 
 def split_jacobian(J, n_lin: int = 3):
     """(J_v, J_w) = (J[:, :n_lin], J[:, n_lin:]): the columns multiplying v_P and omega."""
-    J = jnp.asarray(J)
-    if J.ndim != 2 or not 0 < n_lin < J.shape[1]:
-        raise ValueError(f"J must be 2-D with more than n_lin={n_lin!r} columns, got {J.shape}")
+    J = _matrix(J)
+    if J.shape[1] < 2:
+        raise ValueError(f"J must have at least 2 columns to split, got shape {J.shape}")
+    n_lin = _check_n_lin(n_lin, 1, J.shape[1] - 1)
     return J[:, :n_lin], J[:, n_lin:]
 
 
@@ -158,8 +197,8 @@ def isotropy_split(J, n_lin: int = 3) -> dict:
 
 
 def _batched(Js):
-    Js = jnp.asarray(Js)
-    if Js.ndim != 3:
+    Js = real_array(Js, "Js")
+    if Js.ndim != 3 or 0 in Js.shape:
         raise ValueError(f"Js must be a stack of Jacobians (n, m, k), got shape {Js.shape}")
     return Js
 
@@ -201,16 +240,17 @@ def sensitivity(J, E=None, n_lin: int = 3):
     Returns:
         (n,) row sums; +inf where J is singular (never NaN).
     """
-    J = jnp.asarray(J)
-    if J.ndim != 2 or J.shape[0] != J.shape[1]:
+    J = _matrix(J)
+    if J.shape[0] != J.shape[1]:
         raise ValueError(f"J must be square, got shape {J.shape}")
     n = J.shape[0]
+    n_lin = _check_n_lin(n_lin, 0, n)
     sv = singular_values(J)
     ok = sv[-1] > 1e-13 * jnp.maximum(sv[0], 1e-300)
     Js = jnp.where(ok, J, jnp.eye(n, dtype=J.dtype))
     K = jnp.linalg.inv(Js)
     if E is not None:
-        E = jnp.asarray(E, J.dtype)
+        E = real_array(E, "E").astype(J.dtype)
         if E.shape != (n - n_lin, n - n_lin):
             raise ValueError(f"E must have shape {(n - n_lin, n - n_lin)}, got {E.shape}")
         K = jnp.concatenate([K[:n_lin], jnp.linalg.solve(E, K[n_lin:])], axis=0)

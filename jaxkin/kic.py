@@ -40,6 +40,7 @@ import jax.numpy as jnp
 from jaxkin import closure as _closure
 from jaxkin.dynamics import rnea
 from jaxkin.model import Model, check_q
+from jaxkin.numerics import real_array
 
 __all__ = [
     "gdot",
@@ -60,7 +61,7 @@ __all__ = [
 
 
 def _as2(name, G):
-    G = jnp.asarray(G)
+    G = real_array(G, name)
     if G.ndim != 2:
         raise ValueError(
             f"{name} must be a 2-D array (rows: dependent, columns: independent), got {G.shape}"
@@ -68,15 +69,22 @@ def _as2(name, G):
     return G
 
 
-def _as3(name, H, n=None, m=None):
-    H = jnp.asarray(H)
+def _as3(name, H, n=None, m=None, ref=""):
+    """H (n, m, m) as a real array; ``ref`` names the argument the sizes come from."""
+    H = real_array(H, name)
+    to = f" to match {ref}" if ref else ""
     if H.ndim != 3 or H.shape[1] != H.shape[2]:
         raise ValueError(f"{name} must have shape (n, m, m), got {H.shape}")
     if n is not None and H.shape[0] != n:
-        raise ValueError(f"{name} must have {n} planes, got shape {H.shape}")
+        raise ValueError(f"{name} must have {n} planes{to}, got shape {H.shape}")
     if m is not None and H.shape[1] != m:
-        raise ValueError(f"{name} planes must be ({m}, {m}), got shape {H.shape}")
+        raise ValueError(f"{name} planes must be ({m}, {m}){to}, got shape {H.shape}")
     return H
+
+
+def _callable(name, f):
+    if not callable(f):
+        raise ValueError(f"{name} must be a callable, got {type(f).__name__}")
 
 
 def gdot(A, B):
@@ -89,7 +97,7 @@ def gdot(A, B):
         (P, R, S).
     """
     A = _as2("A", A)
-    B = jnp.asarray(B)
+    B = real_array(B, "B")
     if B.ndim != 3 or B.shape[0] != A.shape[1]:
         raise ValueError(
             f"B must have shape ({A.shape[1]}, R, S) to match A {A.shape}, got {B.shape}"
@@ -107,13 +115,14 @@ def congruence(C, B):
         (P, R, R).
     """
     C = _as2("C", C)
-    B = _as3("B", B, m=C.shape[0])
+    B = _as3("B", B, m=C.shape[0], ref=f"C {C.shape}")
     return jnp.einsum("pj,ipq,qk->ijk", C, B, C)
 
 
 def quadratic(H, yd):
     """(yd^T H yd)_i = sum_jk H_ijk yd_j yd_k for H (n, m, m) and yd (m,)."""
-    H = jnp.asarray(H)
+    H = _as3("H", H)
+    yd = real_array(yd, "yd", (H.shape[1],))
     return jnp.einsum("ijk,j,k->i", H, yd, yd)
 
 
@@ -129,8 +138,8 @@ def chain_rule(G_yz, H_yz, G_xy, H_xy):
     G_yz, G_xy = _as2("G_yz", G_yz), _as2("G_xy", G_xy)
     if G_yz.shape[1] != G_xy.shape[0]:
         raise ValueError(f"G_yz {G_yz.shape} and G_xy {G_xy.shape} do not chain")
-    H_yz = _as3("H_yz", H_yz, G_yz.shape[0], G_yz.shape[1])
-    H_xy = _as3("H_xy", H_xy, G_xy.shape[0], G_xy.shape[1])
+    H_yz = _as3("H_yz", H_yz, G_yz.shape[0], G_yz.shape[1], f"G_yz {G_yz.shape}")
+    H_xy = _as3("H_xy", H_xy, G_xy.shape[0], G_xy.shape[1], f"G_xy {G_xy.shape}")
     return G_yz @ G_xy, gdot(G_yz, H_xy) + congruence(G_xy, H_yz)
 
 
@@ -149,7 +158,7 @@ def inverse(G, H):
     G = _as2("G", G)
     if G.shape[0] != G.shape[1]:
         raise ValueError(f"G must be square to be inverted, got {G.shape}")
-    H = _as3("H", H, G.shape[0], G.shape[1])
+    H = _as3("H", H, G.shape[0], G.shape[1], f"G {G.shape}")
     Gi = jnp.linalg.inv(G)
     return Gi, -gdot(Gi, congruence(Gi, H))
 
@@ -169,11 +178,11 @@ def transfer(G, H, I, P):
     """
     G = _as2("G", G)
     n, m = G.shape
-    H = _as3("H", H, n, m)
+    H = _as3("H", H, n, m, f"G {G.shape}")
     I = _as2("I", I)
     if I.shape != (n, n):
         raise ValueError(f"I must have shape ({n}, {n}) to match G {G.shape}, got {I.shape}")
-    P = _as3("P", P, n, n)
+    P = _as3("P", P, n, n, f"G {G.shape}")
     Iz = G.T @ I @ G
     Pz = congruence(G, gdot(G.T, P)) + gdot(G.T @ I, H)
     return Iz, Pz
@@ -181,8 +190,9 @@ def transfer(G, H, I, P):
 
 def autodiff(f, y, *args):
     """KICs of x = f(y, *args) by automatic differentiation: (x, G = jacfwd, H = hessian)."""
-    y = jnp.asarray(y)
-    if y.ndim != 1:
+    _callable("f", f)
+    y = real_array(y, "y")
+    if y.ndim != 1 or y.shape[0] == 0:
         raise ValueError(f"y must be a 1-D coordinate vector, got shape {y.shape}")
     x = f(y, *args)
     G = jax.jacfwd(f)(y, *args)
@@ -207,11 +217,12 @@ def implicit(residual, q, x, params=None):
     Returns:
         (G (n_x, n_q), H (n_x, n_q, n_q)). Not finite where Phi_x is singular.
     """
-    q, x = jnp.asarray(q), jnp.asarray(x)
-    if q.ndim != 1:
-        raise ValueError(f"q must have shape (n_q,), got {q.shape}")
-    if x.ndim != 1:
-        raise ValueError(f"x must have shape (n_x,), got {x.shape}")
+    _callable("residual", residual)
+    q, x = real_array(q, "q"), real_array(x, "x")
+    if q.ndim != 1 or q.shape[0] == 0:
+        raise ValueError(f"q must have shape (n_q,), n_q >= 1, got {q.shape}")
+    if x.ndim != 1 or x.shape[0] == 0:
+        raise ValueError(f"x must have shape (n_x,), n_x >= 1, got {x.shape}")
     f = lambda qq, xx: residual(qq, xx, params)
     Phi_q = jax.jacfwd(f, 0)(q, x)
     Phi_x = jax.jacfwd(f, 1)(q, x)
@@ -337,7 +348,9 @@ def embed(I, P, tau_g, G, H):
         forces along q are tau_q = I_qq qdd + qd^T P_qqq qd + tau_g_q.
     """
     Iq, Pq = transfer(G, H, I, P)
-    return Iq, Pq, jnp.asarray(G).T @ jnp.asarray(tau_g)
+    G = _as2("G", G)
+    tau_g = real_array(tau_g, "tau_g", (G.shape[0],))
+    return Iq, Pq, G.T @ tau_g
 
 
 def operational_space(I_qq, P_qqq, tau_g_q, J, H_u):
@@ -349,6 +362,17 @@ def operational_space(I_qq, P_qqq, tau_g_q, J, H_u):
     Returns:
         (I_uu, P_uuu, T_u_g, G_u^q, H_uu^q).
     """
+    # the arguments checked under their own names (inverse and transfer name G, H, I, P)
+    J = _as2("J", J)
+    m = J.shape[1]
+    if J.shape[0] != m:
+        raise ValueError(f"J must be square (a regular task Jacobian), got {J.shape}")
+    H_u = _as3("H_u", H_u, m, m, f"J {J.shape}")
+    I_qq = _as2("I_qq", I_qq)
+    if I_qq.shape != (m, m):
+        raise ValueError(f"I_qq must have shape ({m}, {m}) to match J {J.shape}, got {I_qq.shape}")
+    P_qqq = _as3("P_qqq", P_qqq, m, m, f"J {J.shape}")
+    tau_g_q = real_array(tau_g_q, "tau_g_q", (m,))
     Gi, Hi = inverse(J, H_u)
     Iu, Pu = transfer(Gi, Hi, I_qq, P_qqq)
-    return Iu, Pu, Gi.T @ jnp.asarray(tau_g_q), Gi, Hi
+    return Iu, Pu, Gi.T @ tau_g_q, Gi, Hi

@@ -32,7 +32,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
+
+from jaxkin.numerics import concrete, real_array
 
 __all__ = [
     "OptResult",
@@ -142,10 +145,15 @@ def minimize(
     Raises:
         ValueError: ``steps`` < 1 or ``nonfinite`` unknown.
     """
-    if int(steps) < 1:
-        raise ValueError(f"steps must be >= 1, got {steps}")
+    if isinstance(steps, bool) or not isinstance(steps, int | np.integer) or steps < 1:
+        raise ValueError(f"steps must be an int >= 1, got {steps!r}")
     if nonfinite not in NONFINITE:
         raise ValueError(f"nonfinite must be one of {NONFINITE}, got {nonfinite!r}")
+    if not callable(loss_fn):
+        raise ValueError(f"loss_fn must be a callable, got {type(loss_fn).__name__}")
+    if params0 is None or not jax.tree_util.tree_leaves(params0):
+        raise ValueError(f"params0 must be a pytree of real arrays, got {params0!r}")
+    params0 = jax.tree_util.tree_map(lambda x: real_array(x, "params0"), params0)
     value_and_grad = jax.value_and_grad(loss_fn)
     state0 = optimizer.init(params0)
     inf = jnp.asarray(jnp.inf, dtype=jnp.result_type(float))
@@ -231,7 +239,10 @@ def soft_min(x, temperature: float = 0.01, axis=None, normalization: str = "mean
     """
     if normalization not in ("mean", "sum"):
         raise ValueError(f'normalization must be "mean" or "sum", got {normalization!r}')
-    x = jnp.asarray(x)
+    x = real_array(x, "x")
+    if x.size == 0:
+        raise ValueError(f"x must have at least one entry, got shape {x.shape}")
+    temperature = _positive("temperature", temperature)
     lse = jax.nn.logsumexp(-x / temperature, axis=axis)
     if normalization == "sum":
         return -temperature * lse
@@ -242,22 +253,54 @@ def soft_min(x, temperature: float = 0.01, axis=None, normalization: str = "mean
 def soft_max(x, temperature: float = 0.01, axis=None, normalization: str = "mean"):
     """Smooth maximum, -soft_min(-x): t log mean exp(x / t) ("mean") or t log sum exp(x / t)
     ("sum", an upper bound of the maximum); arguments as :func:`soft_min`."""
-    return -soft_min(-jnp.asarray(x), temperature, axis, normalization)
+    return -soft_min(-real_array(x, "x"), temperature, axis, normalization)
+
+
+def _positive(name, x):
+    """``x`` a real scalar, > 0 where concrete (a traced value passes); else ValueError."""
+    x = real_array(x, name, ())
+    v = concrete(x, float)
+    if v is not None and not (np.isfinite(v) and v > 0):
+        raise ValueError(f"{name} must be a positive finite number, got {float(v)!r}")
+    return x
+
+
+def _bounds(x, xname, **bounds):
+    """The ``bounds`` (name=value) as real arrays that broadcast to ``x``'s shape, else ValueError
+    naming the bound."""
+    out = []
+    for name, b in bounds.items():
+        b = real_array(b, name)
+        try:
+            ok = jnp.broadcast_shapes(x.shape, b.shape) == x.shape
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(f"{name} must broadcast to {xname}'s shape {x.shape}, got {b.shape}")
+        out.append(b)
+    return out
 
 
 def hinge_penalty(x, bound, weight: float = 1.0, upper: bool = True):
     """weight * max(0, x - bound)^2 (upper) or weight * max(0, bound - x)^2 (lower)."""
+    x = real_array(x, "x")
+    (bound,) = _bounds(x, "x", bound=bound)
+    weight = real_array(weight, "weight", ())
     d = (x - bound) if upper else (bound - x)
     return weight * jnp.sum(jnp.square(jnp.maximum(d, 0.0)))
 
 
 def box(u, lo, hi):
     """Map an unconstrained u to (lo, hi) by a sigmoid (design variables with bounds)."""
+    u = real_array(u, "u")
+    lo, hi = _bounds(u, "u", lo=lo, hi=hi)
     return lo + (hi - lo) * jax.nn.sigmoid(u)
 
 
 def unbox(x, lo, hi, eps: float = 1e-9):
     """Inverse of :func:`box`."""
+    x = real_array(x, "x")
+    lo, hi = _bounds(x, "x", lo=lo, hi=hi)
     t = jnp.clip((x - lo) / (hi - lo), eps, 1 - eps)
     return jnp.log(t) - jnp.log1p(-t)
 
@@ -304,6 +347,13 @@ def al_penalty(c, lam, mu):
         lam: (m,) multipliers >= 0.
         mu: () penalty parameter > 0.
     """
+    c = real_array(c, "c")
+    if c.ndim != 1:
+        raise ValueError(f"c must be a (m,) vector of constraint values, got shape {c.shape}")
+    lam = real_array(lam, "lam")
+    if lam.shape != c.shape:
+        raise ValueError(f"lam must have the shape of c {c.shape}, got {lam.shape}")
+    mu = _positive("mu", mu)
     return jnp.sum(jnp.square(jnp.maximum(lam + mu * c, 0.0)) - jnp.square(lam)) / (2.0 * mu)
 
 

@@ -63,7 +63,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.numerics import real_array
+from jaxkin.numerics import concrete, real_array
 
 __all__ = [
     "CUTOFF_DEFINITIONS",
@@ -114,13 +114,14 @@ def _check_positive_static(name: str, value) -> None:
 
 
 def _prep_y(t, y):
-    """(t (n,), y (n, C), squeeze flag) with shape checks."""
-    t = jnp.asarray(t)
-    if not jnp.issubdtype(t.dtype, jnp.floating):
-        t = t.astype(jnp.result_type(float))
+    """(t (n,), y (n, C), squeeze flag) with shape checks (t strictly increasing where concrete)."""
+    t = real_array(t, "t")
     if t.ndim != 1:
         raise ValueError(f"t must be a 1-D array of sample times (s), got shape {t.shape}")
-    y = jnp.asarray(y)
+    tc = concrete(t, float)  # None under jit: checked on concrete input only
+    if tc is not None and tc.size > 1 and not np.all(np.diff(tc) > 0):
+        raise ValueError("t must be strictly increasing sample times (s)")
+    y = real_array(y, "y")
     if not jnp.issubdtype(y.dtype, jnp.floating):
         y = y.astype(t.dtype)
     squeeze = y.ndim == 1
@@ -395,7 +396,11 @@ def spline_fit(t, y, p, order: int = 5, w=None, refine: int = 2):
     y = jnp.where(w[:, None] > 0, y, 0.0)
     tau, T = _scaled_time(t)
     # p * int (d^m s/dt^m)^2 dt = p T^(1 - 2m) int (d^m s/dtau^m)^2 dtau
-    p_scaled = jnp.asarray(p, t.dtype) * T ** (1 - 2 * m)
+    p = real_array(p, "p", ()).astype(t.dtype)
+    pc = concrete(p, float)
+    if pc is not None and not (np.isfinite(pc) and pc >= 0):
+        raise ValueError(f"p must be a finite smoothing parameter >= 0, got {float(pc)!r}")
+    p_scaled = p * T ** (1 - 2 * m)
     band, Bk, cols, u = _normal_equations(tau, w, p_scaled, m)
     nb = n + 2 * m - 2
     rhs = (
@@ -505,7 +510,9 @@ def smoothing_operators(
 
     ``smooth(t, y)[d] == S_d @ y`` (spec sec. 4.3, 14); for short records (memory T^2).
     """
-    t_arr = jnp.asarray(t)
+    t_arr = real_array(t, "t")
+    if t_arr.ndim != 1:
+        raise ValueError(f"t must be a 1-D array of sample times (s), got shape {t_arr.shape}")
     eye = jnp.eye(t_arr.shape[0], dtype=jnp.result_type(t_arr.dtype, float))
     return smooth(t_arr, eye, fc_hz, order, cutoff_definition, p=p)
 
@@ -653,6 +660,8 @@ def butterworth_smooth(
         (y_f, yd, ydd) like :func:`smooth`.
     """
     _check_cutoff_definition(cutoff_definition)
+    real_array(t, "t")  # None, a string, complex: ValueError naming t
+    _check_positive_static("fc_hz", fc_hz)
     try:
         t_np = np.asarray(t, dtype=float)  # concrete sample times: they set the filter design
     except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError) as e:

@@ -11,6 +11,8 @@ __all__ = ["random_tree", "random_rotation"]
 
 def random_rotation(rng: np.random.Generator) -> np.ndarray:
     """A uniformly random rotation matrix."""
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
     q = rng.normal(size=4)
     q /= np.linalg.norm(q)
     w, x, y, z = q
@@ -48,6 +50,17 @@ def random_tree(
         parents, kinds: a fixed topology (then only the numbers are random), e.g. to stack
             many random designs of one topology and vmap over them with one compilation.
     """
+    if not isinstance(seed, np.random.Generator) and (
+        isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0
+    ):
+        raise ValueError(f"seed must be an int >= 0 or a numpy Generator, got {seed!r}")
+    if isinstance(nb, bool) or not isinstance(nb, int | np.integer) or nb < 1:
+        raise ValueError(f"nb must be an int >= 1 (number of bodies), got {nb!r}")
+    for name, v in (("p_prismatic", p_prismatic), ("p_coordinate_axis", p_coordinate_axis)):
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+            raise ValueError(f"{name} must be a probability in [0, 1], got {v!r}")
+        if not 0.0 <= float(v) <= 1.0:
+            raise ValueError(f"{name} must be a probability in [0, 1], got {v!r}")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     raw_parents = [i - 1 if chain else int(rng.integers(-1, i)) for i in range(nb)]
     if parents is not None:

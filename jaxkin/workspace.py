@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import spatial
+from jaxkin.numerics import concrete, real_array
 
 __all__ = [
     "grid_axes",
@@ -47,6 +48,7 @@ def grid_axes(lo, hi, h):
 
     When lo is a multiple of h the nodes are exactly k h, so 0 is a node.
     """
+    lo, hi, h = (_finite_number(x, n) for x, n in ((lo, "lo"), (hi, "hi"), (h, "h")))
     if not h > 0:
         raise ValueError(f"h (grid spacing, m) must be positive, got {h!r}")
     if hi < lo:
@@ -78,10 +80,12 @@ def evaluate(fn, P, R, *args, chunk: int = 8192):
             N (but not below 1024) and the last chunk is padded, so a sweep compiles once per
             power of two.
     """
-    P = np.asarray(P)
+    if not callable(fn):
+        raise ValueError(f"fn must be a callable of one pose, got {type(fn).__name__}")
+    P = np.asarray(real_array(P, "P"))
     if P.ndim != 2 or P.shape[1] != 3:
         raise ValueError(f"P must have shape (N, 3), got {P.shape}")
-    R = np.asarray(R)
+    R = np.asarray(real_array(R, "R"))
     batch_R = R.ndim == 3
     if R.shape[-2:] != (3, 3) or (batch_R and R.shape[0] != P.shape[0]):
         raise ValueError(f"R must have shape (3, 3) or ({P.shape[0]}, 3, 3), got {R.shape}")
@@ -217,8 +221,18 @@ def projection_measures(cow: COWResult) -> dict:
     }
 
 
+def _finite_number(x, name):
+    """``x`` as a finite Python float (a concrete real scalar), else ValueError naming ``name``."""
+    v = concrete(real_array(x, name, ()), float)
+    if v is None or not np.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {x!r}")
+    return float(v)
+
+
 def tilt_torsion_matrix(phi, theta, sigma):
-    """Bonev-Ryu modified Euler angles: R = Rz(phi) Ry(theta) Rz(sigma - phi) (rad)."""
+    """Bonev-Ryu modified Euler angles: R = Rz(phi) Ry(theta) Rz(sigma - phi) (rad, scalars)."""
+    phi, theta = real_array(phi, "phi", ()), real_array(theta, "theta", ())
+    sigma = real_array(sigma, "sigma", ())
     return spatial.rotz(phi) @ spatial.roty(theta) @ spatial.rotz(sigma - phi)
 
 
@@ -227,7 +241,7 @@ def matrix_to_tilt_torsion(R, eps: float = 1e-9):
 
     At theta ~ 0 the azimuth is undefined: phi = 0 and sigma = atan2(R21, R11).
     """
-    R = jnp.asarray(R)
+    R = real_array(R, "R", (3, 3))
     theta = jnp.arctan2(jnp.hypot(R[0, 2], R[1, 2]), R[2, 2])
     small = jnp.hypot(R[0, 2], R[1, 2]) < eps
     phi = jnp.where(small, 0.0, jnp.arctan2(R[1, 2], R[0, 2]))
@@ -283,7 +297,19 @@ def tilt_reach(projected, thetas) -> np.ndarray:
     Returns:
         (n_phi,) rad; NaN where theta = 0 itself is not reachable.
     """
-    projected = np.asarray(projected, bool)
+    projected = concrete(real_array(projected, "projected"))
+    if projected is None or projected.ndim != 2 or projected.shape[1] == 0:
+        raise ValueError(
+            f"projected must be a concrete (n_phi, n_theta) bool array, got "
+            f"{np.shape(projected) if projected is not None else 'a traced value'}"
+        )
+    projected = projected != 0
+    thetas = concrete(real_array(thetas, "thetas"), float)
+    if thetas is None or thetas.shape != (projected.shape[1],):
+        raise ValueError(
+            f"thetas must be a concrete ({projected.shape[1]},) array to match projected, got "
+            f"{np.shape(thetas) if thetas is not None else 'a traced value'}"
+        )
     blocked = ~projected
     first = np.where(blocked.any(axis=1), blocked.argmax(axis=1), projected.shape[1])
     out = np.where(first > 0, np.asarray(thetas)[np.maximum(first - 1, 0)], np.nan)

@@ -70,7 +70,7 @@ import impact
 import jaxkin as jk
 from jaxkin import trajectory
 from jaxkin.mechanisms import landing_body as lb
-from jaxkin.numerics import concrete
+from jaxkin.numerics import concrete, real_array
 from zmp.nullspace import resolve, small_solve, zmp_constraint
 from zmp.zmp import stability_index, zmp_from_planar_wrench
 
@@ -262,13 +262,17 @@ def _options(drop_height, options) -> _Options:
         raise ValueError(f"zmp_mode must be one of {ZMP_MODES}, got {opt.zmp_mode!r}")
     if opt.toe_contact not in TOE_CONTACTS:
         raise ValueError(f"toe_contact must be one of {TOE_CONTACTS}, got {opt.toe_contact!r}")
+    if not isinstance(opt.steps, tuple | list):
+        raise ValueError(
+            f"steps must be 4 positive integers (flight, toe, cushion, recovery), got {opt.steps!r}"
+        )
     steps = tuple(opt.steps)
     if len(steps) != 4 or any((not isinstance(s, int | np.integer)) or s < 1 for s in steps):
         raise ValueError(
             f"steps must be 4 positive integers (flight, toe, cushion, recovery), got {steps}"
         )
     for name in ("drop_height", "depth", "rise_time"):
-        v = concrete(getattr(opt, name), float)
+        v = concrete(real_array(getattr(opt, name), name, ()), float)
         if v is not None and not v > 0:
             raise ValueError(f"{name} must be > 0, got {float(v)}")
     for name, lo, hi in (("stand_fraction", 0.0, 1.0), ("stand_over_msp", 0.0, 1.0)):
@@ -522,9 +526,16 @@ class _FlatFoot(NamedTuple):
     x_bsr: jax.Array
 
 
+def _posture(design, posture, name="posture"):
+    """lb.posture with the argument named ``name`` when it is None (lb names name_or_angles)."""
+    if posture is None:
+        raise ValueError(f"{name} must be a posture name or (4,) angles in rad, got None")
+    return lb.posture(design, posture)
+
+
 def _setup(design, angles, opt: _Options, record: bool):
     """(:class:`_Setup`, the touchdown configuration q (6,))."""
-    q_touch = lb.posture(design, angles)
+    q_touch = _posture(design, angles)
     dtype = q_touch.dtype
     design = design.astype(dtype)
     res = _Resolution(
@@ -912,9 +923,14 @@ def toe_impact(
     """
     if contact not in TOE_CONTACTS:
         raise ValueError(f"contact must be one of {TOE_CONTACTS}, got {contact!r}")
-    q = lb.posture(design, posture)
+    q = _posture(design, posture)
+    h = real_array(drop_height, "drop_height", ())
+    hc = concrete(h, float)  # None under jit: checked on concrete input only
+    if hc is not None and not (np.isfinite(hc) and hc > 0):
+        raise ValueError(f"drop_height must be a positive finite height in m, got {float(hc)}")
+    restitution, mu = real_array(restitution, "restitution", ()), real_array(mu, "mu", ())
     design = design.astype(q.dtype)
-    v = jnp.sqrt(2.0 * design.gravity * jnp.asarray(drop_height, q.dtype))
+    v = jnp.sqrt(2.0 * design.gravity * h.astype(q.dtype))
     qd = jnp.zeros(6, q.dtype).at[1].set(-v)
     return _impact_report(
         design, lb.build(design), q, qd, contact, locked_mask(locked), restitution, mu
@@ -1003,8 +1019,10 @@ def objective(
     Returns:
         () the objective.
     """
+    if angles is None:
+        raise ValueError("angles must be (4,) posture angles in rad, got None")
     m = metrics(design, angles, drop_height, **options)
-    w = jnp.asarray(weights, dtype=m["toe_impulse"].dtype)
+    w = real_array(weights, "weights").astype(m["toe_impulse"].dtype)
     if w.shape != (5,):
         raise ValueError(
             f"weights must have 5 entries (toe, heel, internal, phi, tau), got {w.shape}"

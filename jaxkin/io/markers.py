@@ -18,7 +18,15 @@ class MissingChannelError(KeyError, ValueError):
 
 def gaps(mask) -> list[tuple[int, int]]:
     """Runs of True in a 1-D boolean mask as (first, last) 0-based inclusive index pairs."""
-    mask = np.asarray(mask, bool)
+    if mask is None or isinstance(mask, str | bytes):
+        raise ValueError(f"mask must be a 1-D boolean array, got {mask!r}")
+    try:
+        mask = np.asarray(mask)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"mask must be a 1-D boolean array ({e})") from None
+    if mask.ndim != 1 or mask.dtype.kind not in "biuf":
+        raise ValueError(f"mask must be a 1-D boolean array, got shape {mask.shape} {mask.dtype}")
+    mask = mask != 0
     if not mask.any():
         return []
     d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))

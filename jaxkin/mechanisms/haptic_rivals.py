@@ -37,7 +37,7 @@ from jaxkin.mechanisms.pantograph_haptic import (
     leg_angles_as_arrays,
     unit_vector,
 )
-from jaxkin.numerics import safe_sqrt
+from jaxkin.numerics import real_array, safe_sqrt
 
 __all__ = [
     "Design",
@@ -201,6 +201,11 @@ def feasibility(
         dict ``reach``, ``above``, ``ball``, ``conditioning``, ``feasible`` (each () bool).
     """
     _check_design(design)
+    m_L, z_min = real_array(m_L, "m_L", ()), real_array(z_min, "z_min", ())
+    if ball_limit is not None:
+        ball_limit = real_array(ball_limit, "ball_limit", ())
+    if kappa_min is not None:
+        kappa_min = real_array(kappa_min, "kappa_min", ())
     s = ik_full(design, p, R)
     dt = s.E.dtype
     L1, L2 = jnp.asarray(design.L1, dt), jnp.asarray(design.L2, dt)

@@ -201,7 +201,7 @@ def toe_chain(design: Design, toe=(0.0, 0.0)) -> jk.Model:
     """
     _check_design(design)
     L = design.length
-    toe = jnp.asarray(toe, dtype=L.dtype)
+    toe = real_array(toe, "toe", (2,)).astype(L.dtype)
     z = jnp.zeros_like(L[0])
     joints = [
         jk.Joint("revolute", _AXIS, -1, origin=jnp.stack([toe[0], z, toe[1]]), name="toe"),
@@ -227,7 +227,7 @@ def ankle_chain(design: Design, ankle=(0.0, 0.0)) -> jk.Model:
     """
     _check_design(design)
     L = design.length
-    ankle = jnp.asarray(ankle, dtype=L.dtype)
+    ankle = real_array(ankle, "ankle", (2,)).astype(L.dtype)
     z = jnp.zeros_like(L[0])
     joints = [
         jk.Joint("revolute", _AXIS, -1, origin=jnp.stack([ankle[0], z, ankle[1]]), name="ankle"),
@@ -253,7 +253,8 @@ def posture_angles(name_or_angles, dtype=None):
                 f"named postures: {', '.join(sorted(POSTURES))}"
             )
         return jnp.deg2rad(jnp.asarray(POSTURES[name_or_angles], dtype=dtype))
-    a = jnp.asarray(name_or_angles, dtype=dtype)
+    a = real_array(name_or_angles, "name_or_angles")
+    a = a if dtype is None else a.astype(dtype)
     if a.shape != (4,):
         raise ValueError(
             "name_or_angles must be a posture name or (4,) angles (trunk lean, hip flexion, "
@@ -371,7 +372,9 @@ def foot_jacobian(design: Design, q, point: str = "heel"):
 
 def planar_wrench(w):
     """A (..., 6) jaxkin wrench [moment; force] as the planar (..., 3) (F_x, F_z, M_ccw)."""
-    w = jnp.asarray(w)
+    w = real_array(w, "w")
+    if w.ndim == 0 or w.shape[-1] != 6:
+        raise ValueError(f"w must be a (..., 6) spatial wrench [moment; force], got {w.shape}")
     return jnp.stack([w[..., 3], w[..., 5], -w[..., 1]], axis=-1)
 
 
@@ -408,13 +411,14 @@ def chain_points(design: Design, kind: str, phi, root=(0.0, 0.0)):
     Raises:
         ValueError: an unknown ``kind`` or a wrong shape of ``phi``.
     """
-    if kind not in CHAIN_LINKS:
+    _check_design(design)
+    if not isinstance(kind, str) or kind not in CHAIN_LINKS:
         raise ValueError(f"kind must be one of {sorted(CHAIN_LINKS)}, got {kind!r}")
     idx = jnp.array(CHAIN_LINKS[kind])
     phi = _check_q(phi, len(CHAIN_LINKS[kind]), "phi")
     length = design.length[idx]
     frac = 1.0 - design.com_fraction[idx]
-    root = jnp.asarray(root, dtype=design.length.dtype)
+    root = real_array(root, "root", (2,)).astype(design.length.dtype)
     psi = jnp.cumsum(phi)
     lx, lz = length * jnp.cos(psi), length * jnp.sin(psi)
     jx = root[0] + jnp.cumsum(lx) - lx  # proximal joint of each link
@@ -431,6 +435,9 @@ def toe_chain_to_q(design: Design, phi, toe=(0.0, 0.0)):
     The inverse of :func:`q_to_toe_chain` with the top point from :func:`chain_points`:
     ``phi = (psi_ft + pi, -theta3, -theta2, -theta1)``, ``phi0 = sum(phi) - pi``.
     """
+    _check_design(design)
+    phi = _check_q(phi, 4, "phi")
+    toe = real_array(toe, "toe", (2,))
     top = chain_points(design, "toe", phi, toe)[0:2]
     phi0 = jnp.sum(phi) - jnp.pi
     return jnp.stack([top[0], top[1], phi0, -phi[3], -phi[2], -phi[1]])
@@ -449,6 +456,10 @@ def ankle_chain_to_q(design: Design, phi, ankle=(0.0, 0.0), psi_ft=0.0):
     The inverse of :func:`q_to_ankle_chain` for a foot at the absolute angle ``psi_ft`` (rad;
     0: flat): ``phi = (psi_ca + pi, -theta2, -theta1)``, ``theta3 = psi_ft - psi_ca``.
     """
+    _check_design(design)
+    phi = _check_q(phi, 3, "phi")
+    ankle = real_array(ankle, "ankle", (2,))
+    psi_ft = real_array(psi_ft, "psi_ft", ())
     top = chain_points(design, "ankle", phi, ankle)[0:2]
     phi0 = jnp.sum(phi) - jnp.pi
     psi_ca = phi[0] - jnp.pi

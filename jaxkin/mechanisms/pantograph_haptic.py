@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import closure, spatial
-from jaxkin.numerics import real_array, safe_sqrt
+from jaxkin.numerics import concrete, real_array, safe_sqrt
 
 __all__ = [
     "Design",
@@ -244,12 +244,14 @@ def _wrap(a):
 
 
 def euler_xyz(u, v, gamma):
-    """The source's orientation R(u, v, gamma) = Rx(u) Ry(v) Rz(gamma) (rad)."""
+    """The source's orientation R(u, v, gamma) = Rx(u) Ry(v) Rz(gamma) (rad, scalars)."""
+    u, v, gamma = (real_array(x, n, ()) for x, n in ((u, "u"), (v, "v"), (gamma, "gamma")))
     return spatial.rotx(u) @ spatial.roty(v) @ spatial.rotz(gamma)
 
 
 def euler_rates_matrix(u, v):
     """E with omega = E (u_dot, v_dot, gamma_dot) for R = Rx(u) Ry(v) Rz(gamma) (spec 6)."""
+    u, v = real_array(u, "u", ()), real_array(v, "v", ())
     ex = jnp.array([1.0, 0.0, 0.0], _dtype(u, v))
     Rx = spatial.rotx(u)
     return jnp.stack([ex, Rx[:, 1], (Rx @ spatial.roty(v))[:, 2]], axis=1)
@@ -376,6 +378,7 @@ def ik(design: Design, p, R, branch: int = 0):
 
 def unit_vector(v):
     """v / |v| along the last axis (v itself where |v| <= 1e-300; finite gradient at 0)."""
+    v = real_array(v, "v")
     nrm = spatial.safe_norm(v, axis=-1)
     return v / jnp.where(nrm > 1e-300, nrm, 1.0)[..., None]
 
@@ -479,7 +482,9 @@ def rrr_limit_angle(p_d, t, L):
         theta_lim, rad; pi/2 + atan(t/L) where p_d >= 2 sqrt(L^2 + t^2) (no valid pose: the bar
         cannot clear the bracket).
     """
-    p_d, t, L = (jnp.asarray(x, _dtype(p_d, t, L)) for x in (p_d, t, L))
+    p_d, t, L = (real_array(x, n) for x, n in ((p_d, "p_d"), (t, "t"), (L, "L")))
+    dt = _dtype(p_d, t, L)
+    p_d, t, L = p_d.astype(dt), t.astype(dt), L.astype(dt)
     r2 = 2.0 * jnp.sqrt(L * L + t * t)
     ratio = jnp.clip(p_d / r2, 0.0, 1.0)
     return jnp.arcsin(ratio) + jnp.arctan2(t, L)
@@ -491,10 +496,22 @@ def rrr_offset_for_limit(theta_lim, p_d, t, n_iter: int = 80):
     Returns:
         L, m (the bracket offset); 0 if theta_lim is above the value at L -> 0+.
     """
+    if isinstance(n_iter, bool) or not isinstance(n_iter, int | np.integer) or n_iter < 1:
+        raise ValueError(f"n_iter must be a positive int (static), got {n_iter!r}")
+    theta_lim, p_d, t = (
+        real_array(x, n) for x, n in ((theta_lim, "theta_lim"), (p_d, "p_d"), (t, "t"))
+    )
     dt = _dtype(theta_lim, p_d, t)
-    theta_lim, p_d, t = (jnp.asarray(x, dt) for x in (theta_lim, p_d, t))
-    lo = jnp.asarray(1e-9, dt)
-    hi = jnp.asarray(10.0, dt)
+    theta_lim, p_d, t = theta_lim.astype(dt), p_d.astype(dt), t.astype(dt)
+    try:
+        shape = jnp.broadcast_shapes(theta_lim.shape, p_d.shape, t.shape)
+    except ValueError:
+        raise ValueError(
+            f"theta_lim, p_d and t must broadcast, got shapes {theta_lim.shape}, {p_d.shape}, "
+            f"{t.shape}"
+        ) from None
+    lo = jnp.full(shape, 1e-9, dt)
+    hi = jnp.full(shape, 10.0, dt)
 
     def body(_, lh):
         lo, hi = lh
@@ -507,6 +524,20 @@ def rrr_offset_for_limit(theta_lim, p_d, t, n_iter: int = 80):
 
 
 # ----------------------------------------------------------------------------- feasibility (9.1)
+
+
+def _check_feasibility_options(s_min, m_L, z_min, theta_lim, motor_range, kappa_min):
+    """The keywords of :func:`feasibility` as scalars ((2,) for motor_range); ValueError naming
+    the keyword otherwise."""
+    out = [real_array(x, n, ()) for x, n in ((s_min, "s_min"), (m_L, "m_L"), (z_min, "z_min"))]
+    th = None if theta_lim is None else real_array(theta_lim, "theta_lim", ())
+    mr = None
+    if motor_range is not None:
+        mr = real_array(motor_range, "motor_range")
+        if mr.shape != (2,):
+            raise ValueError(f"motor_range must be (lo, hi) in rad, got shape {mr.shape}")
+    ka = None if kappa_min is None else real_array(kappa_min, "kappa_min", ())
+    return (*out, th, mr, ka)
 
 
 def feasibility(
@@ -537,6 +568,9 @@ def feasibility(
         dict F1..F7 and ``feasible`` (their conjunction).
     """
     _check_design(design)
+    s_min, m_L, z_min, theta_lim, motor_range, kappa_min = _check_feasibility_options(
+        s_min, m_L, z_min, theta_lim, motor_range, kappa_min
+    )
     sol = ik_full(design, p, R, branch)
     dt = sol.Q.dtype
     L1, L2, L3 = (jnp.asarray(x, dt) for x in (design.L1, design.L2, design.L3))
@@ -613,6 +647,9 @@ def feasibility_margins(
         Spec pantograph_haptic.md 9.1 (the checks), 3.2 (P2) (s_i).
     """
     _check_design(design)
+    s_min, m_L, z_min, theta_lim, motor_range, kappa_min = _check_feasibility_options(
+        s_min, m_L, z_min, theta_lim, motor_range, kappa_min
+    )
     sol = ik_full(design, p, R, branch)
     p, R = check_pose(p, R)
     dt = sol.Q.dtype
@@ -665,6 +702,10 @@ def smooth_feasible(design: Design, p, R, temperature=0.02, **kw):
         () the smooth margin.
     """
     _check_design(design)
+    temperature = real_array(temperature, "temperature", ())
+    t = concrete(temperature)  # None under jit: the check runs on concrete input only
+    if t is not None and not (np.isfinite(t) and t > 0):
+        raise ValueError(f"temperature must be a positive finite number, got {float(t)!r}")
     m = jnp.concatenate(list(feasibility_margins(design, p, R, **kw).values()))
     return -temperature * jax.nn.logsumexp(-m / temperature)
 
@@ -695,6 +736,13 @@ def sphere_centres(design: Design, theta):
     return Q, jnp.all((disc >= 0.0) & (Lm > 0.0))
 
 
+def _check_alpha_Q(alpha, Q):
+    """(alpha (3,), Q (3, 3)) as real arrays of one dtype; ValueError naming alpha or Q."""
+    alpha, Q = real_array(alpha, "alpha", (3,)), real_array(Q, "Q", (3, 3))
+    dt = _dtype(alpha, Q)
+    return alpha.astype(dt), Q.astype(dt)
+
+
 def _oQ(design, alpha):
     """(P8) sphere centres in the handle frame, (3, 3), and their alpha derivatives."""
     dt = alpha.dtype
@@ -719,6 +767,7 @@ def distance_residual(design: Design, alpha, Q):
         (F (3,) m^2, J_F (3, 3) = dF/dalpha).
     """
     _check_design(design)
+    alpha, Q = _check_alpha_Q(alpha, Q)
     oQ, doQ = _oQ(design, alpha)
     F, rows = [], []
     for j, k in _PAIRS:
@@ -741,6 +790,7 @@ def _triangle_frame(X):
 def pose_from_alpha(design: Design, alpha, Q):
     """(P10-P16, corrected): the pose (p, R) that carries the handle triangle oQ(alpha) onto Q."""
     _check_design(design)
+    alpha, Q = _check_alpha_Q(alpha, Q)
     oQ, _ = _oQ(design, alpha)
     Fo = _triangle_frame(oQ)
     Fb = _triangle_frame(Q)
@@ -910,6 +960,8 @@ def fk_solve(
     """
     _check_design(design)
     _check_mode(mode)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 0:
+        raise ValueError(f"max_iter must be an int >= 0 (static), got {max_iter!r}")
     theta = _check_theta(theta)
     dt = theta.dtype
     tol, theta_tol = _tols(dt, tol, theta_tol)

@@ -41,7 +41,7 @@ import numpy as np
 import jaxkin as jk
 from jaxkin import indices
 from jaxkin import kic as _kic
-from jaxkin.numerics import real_array
+from jaxkin.numerics import concrete, real_array
 
 __all__ = [
     "VARIANTS",
@@ -86,8 +86,14 @@ _AXIS = (0.0, -1.0, 0.0)  # planar revolute axis of the x-z tree: +x turns towar
 SINGULAR_RTOL = 1e-12
 
 
+def _scalar(x, name):
+    """``x`` as a real scalar array (traced values pass), else ValueError naming ``name``."""
+    return real_array(x, name, ())
+
+
 def base_point(rho, beta):
     """A base attachment point from polar coordinates: rho (m) from S at angle beta (rad) from +x."""
+    rho, beta = _scalar(rho, "rho"), _scalar(beta, "beta")
     return jnp.stack([rho * jnp.cos(beta), rho * jnp.sin(beta)])
 
 
@@ -295,16 +301,26 @@ def _scale_leg(leg: Leg, s):
 def scale_levers(design: Design, s) -> Design:
     """The design with lever offsets scaled by s (spec 10-E5; the serial capacity is not changed)."""
     _check_design(design)
+    s = _scalar(s, "s")
     return design.replace(legs=tuple(_scale_leg(leg, s) for leg in design.legs))
 
 
 def with_leg_masses(design: Design, m_c=20.0, I_c=0.5, s_c=0.25, m_r=10.0, I_r=0.25, s_r=0.25):
     """The design with the same cylinder and rod inertia on every leg (spec 2.2, 10-E5 defaults)."""
     _check_design(design)
-    f = lambda x: jnp.asarray(x, float)
+    v = {
+        n: _scalar(x, n).astype(float)
+        for n, x in (
+            ("m_c", m_c),
+            ("I_c", I_c),
+            ("s_c", s_c),
+            ("m_r", m_r),
+            ("I_r", I_r),
+            ("s_r", s_r),
+        )
+    }
     legs = tuple(
-        dataclasses.replace(leg, m_c=f(m_c), I_c=f(I_c), s_c=f(s_c), m_r=f(m_r), I_r=f(I_r),
-                            s_r=f(s_r), massive=True)
+        dataclasses.replace(leg, **v, massive=True)
         for leg in design.legs
     )  # fmt: skip
     return design.replace(legs=legs)
@@ -316,6 +332,7 @@ def rotate(design: Design, alpha) -> Design:
     Postures map as theta1 -> theta1 + alpha (spec T8); body-fixed points are unchanged.
     """
     _check_design(design)
+    alpha = _scalar(alpha, "alpha")
     c, s = jnp.cos(alpha), jnp.sin(alpha)
     R = jnp.array([[c, -s], [s, c]])
     legs = tuple(
@@ -364,7 +381,9 @@ def point_kic(design: Design, q, body: int, p):
     _check_design(design)
     q = _check_q(q)
     dt = q.dtype
-    p = jnp.asarray(p, dt)
+    if isinstance(body, bool) or not isinstance(body, int | np.integer) or body not in (0, 1, 2):
+        raise ValueError(f"body must be 0 (base), 1 (upper arm) or 2 (forearm), got {body!r}")
+    p = real_array(p, "p", (2,)).astype(dt)
     K = jnp.asarray(K2, dt)
     z = jnp.zeros(2, dt)
     if body == 0:
@@ -402,6 +421,8 @@ class LegKIC(NamedTuple):
 def leg_kic(design: Design, q, leg: Leg) -> LegKIC:
     """Length, angle and their first- and second-order KICs of one leg (spec 3.3, closed form)."""
     _check_design(design)
+    if not isinstance(leg, Leg):
+        raise ValueError(f"leg must be a redundant_arm.Leg, got {type(leg).__name__}")
     q = _check_q(q)
     dt = q.dtype
     P, GP, HP = point_kic(design, q, leg.proximal, leg.P)
@@ -669,10 +690,15 @@ def workspace_grid(design: Design, step_deg: float = 1.0, theta2_min_deg=None):
     _check_design(design)
     ws = np.asarray(design.workspace, float)
     if theta2_min_deg is not None:
+        t2 = concrete(_scalar(theta2_min_deg, "theta2_min_deg"), float)
+        if t2 is None or not np.isfinite(t2):
+            raise ValueError(f"theta2_min_deg must be a finite number, got {theta2_min_deg!r}")
         ws = ws.copy()
-        ws[1, 0] = np.deg2rad(theta2_min_deg)
-    if step_deg <= 0:
-        raise ValueError(f"step_deg must be > 0, got {step_deg}")
+        ws[1, 0] = np.deg2rad(t2)
+    step = concrete(_scalar(step_deg, "step_deg"), float)
+    if step is None or not (np.isfinite(step) and step > 0):
+        raise ValueError(f"step_deg must be a finite number > 0, got {step_deg!r}")
+    step_deg = float(step)
     axes = [np.deg2rad(np.arange(np.rad2deg(a), np.rad2deg(b) + 1e-9, step_deg)) for a, b in ws]
     t1, t2 = np.meshgrid(axes[0], axes[1], indexing="ij")
     return np.stack([t1.ravel(), t2.ravel()], axis=1)
@@ -682,6 +708,7 @@ def sizing_at(design: Design, q, F_req=100.0, V_req=1.0, A_req=2.0):
     """Per-posture required capacities (spec 7): dict of (N_A,) arrays gravity, load, vel_paper,
     vel_tight, acc (independent of the current limits)."""
     _check_design(design)
+    F_req, V_req, A_req = _scalar(F_req, "F_req"), _scalar(V_req, "V_req"), _scalar(A_req, "A_req")
     I_Au, P_Auu, tg, G_Au, ok, hand_ok = actuator_dynamics(design, q)
     W = design.W.astype(tg.dtype)
     bad = ~(ok & hand_ok)
@@ -710,7 +737,7 @@ def size_actuators(design: Design, grid, F_req=100.0, V_req=1.0, A_req=2.0, mode
     _check_design(design)
     if mode not in indices.SIZING_VELOCITY_MODES:
         raise ValueError(f"mode must be one of {indices.SIZING_VELOCITY_MODES}, got {mode!r}")
-    grid = jnp.asarray(grid)
+    grid = real_array(grid, "grid")
     if grid.ndim != 2 or grid.shape[1] != 2:
         raise ValueError(f"grid must have shape (n, 2) of postures, got {grid.shape}")
     per = jax.vmap(lambda q: sizing_at(design, q, F_req, V_req, A_req))(grid)

@@ -313,3 +313,168 @@ def test_mechanism_entry_checks_name_bad_arguments():
         lb.link_directions("abc")
     with pytest.raises(ValueError, match="q must be a real array"):
         ra.kic(ra.Design.paper("redundant4"), np.array([0.3, 1.5]) + 1j)
+
+
+def test_indices_kic_capacity_optimize_name_bad_arguments():
+    """Entry checks added for the fuzz examples of indices, kic, capacity and optimize."""
+    from jaxkin import capacity, indices, kic, optimize
+
+    J = np.array([[1.0, 0.2, 0.0], [0.0, 1.0, 0.3], [0.1, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="J must be a real array"):
+        indices.condition_number(None)  # was TypeError from svd
+    with pytest.raises(ValueError, match="J must be a non-empty 2-D matrix"):
+        indices.manipulability(np.zeros(0))  # was TypeError (svd rank)
+    with pytest.raises(ValueError, match="n_lin must be an int"):
+        indices.split_jacobian(J, None)  # was TypeError ('<' with None)
+    with pytest.raises(ValueError, match="n_lin must be an int"):
+        indices.sensitivity(J, np.eye(2), np.nan)  # was a message naming E's shape
+    with pytest.raises(ValueError, match=r"mask must have the shape of values \(3,\)"):
+        indices.global_average(np.ones(3), mask=np.ones(2, bool))  # was a broadcasting error
+    with pytest.raises(ValueError, match="values must be a non-empty"):
+        indices.global_min_max(np.zeros(0))
+    G, H = np.eye(2), np.zeros((2, 2, 2))
+    with pytest.raises(ValueError, match="G must be a real array"):
+        kic.inverse("abc", H)  # was TypeError from inside JAX
+    with pytest.raises(ValueError, match=r"yd must be a real array of shape \(2,\)"):
+        kic.quadratic(H, np.zeros(0))  # was an einsum ValueError
+    with pytest.raises(ValueError, match=r"to match G_xy \(2, 1\)"):
+        kic.chain_rule(G, H, np.ones((2, 1)), H)  # named H_xy only
+    with pytest.raises(ValueError, match=r"tau_g must be a real array of shape \(2,\)"):
+        kic.embed(np.eye(2), H, np.zeros(1), G, H)  # was TypeError from dot_general
+    with pytest.raises(ValueError, match="I_qq must have shape"):
+        kic.operational_space(np.eye(3), H, np.zeros(2), G, H)  # named I (transfer's name)
+    with pytest.raises(ValueError, match="residual must be a callable"):
+        kic.implicit(None, np.zeros(1), np.zeros(1))  # was TypeError
+    GA, tg = np.ones((2, 4)), np.zeros(4)
+    with pytest.raises(ValueError, match="limit must be a scalar or have shape"):
+        capacity.actuator_margins(tg, np.ones(3))  # was a broadcasting error
+    with pytest.raises(ValueError, match="valid must be a real array"):
+        capacity.load_capacity(GA, tg, 1.0, valid=None)  # was TypeError from where
+    with pytest.raises(ValueError, match=r"tau_g must have shape \(3,\) to match G_Au"):
+        capacity.load_capacity(np.ones((2, 3)), tg, 1.0)
+    with pytest.raises(ValueError, match="F_req must be a real array"):
+        capacity.size_load(GA, tg, None)  # was TypeError
+    with pytest.raises(ValueError, match=r"W must be a real array of shape \(2, 2\)"):
+        capacity.pencil_eigen(np.eye(2), np.eye(1))  # was a non-finite result
+    with pytest.raises(ValueError, match="temperature must be a positive finite number"):
+        optimize.soft_min(np.ones(3), 0)  # was a silent NaN
+    with pytest.raises(ValueError, match="x must have at least one entry"):
+        optimize.soft_max(np.zeros(0))  # was a silent -inf
+    with pytest.raises(ValueError, match="lo must broadcast"):
+        optimize.box(np.zeros(3), np.zeros(2), 1.0)  # was TypeError from mul
+    with pytest.raises(ValueError, match=r"lam must have the shape of c \(3,\)"):
+        optimize.al_penalty(np.zeros(3), np.zeros(2), 1.0)
+    with pytest.raises(ValueError, match="params0 must be a real array"):
+        optimize.minimize(lambda p: (p**2).sum(), "abc", None, 3)  # was TypeError
+    # traced arguments still pass (checks on shapes and dtypes only)
+    f = jax.jit(lambda t: optimize.soft_min(jnp_ones3() * t, t))
+    np.testing.assert_allclose(f(0.5), 0.5, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        jax.jit(indices.inverse_condition_number)(np.diag([2.0, 1.0])), 0.5, rtol=0, atol=1e-15
+    )
+
+
+def jnp_ones3():
+    import jax.numpy as jnp
+
+    return jnp.ones(3)
+
+
+def test_mechanism_landing_workspace_testing_name_bad_arguments():
+    from jaxkin import testing, workspace
+    from jaxkin.io import markers
+    from jaxkin.mechanisms import haptic_rivals as hr
+    from jaxkin.mechanisms import landing_body as lb
+    from jaxkin.mechanisms import pantograph_haptic as ph
+    from jaxkin.mechanisms import redundant_arm as ra
+    from zmp import landing
+
+    dp = ph.Design()
+    p, R, alpha = ph.reference_pose(dp)
+    theta = ph.reference_theta()
+    with pytest.raises(ValueError, match="max_iter must be an int"):
+        ph.fk(dp, theta, max_iter=None)  # was a message naming closure.newton's n_steps
+    with pytest.raises(ValueError, match=r"motor_range must be \(lo, hi\)"):
+        ph.feasibility(dp, p, R, motor_range=np.zeros(1))  # was an unpacking ValueError
+    with pytest.raises(ValueError, match="temperature must be a positive finite number"):
+        ph.smooth_feasible(dp, p, R, temperature=0)  # was a silent NaN
+    with pytest.raises(ValueError, match=r"Q must be a real array of shape \(3, 3\)"):
+        ph.assembly_mode(dp, alpha, np.zeros((2, 3)))  # was IndexError
+    with pytest.raises(ValueError, match="gamma must be a real array"):
+        ph.euler_xyz(0.1, 0.2, None)  # named spatial's 'a'
+    with pytest.raises(ValueError, match="theta_lim, p_d and t must broadcast"):
+        ph.rrr_offset_for_limit(np.ones(2), np.ones(3), 0.005)  # was a scan carry TypeError
+    hd = hr.Design()
+    hp, hR = hr.reference_pose(hd)
+    with pytest.raises(ValueError, match="m_L must be a real array"):
+        hr.feasibility(hd, hp, hR, m_L=None)  # was TypeError
+    d = lb.Design.paper()
+    with pytest.raises(ValueError, match=r"toe must be a real array of shape \(2,\)"):
+        lb.toe_chain(d, np.zeros(0))  # was IndexError
+    with pytest.raises(ValueError, match="psi_ft must be a real array"):
+        lb.ankle_chain_to_q(d, np.zeros(3), psi_ft="abc")
+    with pytest.raises(ValueError, match="design must be a landing_body.Design"):
+        lb.chain_points(None, "toe", np.zeros(4))  # was AttributeError
+    with pytest.raises(ValueError, match="w must be a"):
+        lb.planar_wrench(np.zeros(0))  # was IndexError
+    da = ra.Design.paper("redundant4")
+    with pytest.raises(ValueError, match="body must be 0"):
+        ra.point_kic(da, np.array([0.3, 1.5]), np.ones(2), np.zeros(2))  # ambiguous truth value
+    with pytest.raises(ValueError, match="leg must be a redundant_arm.Leg"):
+        ra.leg_kic(da, np.array([0.3, 1.5]), None)  # was AttributeError
+    with pytest.raises(ValueError, match="step_deg must be a real array"):
+        ra.workspace_grid(da, step_deg="abc")  # was TypeError
+    with pytest.raises(ValueError, match="F_req must be a real array"):
+        ra.sizing_at(da, np.array([0.3, 1.5]), F_req=None)  # was TypeError
+    with pytest.raises(ValueError, match="posture must be a posture name"):
+        landing.toe_impact(d, None)  # named lb's name_or_angles
+    with pytest.raises(ValueError, match="drop_height must be a positive finite height"):
+        landing.toe_impact(d, "bent", drop_height=-1.0)  # was a silent NaN (sqrt)
+    with pytest.raises(ValueError, match="mu must be a real array"):
+        landing.toe_impact(d, "bent", mu=np.zeros(0))  # was TypeError from mul
+    with pytest.raises(ValueError, match="steps must be 4 positive integers"):
+        landing.simulate(d, "bent", steps=None)  # was TypeError ('NoneType' not iterable)
+    with pytest.raises(ValueError, match="sigma must be a real array"):
+        workspace.tilt_torsion_matrix(0.1, 0.2, None)
+    with pytest.raises(ValueError, match="lo must be a real array"):
+        workspace.grid_axes(None, 1.0, 0.1)  # was TypeError
+    with pytest.raises(ValueError, match="projected must be"):
+        workspace.tilt_reach(np.ones((2, 2, 3), bool), np.zeros(3))  # was a silent NaN
+    with pytest.raises(ValueError, match="fn must be a callable"):
+        workspace.evaluate(None, np.zeros((2, 3)), np.eye(3))
+    with pytest.raises(ValueError, match="mask must be a 1-D boolean array"):
+        markers.gaps(np.ones((2, 3), bool))
+    with pytest.raises(ValueError, match="nb must be an int"):
+        testing.random_tree(0, None)  # was TypeError
+    with pytest.raises(ValueError, match="rng must be a numpy.random.Generator"):
+        testing.random_rotation(None)  # was AttributeError
+    # valid calls unchanged
+    assert markers.gaps(np.array([False, True, True, False, True])) == [(1, 2), (4, 4)]
+    np.testing.assert_allclose(workspace.grid_axes(0.0, 0.2, 0.1), [0.0, 0.1, 0.2], atol=1e-15)
+
+
+def test_closure_and_smoothing_name_bad_arguments():
+    from jaxkin import closure, smoothing
+
+    def res(q, x, params):
+        return x - 0.5 * q[:1]
+
+    chain = closure.ClosedChain(res, n_q=1, n_x=1)
+    with pytest.raises(ValueError, match="q must be a real array"):
+        closure.solve(chain, None)  # was a ValueError of jnp.asarray(None)
+    with pytest.raises(ValueError, match="chain must be a jaxkin.closure.ClosedChain"):
+        closure.tree_coordinates(None, np.zeros(1), np.zeros(1))  # was AttributeError
+    with pytest.raises(ValueError, match="x0 must be a real array"):
+        closure.newton_solve(res, np.zeros(1), "abc", None, 4)  # was TypeError
+    with pytest.raises(ValueError, match="x0 must have shape"):
+        closure.newton(res, np.zeros(1), np.zeros(0))  # was IndexError
+    t = np.linspace(0.0, 1.0, 30)
+    y = np.sin(2 * np.pi * t)
+    with pytest.raises(ValueError, match="t must be strictly increasing"):
+        smoothing.spline_fit(np.round(t), y, 1e-6)  # was a silent NaN (repeated times)
+    with pytest.raises(ValueError, match="y must be a real array"):
+        smoothing.smooth(t, "abc", 6.0)  # was TypeError from inside JAX
+    with pytest.raises(ValueError, match="fc_hz must be"):
+        smoothing.butterworth_smooth(t, y, None)  # was TypeError from float()
+    with pytest.raises(ValueError, match="p must be a real array"):
+        smoothing.spline_fit(t, y, np.ones(2))  # was TypeError from mul
