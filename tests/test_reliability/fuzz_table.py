@@ -228,6 +228,11 @@ from .known_failures import KNOWN_FAILURES  # noqa: E402, F401
 
 
 def _is_arraylike(v) -> bool:
+    if isinstance(v, list | tuple):  # a tuple of names (e.g. field names) is not an array
+        try:
+            np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            return False
     return isinstance(v, int | float | np.ndarray | list | tuple) and not isinstance(v, bool)
 
 
