@@ -758,7 +758,21 @@ def equivalent_lever(legs, workspace, l1: float = 1.10, step_deg: float = 1.0):
     r_1 over the legs base -> upper arm, r_2 over the legs upper arm -> forearm, each the max of
     |dl/dtheta_j| on the grid. Computed with NumPy from concrete geometry.
     """
-    ws = np.asarray(workspace, float)
+    if not isinstance(legs, tuple | list) or not all(isinstance(g, Leg) for g in legs):
+        raise ValueError(f"legs must be a tuple of redundant_arm.Leg, got {legs!r}")
+    ws = concrete(real_array(workspace, "workspace"), float)
+    if ws is None or ws.shape != (2, 2) or not np.all(np.isfinite(ws)):
+        raise ValueError(
+            "workspace must be a concrete finite (2, 2) box [[theta1 lo, hi], [theta2 lo, hi]] "
+            f"(rad), got {workspace!r}"
+        )
+    l1 = concrete(_scalar(l1, "l1"), float)
+    if l1 is None or not np.isfinite(l1):
+        raise ValueError(f"l1 must be a finite length in m, got {l1!r}")
+    step = concrete(_scalar(step_deg, "step_deg"), float)
+    if step is None or not (np.isfinite(step) and step > 0):
+        raise ValueError(f"step_deg must be a finite number > 0, got {step_deg!r}")
+    step_deg = float(step)
     axes = [np.deg2rad(np.arange(np.rad2deg(a), np.rad2deg(b) + 1e-9, step_deg)) for a, b in ws]
     r = [0.0, 0.0]
     for leg in legs:

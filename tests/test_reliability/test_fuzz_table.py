@@ -426,6 +426,10 @@ def test_mechanism_landing_workspace_testing_name_bad_arguments():
         ra.workspace_grid(da, step_deg="abc")  # was TypeError
     with pytest.raises(ValueError, match="F_req must be a real array"):
         ra.sizing_at(da, np.array([0.3, 1.5]), F_req=None)  # was TypeError
+    with pytest.raises(ValueError, match="step_deg must be a finite number > 0"):
+        ra.equivalent_lever(da.legs, da.workspace, 1.1, step_deg=np.nan)  # numpy arange error
+    with pytest.raises(ValueError, match="legs must be a tuple of redundant_arm.Leg"):
+        ra.equivalent_lever(None, da.workspace)  # was TypeError ('NoneType' not iterable)
     with pytest.raises(ValueError, match="posture must be a posture name"):
         landing.toe_impact(d, None)  # named lb's name_or_angles
     with pytest.raises(ValueError, match="drop_height must be a positive finite height"):
