@@ -482,3 +482,28 @@ def test_closure_and_smoothing_name_bad_arguments():
         smoothing.butterworth_smooth(t, y, None)  # was TypeError from float()
     with pytest.raises(ValueError, match="p must be a real array"):
         smoothing.spline_fit(t, y, np.ones(2))  # was TypeError from mul
+
+
+def test_gait_marker_and_frame_functions_name_bad_arguments():
+    from jaxkin.mechanisms.gait_chain import frames, markers
+
+    p = np.array([0.0, 0.1, 0.9])
+    with pytest.raises(ValueError, match="wand must be a real array"):
+        markers.chord_joint_centre(p, None, p + 0.1, 0.05)  # was a ValueError of jnp.asarray
+    with pytest.raises(ValueError, match=r"lateral must be a \(\.\.\., 3\) point array"):
+        markers.chord_joint_centre(p, p - 0.1, p[:2], 0.05)  # was TypeError from sub
+    with pytest.raises(ValueError, match="R_pelvis must be a"):
+        markers.hip_joint_centre_harrington(np.eye(2), p, 0.24, 0.15, "left")  # einsum error
+    with pytest.raises(ValueError, match="leg_length must be"):
+        markers.hip_joint_centre_davis(np.eye(3), p, 0.85, 0.24, 0.007, "left")  # IndexError
+    with pytest.raises(ValueError, match="asis, kne and ank"):
+        markers.leg_length_from_markers(np.full((2, 3), np.nan), np.ones((2, 3)), np.ones((2, 3)))
+    with pytest.raises(ValueError, match="marker_leg_length must be"):
+        markers.subject_measures({"height_m": 1.6}, marker_leg_length=(0.85,))  # IndexError
+    with pytest.raises(ValueError, match="R must be a"):
+        frames.orthonormalize(np.zeros(3))  # was an svd TypeError
+    # one medio-lateral direction for a batch of landmarks broadcasts (was a stack ValueError)
+    P = np.array([[0.0, 0.1, 0.9], [0.01, 0.1, 0.9]])
+    R = frames.segment_frame(P, P - np.array([0.0, 0.0, 0.4]), np.array([0.0, 1.0, 0.0]))
+    assert R.shape == (2, 3, 3)
+    np.testing.assert_allclose(np.asarray(R[0]), np.eye(3), rtol=0, atol=1e-12)

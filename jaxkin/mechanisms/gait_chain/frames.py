@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin.mechanisms.gait_chain.design import Design, design_from_geometry, mirror_y
-from jaxkin.numerics import concrete
+from jaxkin.numerics import concrete, real_array
 from jaxkin.spatial import matrix_to_euler, safe_norm
 
 __all__ = [
@@ -52,6 +52,9 @@ WARN_C2 = float(np.sin(np.deg2rad(5.0)))
 
 def orthonormalize(R):
     """The nearest rotation matrix (polar / SVD projection), for (..., 3, 3)."""
+    R = real_array(R, "R")
+    if R.ndim < 2 or R.shape[-2:] != (3, 3):
+        raise ValueError(f"R must be a (..., 3, 3) matrix, got shape {R.shape}")
     U, _, Vt = jnp.linalg.svd(R)
     d = jnp.sign(jnp.linalg.det(U @ Vt))
     D = jnp.ones(R.shape[:-1], R.dtype).at[..., 2].set(d)
@@ -60,6 +63,25 @@ def orthonormalize(R):
 
 def _unit(v):
     return v / safe_norm(v)[..., None]
+
+
+def _points(**named):
+    """The (..., 3) marker arrays ``named`` (name=value) as real arrays whose batch shapes
+    broadcast, else ValueError naming the offending argument."""
+    out, shape, first = [], None, None
+    for name, x in named.items():
+        x = real_array(x, name)
+        if x.ndim == 0 or x.shape[-1] != 3:
+            raise ValueError(f"{name} must be a (..., 3) point array (m), got shape {x.shape}")
+        try:
+            shape = x.shape if shape is None else jnp.broadcast_shapes(shape, x.shape)
+        except ValueError:
+            raise ValueError(
+                f"{name} must broadcast with {first}: shapes {x.shape} and {shape}"
+            ) from None
+        first = first or name
+        out.append(x)
+    return [jnp.broadcast_to(x, shape) for x in out]  # one (..., 3) shape for every point
 
 
 def segment_frame(P, D, l):
@@ -71,6 +93,7 @@ def segment_frame(P, D, l):
     Returns:
         (..., 3, 3) rotation, columns = the frame's axes in {G}.
     """
+    P, D, l = _points(P=P, D=D, l=l)
     z = _unit(P - D)
     x = _unit(jnp.cross(l, z))
     y = jnp.cross(z, x)
@@ -79,6 +102,7 @@ def segment_frame(P, D, l):
 
 def foot_frame(A, T, l):
     """Foot frame (spec 1.2): x = (T - A)/|T - A|, z = x x l / |x x l|, y = z x x."""
+    A, T, l = _points(A=A, T=T, l=l)
     x = _unit(T - A)
     z = _unit(jnp.cross(x, l))
     y = jnp.cross(z, x)
@@ -88,6 +112,7 @@ def foot_frame(A, T, l):
 def pelvis_frame(lasi, rasi, sacr):
     """Upper-body (pelvis) frame: y from the right to the left ASIS, x forward in the pelvic plane
     (from the sacrum toward the ASIS midpoint, orthogonalised), z = x x y up (spec 1.2)."""
+    lasi, rasi, sacr = _points(lasi=lasi, rasi=rasi, sacr=sacr)
     y = _unit(lasi - rasi)
     a = 0.5 * (lasi + rasi) - sacr
     x = _unit(a - jnp.sum(a * y, axis=-1, keepdims=True) * y)

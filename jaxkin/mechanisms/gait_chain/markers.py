@@ -43,8 +43,8 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.mechanisms.gait_chain.frames import pelvis_frame
-from jaxkin.numerics import safe_norm, safe_sqrt
+from jaxkin.mechanisms.gait_chain.frames import _points, pelvis_frame
+from jaxkin.numerics import real_array, safe_norm, safe_sqrt
 
 __all__ = [
     "DAVIS_THETA_RAD",
@@ -98,6 +98,18 @@ SUBJECT_KEYS = (
 )
 
 
+def _lengths(**named):
+    """Real arrays of the scalar-like arguments ``named``, else ValueError naming the argument."""
+    return [real_array(x, name) for name, x in named.items()]
+
+
+def _rotation(R_pelvis):
+    R = real_array(R_pelvis, "R_pelvis")
+    if R.ndim < 2 or R.shape[-2:] != (3, 3):
+        raise ValueError(f"R_pelvis must be a (..., 3, 3) rotation, got shape {R.shape}")
+    return R
+
+
 def _unit(v):
     return v / safe_norm(v)[..., None]
 
@@ -114,15 +126,17 @@ def _side_sign(side: str) -> float:
 def sacrum(sacr=None, lpsi=None, rpsi=None):
     """The sacral point: SACR, or the midpoint of LPSI and RPSI when SACR is not given (..., 3)."""
     if sacr is not None:
-        return jnp.asarray(sacr)
+        return _points(sacr=sacr)[0]
     if lpsi is None or rpsi is None:
         raise ValueError("sacrum needs sacr, or both lpsi and rpsi")
-    return 0.5 * (jnp.asarray(lpsi) + jnp.asarray(rpsi))
+    lpsi, rpsi = _points(lpsi=lpsi, rpsi=rpsi)
+    return 0.5 * (lpsi + rpsi)
 
 
 def pelvis_origin(lasi, rasi):
     """Origin of the conventional-gait-model pelvis: the midpoint of the two ASIS markers (..., 3)."""
-    return 0.5 * (jnp.asarray(lasi) + jnp.asarray(rasi))
+    lasi, rasi = _points(lasi=lasi, rasi=rasi)
+    return 0.5 * (lasi + rasi)
 
 
 def pelvis_axes(lasi, rasi, sacr):
@@ -134,7 +148,7 @@ def pelvis_axes(lasi, rasi, sacr):
     Returns:
         (..., 3, 3) rotation, columns = the pelvis axes in the lab frame (= :func:`pelvis_frame`).
     """
-    return pelvis_frame(jnp.asarray(lasi), jnp.asarray(rasi), jnp.asarray(sacr))
+    return pelvis_frame(*_points(lasi=lasi, rasi=rasi, sacr=sacr))
 
 
 # ----------------------------------------------------------------------------- hip
@@ -162,7 +176,13 @@ def hip_joint_centre_davis(R_pelvis, origin, leg_length, asis_distance, marker_r
         (..., 3) HJC in the lab frame (m).
     """
     s = _side_sign(side)
-    L = jnp.asarray(leg_length)
+    R_pelvis, (origin,) = _rotation(R_pelvis), _points(origin=origin)
+    L = real_array(leg_length, "leg_length")
+    if L.ndim == 0 or L.shape[0] != 2:
+        raise ValueError(f"leg_length must be (2,) left and right leg lengths (m), got {L.shape}")
+    marker_radius, asis_distance = _lengths(
+        marker_radius=marker_radius, asis_distance=asis_distance
+    )
     L_side = L[0] if s > 0 else L[1]
     mm = 1e3
     C = 0.115 * jnp.mean(L) * mm - 15.3
@@ -195,9 +215,11 @@ def hip_joint_centre_harrington(R_pelvis, origin, pelvic_width, pelvic_depth, si
         (..., 3) HJC in the lab frame (m).
     """
     s = _side_sign(side)
+    R_pelvis, (origin,) = _rotation(R_pelvis), _points(origin=origin)
+    pelvic_width, pelvic_depth = _lengths(pelvic_width=pelvic_width, pelvic_depth=pelvic_depth)
     mm = 1e3
-    PW = jnp.asarray(pelvic_width) * mm
-    PD = jnp.asarray(pelvic_depth) * mm
+    PW = pelvic_width * mm
+    PD = pelvic_depth * mm
     X = -0.24 * PD - 9.9
     Y = s * (0.33 * PW + 7.3)
     Z = -0.30 * PW - 10.9
@@ -226,8 +248,8 @@ def chord_joint_centre(proximal, wand, lateral, delta):
     Returns:
         (..., 3) J, m. Where delta >= D the square root is clipped at 0 (J on the line L-P).
     """
-    P, W, L = jnp.asarray(proximal), jnp.asarray(wand), jnp.asarray(lateral)
-    d = jnp.asarray(delta)[..., None]
+    P, W, L = _points(proximal=proximal, wand=wand, lateral=lateral)
+    d = real_array(delta, "delta")[..., None]
     e = P - L
     D = safe_norm(e)[..., None]
     u = e / D
@@ -240,7 +262,9 @@ def chord_joint_centre(proximal, wand, lateral, delta):
 
 def knee_joint_centre(hjc, thi, kne, knee_width, marker_radius):
     """Knee joint centre: :func:`chord_joint_centre` (HJC, THI, KNE, knee_width / 2 + r)."""
-    return chord_joint_centre(hjc, thi, kne, 0.5 * jnp.asarray(knee_width) + marker_radius)
+    hjc, thi, kne = _points(hjc=hjc, thi=thi, kne=kne)
+    knee_width, marker_radius = _lengths(knee_width=knee_width, marker_radius=marker_radius)
+    return chord_joint_centre(hjc, thi, kne, 0.5 * knee_width + marker_radius)
 
 
 def ankle_joint_centre(kjc, tib, ank, ankle_width, marker_radius):
@@ -248,7 +272,9 @@ def ankle_joint_centre(kjc, tib, ank, ankle_width, marker_radius):
 
     Without a static trial the tibial torsion is zero (the plane of KJC, TIB and ANK is used as is).
     """
-    return chord_joint_centre(kjc, tib, ank, 0.5 * jnp.asarray(ankle_width) + marker_radius)
+    kjc, tib, ank = _points(kjc=kjc, tib=tib, ank=ank)
+    ankle_width, marker_radius = _lengths(ankle_width=ankle_width, marker_radius=marker_radius)
+    return chord_joint_centre(kjc, tib, ank, 0.5 * ankle_width + marker_radius)
 
 
 # ----------------------------------------------------------------------------- subject
@@ -330,11 +356,14 @@ def leg_length_from_markers(asis, kne, ank) -> float:
     via the knee; this path along the lateral markers stands in for it (concrete data, NaN frames
     ignored).
     """
-    a, k, n = (np.asarray(x, float) for x in (asis, kne, ank))
+    a, k, n = (np.asarray(x, float) for x in _points(asis=asis, kne=kne, ank=ank))
     s = np.linalg.norm(a - k, axis=-1) + np.linalg.norm(k - n, axis=-1)
     s = s[np.isfinite(s)]
     if s.size == 0:
-        raise ValueError("leg_length_from_markers: no frame with ASIS, KNE and ANK all present")
+        raise ValueError(
+            "leg_length_from_markers: no frame with asis, kne and ank (the ASIS, KNE and ANK "
+            "markers) all present"
+        )
     return float(np.median(s))
 
 
@@ -362,6 +391,13 @@ def subject_measures(
         ValueError: an unknown key, a negative / zero / non-finite value, or neither height nor
             a leg length to start from.
     """
+    if marker_leg_length is not None:
+        mll = np.asarray(real_array(marker_leg_length, "marker_leg_length"), float)
+        if mll.shape != (2,):
+            raise ValueError(
+                f"marker_leg_length must be (left, right) in m or None, got shape {mll.shape}"
+            )
+        marker_leg_length = (float(mll[0]), float(mll[1]))
     g = check_subject_dict(dict(given or {}))
     est = {}
     legs = [g.get("left_leg_length_m"), g.get("right_leg_length_m")]
