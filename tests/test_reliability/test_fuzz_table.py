@@ -507,3 +507,12 @@ def test_gait_marker_and_frame_functions_name_bad_arguments():
     R = frames.segment_frame(P, P - np.array([0.0, 0.0, 0.4]), np.array([0.0, 1.0, 0.0]))
     assert R.shape == (2, 3, 3)
     np.testing.assert_allclose(np.asarray(R[0]), np.eye(3), rtol=0, atol=1e-12)
+
+
+def test_gait_anthropometry_names_bad_arguments():
+    from jaxkin.mechanisms.gait_chain import anthropometry as an
+
+    with pytest.raises(ValueError, match=r"ell must be a real array of shape \(3,\)"):
+        an.inertia_about_com(5.0, np.zeros(2), 0.4, 0.3, 0.3, 0.1)  # was TypeError (dot)
+    with pytest.raises(ValueError, match=r"I must be a real array of shape \(3, 3\)"):
+        an.merge_point_mass(5.0, np.zeros(3), np.eye(2), 1.0, np.ones(3))  # was TypeError (add)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from jaxkin.numerics import real_array
 from jaxkin.spatial import safe_norm
 
 __all__ = [
@@ -131,6 +132,10 @@ def inertia_about_com(m, ell, L, rho_sag, rho_trans, rho_long):
     Returns:
         (3, 3) inertia about the COM in the segment frame (kg m^2).
     """
+    m, L = real_array(m, "m", ()), real_array(L, "L", ())
+    rho_sag, rho_trans = real_array(rho_sag, "rho_sag", ()), real_array(rho_trans, "rho_trans", ())
+    rho_long = real_array(rho_long, "rho_long", ())
+    ell = real_array(ell, "ell", (3,))
     dt = ell.dtype
     u = ell / L
     ey = jnp.array([0.0, 1.0, 0.0], dt)
@@ -157,6 +162,9 @@ def merge_point_mass(m, c, I, ma, ra):
     Returns:
         (m2, c2 (3,), I2 (3, 3)): the merged mass, COM and inertia about the new COM.
     """
+    m, ma = real_array(m, "m", ()), real_array(ma, "ma", ())
+    c, ra = real_array(c, "c", (3,)), real_array(ra, "ra", (3,))
+    I = real_array(I, "I", (3, 3))
     m2 = m + ma
     c2 = (m * c + ma * ra) / jnp.where(m2 > 0, m2, 1.0)
     d1, d2 = c - c2, ra - c2
