@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import closure, spatial
-from jaxkin.numerics import det_small, safe_sqrt
+from jaxkin.numerics import concrete, det_small, real_array, safe_sqrt
 
 __all__ = [
     "Design",
@@ -94,7 +94,18 @@ def check_length(name, value, positive=True):
 def leg_angles_as_arrays(design, names=("delta", "eps")):
     """Check the per-leg angle fields ``names`` of a frozen design (shape (3,), radians) and store
     concrete tuples/lists as float arrays; traced values pass unchecked. Raises ValueError naming
-    the field."""
+    the field (``design`` itself when it is not a design dataclass with those fields)."""
+    if not isinstance(names, tuple | list) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"names must be a tuple of design field names, got {names!r}")
+    if (
+        not dataclasses.is_dataclass(design)
+        or isinstance(design, type)
+        or not all(hasattr(design, n) for n in names)
+    ):
+        raise ValueError(
+            f"design must be a mechanism Design with the angle fields {tuple(names)}, got "
+            f"{type(design).__name__}"
+        )
     for name in names:
         v = getattr(design, name)
         if isinstance(v, (tuple, list, np.ndarray)):
@@ -168,14 +179,20 @@ class Design:
         return self.R0 - self.SL1
 
 
+def _check_design(design):
+    """ValueError naming ``design`` unless it is a pantograph_haptic.Design."""
+    if not isinstance(design, Design):
+        raise ValueError(f"design must be a pantograph_haptic.Design, got {type(design).__name__}")
+
+
 def _dtype(*xs):
     return jnp.result_type(*[jnp.asarray(x) for x in xs], float)
 
 
 def check_pose(p, R):
     """(p (3,), R (3, 3)) as arrays of one float dtype; ValueError naming p or R on a bad shape."""
-    p = jnp.asarray(p)
-    R = jnp.asarray(R)
+    p = real_array(p, "p")
+    R = real_array(R, "R")
     if p.shape != (3,):
         raise ValueError(f"p must have shape (3,) (metres, base frame), got {p.shape}")
     if R.shape != (3, 3):
@@ -185,12 +202,16 @@ def check_pose(p, R):
 
 
 def _check_branch(branch):
-    if isinstance(branch, bool) or branch not in BRANCHES:
+    if (
+        isinstance(branch, bool)
+        or not isinstance(branch, int | np.integer)
+        or branch not in BRANCHES
+    ):
         raise ValueError(f"branch must be 0 (working root) or 1 (other root), got {branch!r}")
 
 
 def _check_theta(theta):
-    theta = jnp.asarray(theta)
+    theta = real_array(theta, "theta")
     if theta.shape != (6,):
         raise ValueError(
             f"theta must have shape (6,) (th11, th21, th12, th22, th13, th23 in rad), got {theta.shape}"
@@ -223,12 +244,14 @@ def _wrap(a):
 
 
 def euler_xyz(u, v, gamma):
-    """The source's orientation R(u, v, gamma) = Rx(u) Ry(v) Rz(gamma) (rad)."""
+    """The source's orientation R(u, v, gamma) = Rx(u) Ry(v) Rz(gamma) (rad, scalars)."""
+    u, v, gamma = (real_array(x, n, ()) for x, n in ((u, "u"), (v, "v"), (gamma, "gamma")))
     return spatial.rotx(u) @ spatial.roty(v) @ spatial.rotz(gamma)
 
 
 def euler_rates_matrix(u, v):
     """E with omega = E (u_dot, v_dot, gamma_dot) for R = Rx(u) Ry(v) Rz(gamma) (spec 6)."""
+    u, v = real_array(u, "u", ()), real_array(v, "v", ())
     ex = jnp.array([1.0, 0.0, 0.0], _dtype(u, v))
     Rx = spatial.rotx(u)
     return jnp.stack([ex, Rx[:, 1], (Rx @ spatial.roty(v))[:, 2]], axis=1)
@@ -270,6 +293,7 @@ def ik_full(design: Design, p, R, branch: int = 0) -> IKSolution:
     Returns:
         IKSolution; at unreachable poses every value stays finite and ``valid`` is False.
     """
+    _check_design(design)
     _check_branch(branch)
     p, R = check_pose(p, R)
     dt = p.dtype
@@ -344,6 +368,7 @@ def ik(design: Design, p, R, branch: int = 0):
     Returns:
         (theta (6,) rad ordered (th11, th21, th12, th22, th13, th23), valid () bool).
     """
+    _check_design(design)
     sol = ik_full(design, p, R, branch)
     return sol.theta, sol.valid
 
@@ -353,6 +378,7 @@ def ik(design: Design, p, R, branch: int = 0):
 
 def unit_vector(v):
     """v / |v| along the last axis (v itself where |v| <= 1e-300; finite gradient at 0)."""
+    v = real_array(v, "v")
     nrm = spatial.safe_norm(v, axis=-1)
     return v / jnp.where(nrm > 1e-300, nrm, 1.0)[..., None]
 
@@ -364,6 +390,7 @@ def reciprocal_screws(design: Design, p, R, branch: int = 0):
         (t (3, 2, 3) unit line directions [leg, motor], W (3, 2) = n_i.((Q_i - M'_i) x t), m,
         sol the IKSolution).
     """
+    _check_design(design)
     sol = ik_full(design, p, R, branch)
     Q, E = sol.Q, sol.E
     nN = jnp.cross(Q - E, sol.h)  # (P23) normal of the plane through Q and the alpha axis
@@ -391,6 +418,7 @@ def jacobian(design: Design, p, R, branch: int = 0):
     Returns:
         J (6, 6), columns multiplying (v_P; omega) in {b}, lengths in metres.
     """
+    _check_design(design)
     p, R = check_pose(p, R)
     t, W, sol = reciprocal_screws(design, p, R, branch)
     mom = jnp.cross((sol.Q - p)[:, None, :], t)
@@ -404,6 +432,7 @@ def jacobian_ik(design: Design, p, R, branch: int = 0):
 
     Column k perturbs v_P (k < 3) or omega by a left rotation increment exp([xi]x) R (k >= 3).
     """
+    _check_design(design)
     p, R = check_pose(p, R)
 
     def th(xi):
@@ -421,6 +450,7 @@ def singularity_measures(design: Design, p, R, branch: int = 0) -> dict:
         ``min_s`` (the smallest s_i of (P2); 0 at the bar-normal case), ``min_line_angle`` (the
         smallest angle between the two lines of a leg, rad).
     """
+    _check_design(design)
     p, R = check_pose(p, R)
     t, W, sol = reciprocal_screws(design, p, R, branch)
     mom = jnp.cross((sol.Q - p)[:, None, :], t)
@@ -452,7 +482,9 @@ def rrr_limit_angle(p_d, t, L):
         theta_lim, rad; pi/2 + atan(t/L) where p_d >= 2 sqrt(L^2 + t^2) (no valid pose: the bar
         cannot clear the bracket).
     """
-    p_d, t, L = (jnp.asarray(x, _dtype(p_d, t, L)) for x in (p_d, t, L))
+    p_d, t, L = (real_array(x, n) for x, n in ((p_d, "p_d"), (t, "t"), (L, "L")))
+    dt = _dtype(p_d, t, L)
+    p_d, t, L = p_d.astype(dt), t.astype(dt), L.astype(dt)
     r2 = 2.0 * jnp.sqrt(L * L + t * t)
     ratio = jnp.clip(p_d / r2, 0.0, 1.0)
     return jnp.arcsin(ratio) + jnp.arctan2(t, L)
@@ -464,10 +496,22 @@ def rrr_offset_for_limit(theta_lim, p_d, t, n_iter: int = 80):
     Returns:
         L, m (the bracket offset); 0 if theta_lim is above the value at L -> 0+.
     """
+    if isinstance(n_iter, bool) or not isinstance(n_iter, int | np.integer) or n_iter < 1:
+        raise ValueError(f"n_iter must be a positive int (static), got {n_iter!r}")
+    theta_lim, p_d, t = (
+        real_array(x, n) for x, n in ((theta_lim, "theta_lim"), (p_d, "p_d"), (t, "t"))
+    )
     dt = _dtype(theta_lim, p_d, t)
-    theta_lim, p_d, t = (jnp.asarray(x, dt) for x in (theta_lim, p_d, t))
-    lo = jnp.asarray(1e-9, dt)
-    hi = jnp.asarray(10.0, dt)
+    theta_lim, p_d, t = theta_lim.astype(dt), p_d.astype(dt), t.astype(dt)
+    try:
+        shape = jnp.broadcast_shapes(theta_lim.shape, p_d.shape, t.shape)
+    except ValueError:
+        raise ValueError(
+            f"theta_lim, p_d and t must broadcast, got shapes {theta_lim.shape}, {p_d.shape}, "
+            f"{t.shape}"
+        ) from None
+    lo = jnp.full(shape, 1e-9, dt)
+    hi = jnp.full(shape, 10.0, dt)
 
     def body(_, lh):
         lo, hi = lh
@@ -480,6 +524,20 @@ def rrr_offset_for_limit(theta_lim, p_d, t, n_iter: int = 80):
 
 
 # ----------------------------------------------------------------------------- feasibility (9.1)
+
+
+def _check_feasibility_options(s_min, m_L, z_min, theta_lim, motor_range, kappa_min):
+    """The keywords of :func:`feasibility` as scalars ((2,) for motor_range); ValueError naming
+    the keyword otherwise."""
+    out = [real_array(x, n, ()) for x, n in ((s_min, "s_min"), (m_L, "m_L"), (z_min, "z_min"))]
+    th = None if theta_lim is None else real_array(theta_lim, "theta_lim", ())
+    mr = None
+    if motor_range is not None:
+        mr = real_array(motor_range, "motor_range")
+        if mr.shape != (2,):
+            raise ValueError(f"motor_range must be (lo, hi) in rad, got shape {mr.shape}")
+    ka = None if kappa_min is None else real_array(kappa_min, "kappa_min", ())
+    return (*out, th, mr, ka)
 
 
 def feasibility(
@@ -509,6 +567,10 @@ def feasibility(
     Returns:
         dict F1..F7 and ``feasible`` (their conjunction).
     """
+    _check_design(design)
+    s_min, m_L, z_min, theta_lim, motor_range, kappa_min = _check_feasibility_options(
+        s_min, m_L, z_min, theta_lim, motor_range, kappa_min
+    )
     sol = ik_full(design, p, R, branch)
     dt = sol.Q.dtype
     L1, L2, L3 = (jnp.asarray(x, dt) for x in (design.L1, design.L2, design.L3))
@@ -541,6 +603,7 @@ def feasibility(
 
 def feasible(design: Design, p, R, **kw):
     """() bool: the pose passes the feasibility test of spec 9.1 (keywords as :func:`feasibility`)."""
+    _check_design(design)
     return feasibility(design, p, R, **kw)["feasible"]
 
 
@@ -583,6 +646,10 @@ def feasibility_margins(
     References:
         Spec pantograph_haptic.md 9.1 (the checks), 3.2 (P2) (s_i).
     """
+    _check_design(design)
+    s_min, m_L, z_min, theta_lim, motor_range, kappa_min = _check_feasibility_options(
+        s_min, m_L, z_min, theta_lim, motor_range, kappa_min
+    )
     sol = ik_full(design, p, R, branch)
     p, R = check_pose(p, R)
     dt = sol.Q.dtype
@@ -634,6 +701,11 @@ def smooth_feasible(design: Design, p, R, temperature=0.02, **kw):
     Returns:
         () the smooth margin.
     """
+    _check_design(design)
+    temperature = real_array(temperature, "temperature", ())
+    t = concrete(temperature)  # None under jit: the check runs on concrete input only
+    if t is not None and not (np.isfinite(t) and t > 0):
+        raise ValueError(f"temperature must be a positive finite number, got {float(t)!r}")
     m = jnp.concatenate(list(feasibility_margins(design, p, R, **kw).values()))
     return -temperature * jax.nn.logsumexp(-m / temperature)
 
@@ -647,6 +719,7 @@ def sphere_centres(design: Design, theta):
     Returns:
         (Q (3, 3) m, ok () bool: L2 >= L1 |sin theta_p| on every leg).
     """
+    _check_design(design)
     theta = _check_theta(theta)
     dt = theta.dtype
     L1, L2 = jnp.asarray(design.L1, dt), jnp.asarray(design.L2, dt)
@@ -661,6 +734,13 @@ def sphere_centres(design: Design, theta):
         jnp.cos(th_m)[:, None] * y + jnp.sin(th_m)[:, None] * z3
     )
     return Q, jnp.all((disc >= 0.0) & (Lm > 0.0))
+
+
+def _check_alpha_Q(alpha, Q):
+    """(alpha (3,), Q (3, 3)) as real arrays of one dtype; ValueError naming alpha or Q."""
+    alpha, Q = real_array(alpha, "alpha", (3,)), real_array(Q, "Q", (3, 3))
+    dt = _dtype(alpha, Q)
+    return alpha.astype(dt), Q.astype(dt)
 
 
 def _oQ(design, alpha):
@@ -686,6 +766,8 @@ def distance_residual(design: Design, alpha, Q):
     Returns:
         (F (3,) m^2, J_F (3, 3) = dF/dalpha).
     """
+    _check_design(design)
+    alpha, Q = _check_alpha_Q(alpha, Q)
     oQ, doQ = _oQ(design, alpha)
     F, rows = [], []
     for j, k in _PAIRS:
@@ -707,6 +789,8 @@ def _triangle_frame(X):
 
 def pose_from_alpha(design: Design, alpha, Q):
     """(P10-P16, corrected): the pose (p, R) that carries the handle triangle oQ(alpha) onto Q."""
+    _check_design(design)
+    alpha, Q = _check_alpha_Q(alpha, Q)
     oQ, _ = _oQ(design, alpha)
     Fo = _triangle_frame(oQ)
     Fb = _triangle_frame(Q)
@@ -720,6 +804,7 @@ def assembly_mode(design: Design, alpha, Q):
 
     Two solutions with different labels are separated by a direct-kinematic singularity.
     """
+    _check_design(design)
     _, JF = distance_residual(design, alpha, Q)
     return jnp.sign(det_small(JF))
 
@@ -735,6 +820,7 @@ def reference_pose(design: Design, dtype=None):
     Returns:
         (p (3,), R (3, 3), alpha (3,)).
     """
+    _check_design(design)
     dt = dtype or _dtype(design.L1)
     L1, L2, L3 = (jnp.asarray(x, dt) for x in (design.L1, design.L2, design.L3))
     c0 = (jnp.asarray(design.R1, dt) - jnp.asarray(design.RQ, dt)) / L3
@@ -749,6 +835,7 @@ def reference_pose(design: Design, dtype=None):
 
 def reference_mode(design: Design, dtype=None):
     """Assembly-mode label of the reference configuration theta_ref."""
+    _check_design(design)
     _, _, alpha = reference_pose(design, dtype)
     Q, _ = sphere_centres(design, reference_theta(alpha.dtype))
     return assembly_mode(design, alpha, Q)
@@ -756,6 +843,7 @@ def reference_mode(design: Design, dtype=None):
 
 def cold_start_alpha(design: Design, theta):
     """Cold-start seed of spec 4.4: handle parallel to the base above the centroid of the Q_i."""
+    _check_design(design)
     theta = _check_theta(theta)
     dt = theta.dtype
     Q, _ = sphere_centres(design, theta)
@@ -870,7 +958,10 @@ def fk_solve(
         FKResult. Derivatives of p and R with respect to theta and the design are the implicit
         ones (dx = J^-1 dtheta), not derivatives of the iterations.
     """
+    _check_design(design)
     _check_mode(mode)
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int | np.integer) or max_iter < 0:
+        raise ValueError(f"max_iter must be an int >= 0 (static), got {max_iter!r}")
     theta = _check_theta(theta)
     dt = theta.dtype
     tol, theta_tol = _tols(dt, tol, theta_tol)
@@ -942,6 +1033,7 @@ def fk(
     on the working branch, or (mode="reference", the default) when the solution found lies in a
     different assembly mode from the reference configuration. See :func:`fk_solve`.
     """
+    _check_design(design)
     r = fk_solve(design, theta, guess, mode=mode, max_iter=max_iter, tol=tol, theta_tol=theta_tol)
     return r.p, r.R, r.converged
 
@@ -963,6 +1055,7 @@ def fk_continuation(
     previous alpha, starting from the closed-form reference alpha. ``converged`` of the result
     also requires every intermediate step to have been validated.
     """
+    _check_design(design)
     theta = _check_theta(theta)
     dt = theta.dtype
     if not isinstance(n_steps, int) or n_steps < 1:
@@ -1002,6 +1095,7 @@ def fk_multistart(
     Seeds alpha on an n_grid^3 grid of +-span around the reference alpha and keeps the validated
     solution whose p is closest to ``p_ref`` (default: the reference pose).
     """
+    _check_design(design)
     theta = _check_theta(theta)
     dt = theta.dtype
     if not isinstance(n_grid, int) or n_grid < 1:

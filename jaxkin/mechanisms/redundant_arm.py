@@ -41,7 +41,7 @@ import numpy as np
 import jaxkin as jk
 from jaxkin import indices
 from jaxkin import kic as _kic
-from jaxkin.numerics import inv_small
+from jaxkin.numerics import concrete, inv_small, real_array
 
 __all__ = [
     "VARIANTS",
@@ -86,8 +86,14 @@ _AXIS = (0.0, -1.0, 0.0)  # planar revolute axis of the x-z tree: +x turns towar
 SINGULAR_RTOL = 1e-12
 
 
+def _scalar(x, name):
+    """``x`` as a real scalar array (traced values pass), else ValueError naming ``name``."""
+    return real_array(x, name, ())
+
+
 def base_point(rho, beta):
     """A base attachment point from polar coordinates: rho (m) from S at angle beta (rad) from +x."""
+    rho, beta = _scalar(rho, "rho"), _scalar(beta, "beta")
     return jnp.stack([rho * jnp.cos(beta), rho * jnp.sin(beta)])
 
 
@@ -279,6 +285,12 @@ class Design:
         )  # fmt: skip
 
 
+def _check_design(design):
+    """ValueError naming ``design`` unless it is a redundant_arm.Design."""
+    if not isinstance(design, Design):
+        raise ValueError(f"design must be a redundant_arm.Design, got {type(design).__name__}")
+
+
 def _scale_leg(leg: Leg, s):
     """Spec 10-E5 lever scaling: base points radially, forearm points, upper-arm lateral offsets."""
     P = leg.P * s if leg.proximal == 0 else leg.P * jnp.array([1.0, s])
@@ -288,15 +300,27 @@ def _scale_leg(leg: Leg, s):
 
 def scale_levers(design: Design, s) -> Design:
     """The design with lever offsets scaled by s (spec 10-E5; the serial capacity is not changed)."""
+    _check_design(design)
+    s = _scalar(s, "s")
     return design.replace(legs=tuple(_scale_leg(leg, s) for leg in design.legs))
 
 
 def with_leg_masses(design: Design, m_c=20.0, I_c=0.5, s_c=0.25, m_r=10.0, I_r=0.25, s_r=0.25):
     """The design with the same cylinder and rod inertia on every leg (spec 2.2, 10-E5 defaults)."""
-    f = lambda x: jnp.asarray(x, float)
+    _check_design(design)
+    v = {
+        n: _scalar(x, n).astype(float)
+        for n, x in (
+            ("m_c", m_c),
+            ("I_c", I_c),
+            ("s_c", s_c),
+            ("m_r", m_r),
+            ("I_r", I_r),
+            ("s_r", s_r),
+        )
+    }
     legs = tuple(
-        dataclasses.replace(leg, m_c=f(m_c), I_c=f(I_c), s_c=f(s_c), m_r=f(m_r), I_r=f(I_r),
-                            s_r=f(s_r), massive=True)
+        dataclasses.replace(leg, **v, massive=True)
         for leg in design.legs
     )  # fmt: skip
     return design.replace(legs=legs)
@@ -307,6 +331,8 @@ def rotate(design: Design, alpha) -> Design:
 
     Postures map as theta1 -> theta1 + alpha (spec T8); body-fixed points are unchanged.
     """
+    _check_design(design)
+    alpha = _scalar(alpha, "alpha")
     c, s = jnp.cos(alpha), jnp.sin(alpha)
     R = jnp.array([[c, -s], [s, c]])
     legs = tuple(
@@ -318,6 +344,7 @@ def rotate(design: Design, alpha) -> Design:
 
 def limits(design: Design):
     """(N_A,) actuator capacities: N for linear actuators, N m for the serial arm's revolutes."""
+    _check_design(design)
     if design.revolute:
         return jnp.asarray(design.torque_limit)
     return jnp.stack([jnp.asarray(leg.limit) for leg in design.legs])
@@ -332,7 +359,7 @@ def _rot(a):
 
 
 def _check_q(q):
-    q = jnp.asarray(q)
+    q = real_array(q, "q")
     if q.shape != (2,):
         raise ValueError(
             f"q must have shape (2,) = (theta1, theta2) rad (no batch axis: use jax.vmap), got {q.shape}"
@@ -351,9 +378,12 @@ def point_kic(design: Design, q, body: int, p):
     Returns:
         (x (2,) m base frame, G (2, 2) = dx/dq, H (2, 2, 2)).
     """
+    _check_design(design)
     q = _check_q(q)
     dt = q.dtype
-    p = jnp.asarray(p, dt)
+    if isinstance(body, bool) or not isinstance(body, int | np.integer) or body not in (0, 1, 2):
+        raise ValueError(f"body must be 0 (base), 1 (upper arm) or 2 (forearm), got {body!r}")
+    p = real_array(p, "p", (2,)).astype(dt)
     K = jnp.asarray(K2, dt)
     z = jnp.zeros(2, dt)
     if body == 0:
@@ -390,6 +420,9 @@ class LegKIC(NamedTuple):
 
 def leg_kic(design: Design, q, leg: Leg) -> LegKIC:
     """Length, angle and their first- and second-order KICs of one leg (spec 3.3, closed form)."""
+    _check_design(design)
+    if not isinstance(leg, Leg):
+        raise ValueError(f"leg must be a redundant_arm.Leg, got {type(leg).__name__}")
     q = _check_q(q)
     dt = q.dtype
     P, GP, HP = point_kic(design, q, leg.proximal, leg.P)
@@ -432,6 +465,7 @@ class ArmKIC(NamedTuple):
 
 def kic_all(design: Design, q) -> ArmKIC:
     """Hand, actuator and open-tree KICs with respect to q = (theta1, theta2) (spec 3.2-3.3)."""
+    _check_design(design)
     q = _check_q(q)
     dt = q.dtype
     u, J, H_u = point_kic(design, q, 2, jnp.stack([design.l2, 0.0 * design.l2]))
@@ -457,6 +491,7 @@ def kic_all(design: Design, q) -> ArmKIC:
 
 def kic(design: Design, q):
     """(J = G_q^u (2, 2), H_qq^u (2, 2, 2), G_q^A (N_A, 2), H_qq^A (N_A, 2, 2)) at q."""
+    _check_design(design)
     k = kic_all(design, q)
     return k.J, k.H_u, k.G_A, k.H_A
 
@@ -471,6 +506,7 @@ def build(design: Design) -> jk.Model:
     proximal body) and a rod (prismatic l along the cylinder). Coordinates phi as in
     :class:`ArmKIC`.
     """
+    _check_design(design)
     z = jnp.zeros((), jnp.asarray(design.l1).dtype)
     joints = [
         jk.Joint("revolute", _AXIS, -1),
@@ -540,6 +576,7 @@ def dynamics(design: Design, q, chart=None):
     Returns:
         (I* (2, 2), P* (2, 2, 2), tau_g (2,)): tau = I* qdd + qd^T P* qd + tau_g in the chart.
     """
+    _check_design(design)
     return _dyn(design, _chart(design, q, chart))
 
 
@@ -561,6 +598,7 @@ def hand_dynamics(design: Design, q, chart=None):
         ud^T P*_uuu ud + T_u^g (+ the force on the environment). ok is False at a hand
         singularity (arrays replaced by finite stand-ins).
     """
+    _check_design(design)
     k = _chart(design, q, chart)
     Iq, Pq, tq = _dyn(design, k)
     Gi, Hi, ok = _guarded_inverse(k.J, k.H_u)
@@ -589,6 +627,7 @@ def actuator_loads(design: Design, q, chart=None):
     Returns:
         (G_Au (2, N_A): T_A = G_Au^T T_u, tau_g_A (N_A,), valid (bool: Gram matrix regular)).
     """
+    _check_design(design)
     k = _chart(design, q, chart)
     _, _, tq = _dyn(design, k)
     D, ok = _distribution(design, k.G_A)
@@ -611,6 +650,7 @@ def actuator_dynamics(design: Design, q, chart=None):
     Returns:
         (I*_Au (N_A, 2), P*_Auu (N_A, 2, 2), tau_g_A (N_A,), G_Au (2, N_A), valid, hand_ok).
     """
+    _check_design(design)
     return _actuator(design, q, chart)[:6]
 
 
@@ -622,6 +662,7 @@ def capacities_detail(design: Design, q, chart=None) -> dict:
     ``tau_g_A``, ``G_Au``, ``valid`` (Gram matrix regular), ``hand_ok`` (J regular),
     ``lengths``, ``G_A`` (w.r.t. the chart).
     """
+    _check_design(design)
     I_Au, P_Auu, tg, G_Au, ok, hand_ok, k, Gi = _actuator(design, q, chart)
     lim = limits(design).astype(tg.dtype)
     W = design.W.astype(tg.dtype)
@@ -636,6 +677,7 @@ def capacities_detail(design: Design, q, chart=None) -> dict:
 
 def capacities(design: Design, q):
     """(load N, velocity m/s, acceleration m/s^2) capability indices at q (spec 6; W from design)."""
+    _check_design(design)
     d = capacities_detail(design, q)
     return d["load"].value, d["velocity"].value, d["acceleration"].value
 
@@ -645,12 +687,18 @@ def capacities(design: Design, q):
 
 def workspace_grid(design: Design, step_deg: float = 1.0, theta2_min_deg=None):
     """(n, 2) grid of postures over the design's workspace box, end points included (rad)."""
+    _check_design(design)
     ws = np.asarray(design.workspace, float)
     if theta2_min_deg is not None:
+        t2 = concrete(_scalar(theta2_min_deg, "theta2_min_deg"), float)
+        if t2 is None or not np.isfinite(t2):
+            raise ValueError(f"theta2_min_deg must be a finite number, got {theta2_min_deg!r}")
         ws = ws.copy()
-        ws[1, 0] = np.deg2rad(theta2_min_deg)
-    if step_deg <= 0:
-        raise ValueError(f"step_deg must be > 0, got {step_deg}")
+        ws[1, 0] = np.deg2rad(t2)
+    step = concrete(_scalar(step_deg, "step_deg"), float)
+    if step is None or not (np.isfinite(step) and step > 0):
+        raise ValueError(f"step_deg must be a finite number > 0, got {step_deg!r}")
+    step_deg = float(step)
     axes = [np.deg2rad(np.arange(np.rad2deg(a), np.rad2deg(b) + 1e-9, step_deg)) for a, b in ws]
     t1, t2 = np.meshgrid(axes[0], axes[1], indexing="ij")
     return np.stack([t1.ravel(), t2.ravel()], axis=1)
@@ -659,6 +707,8 @@ def workspace_grid(design: Design, step_deg: float = 1.0, theta2_min_deg=None):
 def sizing_at(design: Design, q, F_req=100.0, V_req=1.0, A_req=2.0):
     """Per-posture required capacities (spec 7): dict of (N_A,) arrays gravity, load, vel_paper,
     vel_tight, acc (independent of the current limits)."""
+    _check_design(design)
+    F_req, V_req, A_req = _scalar(F_req, "F_req"), _scalar(V_req, "V_req"), _scalar(A_req, "A_req")
     I_Au, P_Auu, tg, G_Au, ok, hand_ok = actuator_dynamics(design, q)
     W = design.W.astype(tg.dtype)
     bad = ~(ok & hand_ok)
@@ -684,9 +734,10 @@ def size_actuators(design: Design, grid, F_req=100.0, V_req=1.0, A_req=2.0, mode
         vel_tight, acc and velocity (= vel_<mode>). Evaluated with ``jax.vmap``; call it outside
         ``jit`` or inside, as you like.
     """
+    _check_design(design)
     if mode not in indices.SIZING_VELOCITY_MODES:
         raise ValueError(f"mode must be one of {indices.SIZING_VELOCITY_MODES}, got {mode!r}")
-    grid = jnp.asarray(grid)
+    grid = real_array(grid, "grid")
     if grid.ndim != 2 or grid.shape[1] != 2:
         raise ValueError(f"grid must have shape (n, 2) of postures, got {grid.shape}")
     per = jax.vmap(lambda q: sizing_at(design, q, F_req, V_req, A_req))(grid)
@@ -707,7 +758,21 @@ def equivalent_lever(legs, workspace, l1: float = 1.10, step_deg: float = 1.0):
     r_1 over the legs base -> upper arm, r_2 over the legs upper arm -> forearm, each the max of
     |dl/dtheta_j| on the grid. Computed with NumPy from concrete geometry.
     """
-    ws = np.asarray(workspace, float)
+    if not isinstance(legs, tuple | list) or not all(isinstance(g, Leg) for g in legs):
+        raise ValueError(f"legs must be a tuple of redundant_arm.Leg, got {legs!r}")
+    ws = concrete(real_array(workspace, "workspace"), float)
+    if ws is None or ws.shape != (2, 2) or not np.all(np.isfinite(ws)):
+        raise ValueError(
+            "workspace must be a concrete finite (2, 2) box [[theta1 lo, hi], [theta2 lo, hi]] "
+            f"(rad), got {workspace!r}"
+        )
+    l1 = concrete(_scalar(l1, "l1"), float)
+    if l1 is None or not np.isfinite(l1):
+        raise ValueError(f"l1 must be a finite length in m, got {l1!r}")
+    step = concrete(_scalar(step_deg, "step_deg"), float)
+    if step is None or not (np.isfinite(step) and step > 0):
+        raise ValueError(f"step_deg must be a finite number > 0, got {step_deg!r}")
+    step_deg = float(step)
     axes = [np.deg2rad(np.arange(np.rad2deg(a), np.rad2deg(b) + 1e-9, step_deg)) for a, b in ws]
     r = [0.0, 0.0]
     for leg in legs:

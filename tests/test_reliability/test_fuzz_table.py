@@ -9,6 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from .fuzz_examples import EXAMPLES, TODO_FAILURES
 from .fuzz_table import (
     KNOWN_FAILURES,
     TABLE,
@@ -21,9 +22,11 @@ from .fuzz_table import (
     failure_key,
 )
 from .inventory import public_functions
+from .pending_names import PENDING
 
 _FUNCS = public_functions()
 _FUZZ = sorted(k for k, e in TABLE.items() if isinstance(e, Fuzz))
+_FAST = [k for k in _FUZZ if not TABLE[k].heavy]  # the fast suite's share (heavy: slow campaign)
 
 
 def test_every_public_function_has_an_entry():
@@ -33,12 +36,17 @@ def test_every_public_function_has_an_entry():
     assert not stale, f"fuzz-table entries of no public function: {stale}"
     assert all(isinstance(e, Fuzz | Covered | Pending) for e in TABLE.values())
     assert all(e.reason for e in TABLE.values() if isinstance(e, Pending))
+    # pending_names.PENDING is exactly the Pending entries (it only shrinks as examples pass)
+    assert {k for k, e in TABLE.items() if isinstance(e, Pending)} == set(PENDING)
+    assert set(TODO_FAILURES) <= set(PENDING) and set(TODO_FAILURES) <= set(EXAMPLES)
 
 
 def test_valid_examples_give_finite_results():
-    for key in _FUZZ:
+    for key in _FAST:
         e = TABLE[key]
-        out = classify(_FUNCS[key], e.example(), "-", True, positional=e.positional)
+        out = classify(
+            _FUNCS[key], e.example(), "-", True, positional=e.positional, nan_ok=e.nan_ok
+        )
         assert out == "finite", (key, out)
 
 
@@ -48,13 +56,21 @@ def test_valid_examples_give_finite_results():
     derandomize=True,
     suppress_health_check=[HealthCheck.too_slow],
 )
-@given(key=st.sampled_from(_FUZZ), data=st.data())
+@given(key=st.sampled_from(_FAST), data=st.data())
 def test_bad_input_is_finite_or_named(key, data):
     entry = TABLE[key]
     muts = entry_mutations(entry)
     arg, label, bad, fin = data.draw(st.sampled_from(muts))
     kw = {**entry.example(), arg: bad}
-    out = classify(_FUNCS[key], kw, arg, fin, positional=entry.positional)
+    out = classify(
+        _FUNCS[key],
+        kw,
+        arg,
+        fin,
+        positional=entry.positional,
+        alias=entry.alias,
+        nan_ok=entry.nan_ok,
+    )
     if out.startswith("FAIL"):
         assert failure_key(key, arg, label) in KNOWN_FAILURES, out
 
@@ -181,3 +197,322 @@ def test_configuration_names_bad_arguments():
     q1 = cfg.integrate(m, _QFB, _VFB, 0.5)
     np.testing.assert_allclose(cfg.difference(m, _QFB, q1), 0.5 * _VFB, rtol=0, atol=1e-6)
     assert jk.random_configuration is cfg.random_configuration
+
+
+def test_core_model_functions_name_bad_arguments():
+    """Entry checks of the Model-taking core (found by the fuzz examples of fuzz_examples.py)."""
+    import jaxkin as jk
+    from jaxkin import dynamics, kinematics
+
+    from .fuzz_examples import _F3, _Q3, _QD3, _QDD3, chain3
+
+    m = chain3()
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        jk.rnea(None, _Q3, _QD3, _QDD3)  # was AttributeError
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        jk.mass_matrix(None, _Q3)  # was AttributeError ('NoneType' has no attribute 'simple')
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        jk.forward_kinematics(None, _Q3)
+    with pytest.raises(ValueError, match="q must be a real array"):
+        jk.point_jacobian(m, "abc", 2)  # was TypeError from inside JAX
+    with pytest.raises(ValueError, match="qd must be a real array"):
+        jk.kinetic_energy(m, _Q3, _QD3 + 1j)
+    with pytest.raises(ValueError, match=r"qdd must have shape \(nv,\)"):
+        jk.rnea(m, _Q3, _QD3, _QDD3[:2])
+    with pytest.raises(ValueError, match="qdd must be a real array"):
+        jk.rnea(m, _Q3, _QD3, None)  # was TypeError ('NoneType' object is not subscriptable)
+    with pytest.raises(ValueError, match=r"point must be a real array of shape \(3,\)"):
+        jk.point_position(m, _Q3, 2, np.zeros(2))  # was TypeError from dot_general
+    with pytest.raises(ValueError, match="body must be an integer index"):
+        jk.point_velocity(m, _Q3, _QD3, np.ones(2), np.zeros(3))  # was a silent broadcast
+    with pytest.raises(ValueError, match="f_ext must be a real array"):
+        jk.rnea(m, _Q3, _QD3, _QDD3, "abc")
+    with pytest.raises(ValueError, match="tau must have shape"):
+        jk.forward_dynamics(m, _Q3, _QD3, np.zeros(2), _F3)  # was TypeError from the solve
+    with pytest.raises(ValueError, match=r"base_acceleration must be a real array of shape \(6,\)"):
+        kinematics.body_motion(m, _Q3, _QD3, _QDD3, np.zeros(3))
+    with pytest.raises(ValueError, match=r"origin must be a real array of shape \(3,\)"):
+        kinematics.joint_frame(None, None, np.eye(3), None, np.array([0.0, 0.0, 1.0]), 0.3, True)
+    with pytest.raises(ValueError, match="R_parent and p_parent"):
+        kinematics.joint_frame(np.eye(3), None, np.eye(3), np.zeros(3), np.eye(3)[2], 0.3, True)
+    with pytest.raises(ValueError, match=r"q must be a real array of shape \(\)"):
+        kinematics.joint_frame(None, None, np.eye(3), np.zeros(3), np.eye(3)[2], np.ones(2), True)
+    with pytest.raises(ValueError, match=r"V must be a real array of shape \(6,\)"):
+        dynamics.body_force(1.0, np.zeros(3), np.eye(3), np.zeros(3), np.zeros(6))
+    with pytest.raises(ValueError, match=r"R must be a real array of shape \(3, 3\)"):
+        dynamics.world_inertia(1.0, np.zeros(3), np.eye(3), None, np.zeros(3))
+    with pytest.raises(ValueError, match="timestep must be a positive finite number"):
+        jk.export.to_mjcf(m, timestep=-0.001)
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        jk.export.to_osim(None)
+    # values unchanged, still traceable; integer coordinates are promoted to floats
+    tau = jax.jit(lambda q: jk.rnea(m, q, _QD3, _QDD3))(_Q3)
+    np.testing.assert_allclose(tau, jk.rnea(m, _Q3, _QD3, _QDD3), rtol=0, atol=1e-12)
+    R, p = jk.forward_kinematics(m, np.zeros(3, dtype=np.int32))
+    np.testing.assert_allclose(R[0], np.eye(3), rtol=0, atol=0)
+    assert jnp_dtype_is_float(p)
+
+
+def jnp_dtype_is_float(x):
+    return np.issubdtype(np.asarray(x).dtype, np.floating)
+
+
+def test_zmp_and_impact_model_functions_name_bad_arguments():
+    from impact import internal
+    from zmp import nullspace
+
+    from .fuzz_examples import _Q3, _QD3, _QDD3, chain3
+
+    zmp_mod = importlib.import_module("zmp.zmp")
+    m = chain3()
+    with pytest.raises(ValueError, match="qdd must be a real array"):
+        zmp_mod.zmp(m, _Q3, _QD3, None)  # was TypeError
+    with pytest.raises(ValueError, match="q must be a real array"):
+        zmp_mod.zmp(m, _Q3 + 1j, _QD3, _QDD3)  # was a ValueError naming 'force'
+    with pytest.raises(ValueError, match="J must be a 2-D"):
+        nullspace.resolve(np.ones((2, 2, 3)), np.zeros(2), np.zeros(2))  # named 'A' before
+    with pytest.raises(ValueError, match=r"udd must be a real array of shape \(2,\)"):
+        nullspace.resolve(np.ones((2, 3)), np.zeros(2), np.zeros(0))  # was TypeError
+    with pytest.raises(ValueError, match="hz must be a real array"):
+        nullspace.zmp_constraint(
+            *(np.ones(2),) * 4,
+            np.ones((2, 3)),
+            np.ones((2, 3)),
+            np.ones(2),
+            None,
+            np.ones((2, 3)),
+            0.0,
+            9.81,
+        )  # was TypeError
+    with pytest.raises(ValueError, match="contact_point must be a real array"):
+        internal.contact_wrench(m, _Q3, 2, np.ones(3), "abc")  # was a ValueError of float()
+    with pytest.raises(ValueError, match=r"contact_impulse must be a real array"):
+        internal.joint_impulses(m, _Q3, _QD3, 2, None)
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        internal.joint_impulses(None, _Q3, _QD3, 2, np.ones(3))
+
+
+def test_mechanism_entry_checks_name_bad_arguments():
+    from jaxkin.mechanisms import landing_body as lb
+    from jaxkin.mechanisms import pantograph_haptic as ph
+    from jaxkin.mechanisms import redundant_arm as ra
+    from jaxkin.mechanisms import spherical_module as sm
+
+    d = sm.Design()
+    with pytest.raises(ValueError, match="R must"):
+        sm.ik(d, np.eye(3) + 0j)  # was a complex result
+    with pytest.raises(ValueError, match="omega must"):
+        sm.dyad_joint_rates(d, np.eye(3), "abc")
+    dp = ph.Design()
+    p, R, _ = ph.reference_pose(dp)
+    with pytest.raises(ValueError, match="p must be a real array"):
+        ph.ik(dp, None, R)  # was ValueError of jnp.array(None)
+    with pytest.raises(ValueError, match="branch must be 0"):
+        ph.ik(dp, p, R, np.zeros(2))  # was the ambiguous truth value of an array
+    with pytest.raises(ValueError, match="q must be a real array"):
+        lb.link_directions("abc")
+    with pytest.raises(ValueError, match="q must be a real array"):
+        ra.kic(ra.Design.paper("redundant4"), np.array([0.3, 1.5]) + 1j)
+
+
+def test_indices_kic_capacity_optimize_name_bad_arguments():
+    """Entry checks added for the fuzz examples of indices, kic, capacity and optimize."""
+    from jaxkin import capacity, indices, kic, optimize
+
+    J = np.array([[1.0, 0.2, 0.0], [0.0, 1.0, 0.3], [0.1, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="J must be a real array"):
+        indices.condition_number(None)  # was TypeError from svd
+    with pytest.raises(ValueError, match="J must be a non-empty 2-D matrix"):
+        indices.manipulability(np.zeros(0))  # was TypeError (svd rank)
+    with pytest.raises(ValueError, match="n_lin must be an int"):
+        indices.split_jacobian(J, None)  # was TypeError ('<' with None)
+    with pytest.raises(ValueError, match="n_lin must be an int"):
+        indices.sensitivity(J, np.eye(2), np.nan)  # was a message naming E's shape
+    with pytest.raises(ValueError, match=r"mask must have the shape of values \(3,\)"):
+        indices.global_average(np.ones(3), mask=np.ones(2, bool))  # was a broadcasting error
+    with pytest.raises(ValueError, match="values must be a non-empty"):
+        indices.global_min_max(np.zeros(0))
+    G, H = np.eye(2), np.zeros((2, 2, 2))
+    with pytest.raises(ValueError, match="G must be a real array"):
+        kic.inverse("abc", H)  # was TypeError from inside JAX
+    with pytest.raises(ValueError, match=r"yd must be a real array of shape \(2,\)"):
+        kic.quadratic(H, np.zeros(0))  # was an einsum ValueError
+    with pytest.raises(ValueError, match=r"to match G_xy \(2, 1\)"):
+        kic.chain_rule(G, H, np.ones((2, 1)), H)  # named H_xy only
+    with pytest.raises(ValueError, match=r"tau_g must be a real array of shape \(2,\)"):
+        kic.embed(np.eye(2), H, np.zeros(1), G, H)  # was TypeError from dot_general
+    with pytest.raises(ValueError, match="I_qq must have shape"):
+        kic.operational_space(np.eye(3), H, np.zeros(2), G, H)  # named I (transfer's name)
+    with pytest.raises(ValueError, match="residual must be a callable"):
+        kic.implicit(None, np.zeros(1), np.zeros(1))  # was TypeError
+    GA, tg = np.ones((2, 4)), np.zeros(4)
+    with pytest.raises(ValueError, match="limit must be a scalar or have shape"):
+        capacity.actuator_margins(tg, np.ones(3))  # was a broadcasting error
+    with pytest.raises(ValueError, match="valid must be a real array"):
+        capacity.load_capacity(GA, tg, 1.0, valid=None)  # was TypeError from where
+    with pytest.raises(ValueError, match=r"tau_g must have shape \(3,\) to match G_Au"):
+        capacity.load_capacity(np.ones((2, 3)), tg, 1.0)
+    with pytest.raises(ValueError, match="F_req must be a real array"):
+        capacity.size_load(GA, tg, None)  # was TypeError
+    with pytest.raises(ValueError, match=r"W must be a real array of shape \(2, 2\)"):
+        capacity.pencil_eigen(np.eye(2), np.eye(1))  # was a non-finite result
+    with pytest.raises(ValueError, match="temperature must be a positive finite number"):
+        optimize.soft_min(np.ones(3), 0)  # was a silent NaN
+    with pytest.raises(ValueError, match="x must have at least one entry"):
+        optimize.soft_max(np.zeros(0))  # was a silent -inf
+    with pytest.raises(ValueError, match="lo must broadcast"):
+        optimize.box(np.zeros(3), np.zeros(2), 1.0)  # was TypeError from mul
+    with pytest.raises(ValueError, match=r"lam must have the shape of c \(3,\)"):
+        optimize.al_penalty(np.zeros(3), np.zeros(2), 1.0)
+    with pytest.raises(ValueError, match="params0 must be a real array"):
+        optimize.minimize(lambda p: (p**2).sum(), "abc", None, 3)  # was TypeError
+    # traced arguments still pass (checks on shapes and dtypes only)
+    f = jax.jit(lambda t: optimize.soft_min(jnp_ones3() * t, t))
+    np.testing.assert_allclose(f(0.5), 0.5, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        jax.jit(indices.inverse_condition_number)(np.diag([2.0, 1.0])), 0.5, rtol=0, atol=1e-15
+    )
+
+
+def jnp_ones3():
+    import jax.numpy as jnp
+
+    return jnp.ones(3)
+
+
+def test_mechanism_landing_workspace_testing_name_bad_arguments():
+    from jaxkin import testing, workspace
+    from jaxkin.io import markers
+    from jaxkin.mechanisms import haptic_rivals as hr
+    from jaxkin.mechanisms import landing_body as lb
+    from jaxkin.mechanisms import pantograph_haptic as ph
+    from jaxkin.mechanisms import redundant_arm as ra
+    from zmp import landing
+
+    dp = ph.Design()
+    p, R, alpha = ph.reference_pose(dp)
+    theta = ph.reference_theta()
+    with pytest.raises(ValueError, match="max_iter must be an int"):
+        ph.fk(dp, theta, max_iter=None)  # was a message naming closure.newton's n_steps
+    with pytest.raises(ValueError, match=r"motor_range must be \(lo, hi\)"):
+        ph.feasibility(dp, p, R, motor_range=np.zeros(1))  # was an unpacking ValueError
+    with pytest.raises(ValueError, match="temperature must be a positive finite number"):
+        ph.smooth_feasible(dp, p, R, temperature=0)  # was a silent NaN
+    with pytest.raises(ValueError, match=r"Q must be a real array of shape \(3, 3\)"):
+        ph.assembly_mode(dp, alpha, np.zeros((2, 3)))  # was IndexError
+    with pytest.raises(ValueError, match="gamma must be a real array"):
+        ph.euler_xyz(0.1, 0.2, None)  # named spatial's 'a'
+    with pytest.raises(ValueError, match="theta_lim, p_d and t must broadcast"):
+        ph.rrr_offset_for_limit(np.ones(2), np.ones(3), 0.005)  # was a scan carry TypeError
+    hd = hr.Design()
+    hp, hR = hr.reference_pose(hd)
+    with pytest.raises(ValueError, match="m_L must be a real array"):
+        hr.feasibility(hd, hp, hR, m_L=None)  # was TypeError
+    d = lb.Design.paper()
+    with pytest.raises(ValueError, match=r"toe must be a real array of shape \(2,\)"):
+        lb.toe_chain(d, np.zeros(0))  # was IndexError
+    with pytest.raises(ValueError, match="psi_ft must be a real array"):
+        lb.ankle_chain_to_q(d, np.zeros(3), psi_ft="abc")
+    with pytest.raises(ValueError, match="design must be a landing_body.Design"):
+        lb.chain_points(None, "toe", np.zeros(4))  # was AttributeError
+    with pytest.raises(ValueError, match="w must be a"):
+        lb.planar_wrench(np.zeros(0))  # was IndexError
+    da = ra.Design.paper("redundant4")
+    with pytest.raises(ValueError, match="body must be 0"):
+        ra.point_kic(da, np.array([0.3, 1.5]), np.ones(2), np.zeros(2))  # ambiguous truth value
+    with pytest.raises(ValueError, match="leg must be a redundant_arm.Leg"):
+        ra.leg_kic(da, np.array([0.3, 1.5]), None)  # was AttributeError
+    with pytest.raises(ValueError, match="step_deg must be a real array"):
+        ra.workspace_grid(da, step_deg="abc")  # was TypeError
+    with pytest.raises(ValueError, match="F_req must be a real array"):
+        ra.sizing_at(da, np.array([0.3, 1.5]), F_req=None)  # was TypeError
+    with pytest.raises(ValueError, match="step_deg must be a finite number > 0"):
+        ra.equivalent_lever(da.legs, da.workspace, 1.1, step_deg=np.nan)  # numpy arange error
+    with pytest.raises(ValueError, match="legs must be a tuple of redundant_arm.Leg"):
+        ra.equivalent_lever(None, da.workspace)  # was TypeError ('NoneType' not iterable)
+    with pytest.raises(ValueError, match="posture must be a posture name"):
+        landing.toe_impact(d, None)  # named lb's name_or_angles
+    with pytest.raises(ValueError, match="drop_height must be a positive finite height"):
+        landing.toe_impact(d, "bent", drop_height=-1.0)  # was a silent NaN (sqrt)
+    with pytest.raises(ValueError, match="mu must be a real array"):
+        landing.toe_impact(d, "bent", mu=np.zeros(0))  # was TypeError from mul
+    with pytest.raises(ValueError, match="steps must be 4 positive integers"):
+        landing.simulate(d, "bent", steps=None)  # was TypeError ('NoneType' not iterable)
+    with pytest.raises(ValueError, match="sigma must be a real array"):
+        workspace.tilt_torsion_matrix(0.1, 0.2, None)
+    with pytest.raises(ValueError, match="lo must be a real array"):
+        workspace.grid_axes(None, 1.0, 0.1)  # was TypeError
+    with pytest.raises(ValueError, match="projected must be"):
+        workspace.tilt_reach(np.ones((2, 2, 3), bool), np.zeros(3))  # was a silent NaN
+    with pytest.raises(ValueError, match="fn must be a callable"):
+        workspace.evaluate(None, np.zeros((2, 3)), np.eye(3))
+    with pytest.raises(ValueError, match="mask must be a 1-D boolean array"):
+        markers.gaps(np.ones((2, 3), bool))
+    with pytest.raises(ValueError, match="nb must be an int"):
+        testing.random_tree(0, None)  # was TypeError
+    with pytest.raises(ValueError, match="rng must be a numpy.random.Generator"):
+        testing.random_rotation(None)  # was AttributeError
+    # valid calls unchanged
+    assert markers.gaps(np.array([False, True, True, False, True])) == [(1, 2), (4, 4)]
+    np.testing.assert_allclose(workspace.grid_axes(0.0, 0.2, 0.1), [0.0, 0.1, 0.2], atol=1e-15)
+
+
+def test_closure_and_smoothing_name_bad_arguments():
+    from jaxkin import closure, smoothing
+
+    def res(q, x, params):
+        return x - 0.5 * q[:1]
+
+    chain = closure.ClosedChain(res, n_q=1, n_x=1)
+    with pytest.raises(ValueError, match="q must be a real array"):
+        closure.solve(chain, None)  # was a ValueError of jnp.asarray(None)
+    with pytest.raises(ValueError, match="chain must be a jaxkin.closure.ClosedChain"):
+        closure.tree_coordinates(None, np.zeros(1), np.zeros(1))  # was AttributeError
+    with pytest.raises(ValueError, match="x0 must be a real array"):
+        closure.newton_solve(res, np.zeros(1), "abc", None, 4)  # was TypeError
+    with pytest.raises(ValueError, match="x0 must have shape"):
+        closure.newton(res, np.zeros(1), np.zeros(0))  # was IndexError
+    t = np.linspace(0.0, 1.0, 30)
+    y = np.sin(2 * np.pi * t)
+    with pytest.raises(ValueError, match="t must be strictly increasing"):
+        smoothing.spline_fit(np.round(t), y, 1e-6)  # was a silent NaN (repeated times)
+    with pytest.raises(ValueError, match="y must be a real array"):
+        smoothing.smooth(t, "abc", 6.0)  # was TypeError from inside JAX
+    with pytest.raises(ValueError, match="fc_hz must be"):
+        smoothing.butterworth_smooth(t, y, None)  # was TypeError from float()
+    with pytest.raises(ValueError, match="p must be a real array"):
+        smoothing.spline_fit(t, y, np.ones(2))  # was TypeError from mul
+
+
+def test_gait_marker_and_frame_functions_name_bad_arguments():
+    from jaxkin.mechanisms.gait_chain import frames, markers
+
+    p = np.array([0.0, 0.1, 0.9])
+    with pytest.raises(ValueError, match="wand must be a real array"):
+        markers.chord_joint_centre(p, None, p + 0.1, 0.05)  # was a ValueError of jnp.asarray
+    with pytest.raises(ValueError, match=r"lateral must be a \(\.\.\., 3\) point array"):
+        markers.chord_joint_centre(p, p - 0.1, p[:2], 0.05)  # was TypeError from sub
+    with pytest.raises(ValueError, match="R_pelvis must be a"):
+        markers.hip_joint_centre_harrington(np.eye(2), p, 0.24, 0.15, "left")  # einsum error
+    with pytest.raises(ValueError, match="leg_length must be"):
+        markers.hip_joint_centre_davis(np.eye(3), p, 0.85, 0.24, 0.007, "left")  # IndexError
+    with pytest.raises(ValueError, match="asis, kne and ank"):
+        markers.leg_length_from_markers(np.full((2, 3), np.nan), np.ones((2, 3)), np.ones((2, 3)))
+    with pytest.raises(ValueError, match="marker_leg_length must be"):
+        markers.subject_measures({"height_m": 1.6}, marker_leg_length=(0.85,))  # IndexError
+    with pytest.raises(ValueError, match="R must be a"):
+        frames.orthonormalize(np.zeros(3))  # was an svd TypeError
+    # one medio-lateral direction for a batch of landmarks broadcasts (was a stack ValueError)
+    P = np.array([[0.0, 0.1, 0.9], [0.01, 0.1, 0.9]])
+    R = frames.segment_frame(P, P - np.array([0.0, 0.0, 0.4]), np.array([0.0, 1.0, 0.0]))
+    assert R.shape == (2, 3, 3)
+    np.testing.assert_allclose(np.asarray(R[0]), np.eye(3), rtol=0, atol=1e-12)
+
+
+def test_gait_anthropometry_names_bad_arguments():
+    from jaxkin.mechanisms.gait_chain import anthropometry as an
+
+    with pytest.raises(ValueError, match=r"ell must be a real array of shape \(3,\)"):
+        an.inertia_about_com(5.0, np.zeros(2), 0.4, 0.3, 0.3, 0.1)  # was TypeError (dot)
+    with pytest.raises(ValueError, match=r"I must be a real array of shape \(3, 3\)"):
+        an.merge_point_mass(5.0, np.zeros(3), np.eye(2), 1.0, np.ones(3))  # was TypeError (add)
