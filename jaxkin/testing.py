@@ -152,6 +152,8 @@ def concurrent_lapack_pairs(hlo_text: str) -> list[tuple[str, str, str]]:
     Returns:
         ``[(computation, call_a, call_b), ...]``: every unordered pair, empty when none.
     """
+    if not isinstance(hlo_text, str):
+        raise ValueError(f"hlo_text must be the text of an HLO module (str), got {type(hlo_text)}")
     comps = _hlo_computations(hlo_text)
 
     def called(rhs):

@@ -1015,6 +1015,7 @@ MISC = {
     ),
     "jaxkin.testing.random_rotation": Fuzz(lambda: {"rng": np.random.default_rng(0)}),
     "jaxkin.testing.random_tree": Fuzz(_ex(seed=3, nb=4, p_prismatic=0.25, chain=False)),
+    "jaxkin.testing.concurrent_lapack_pairs": Fuzz(_ex(hlo_text="HloModule m\n")),
     "jaxkin.io.markers.gaps": Fuzz(_ex(mask=np.array([False, True, True, False, True]))),
 }
 EXAMPLES = {

@@ -83,6 +83,16 @@ TABLE: dict = {
     "jaxkin.numerics.safe_norm": Fuzz(_ex(x=_V3)),
     "jaxkin.numerics.guard": Fuzz(_ex(d=_V3, tiny=1e-12)),
     "jaxkin.numerics.real_array": Fuzz(_ex(x=_V3, name="x"), only=("x",)),
+    "jaxkin.numerics.solve_small": Fuzz(
+        _ex(A=np.array([[2.0, 0.1, 0.0], [0.1, 1.0, 0.3], [0.0, 0.3, 1.5]]), B=_V3)
+    ),
+    "jaxkin.numerics.inv_small": Fuzz(
+        _ex(A=np.array([[2.0, 0.1, 0.0], [0.1, 1.0, 0.3], [0.0, 0.3, 1.5]]))
+    ),
+    "jaxkin.numerics.det_small": Fuzz(_ex(A=np.eye(4) * 2.0 + 0.1)),
+    "jaxkin.numerics.sym3_eigvals": Fuzz(
+        _ex(A=np.array([[2.0, 0.1, 0.0], [0.1, 1.0, 0.3], [0.0, 0.3, 1.5]]))
+    ),
     # jaxkin.trajectory
     "jaxkin.trajectory.cubic": Fuzz(_ex(t=np.linspace(0, 1, 5), q0=0.0, q1=1.0, T=1.0)),
     "jaxkin.trajectory.quintic": Fuzz(_ex(t=np.linspace(0, 1, 5), q0=0.0, q1=1.0, T=1.0)),
@@ -144,6 +154,10 @@ TABLE: dict = {
         _ex(kind="free", R_parent=_R, p_parent=_V3, rotation=_R.T, origin=-_V3, q=_QFB[:7])
     ),
     # jaxkin.io.mjcf: sources are files or XML strings, checked by the MJCF tests
+    "jaxkin.testing.concurrent_lapack_calls": Covered(
+        "tests/test_reliability/test_lapack_concurrency.py (compiles the given function with "
+        "its arguments: errors are jax.jit's own)"
+    ),
     "jaxkin.io.mjcf.load": Covered(
         "tests/test_jaxkin/test_mjcf.py::test_malformed_and_bad_sources (bad, missing, "
         "non-XML, jointless sources), ::test_unsupported_elements_warn_or_raise"
