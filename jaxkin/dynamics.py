@@ -228,6 +228,19 @@ def _scan_inward(F, x):
     return F.at[k].set(_inward_step(F[k], F[i])), None
 
 
+def _run_joints(model, ix, parent, rev, dt):
+    """Per-body scan inputs of a run of one-coordinate bodies ix: (index, parent, revolute, axis,
+    origin, rotation)."""
+    return (
+        jnp.asarray(ix),
+        jnp.asarray(parent[ix]),
+        jnp.asarray(rev[ix]),
+        model.axis[ix].astype(dt),
+        model.origin[ix].astype(dt),
+        model.rotation[ix].astype(dt),
+    )
+
+
 def _segments(model: Model):
     """Body order cut into runs of one-coordinate bodies and single ball/free bodies."""
     segs = []
@@ -273,12 +286,7 @@ def _transmitted_mixed(model: Model, q, qd, qdd, f_ext):
             qi = np.array([model.q_slice[i][0] for i in idx])
             vi = np.array([model.v_slice[i][0] for i in idx])
             xs = (
-                jnp.asarray(ix),
-                jnp.asarray(parent[ix]),
-                jnp.asarray(rev[ix]),
-                model.axis[ix].astype(dt),
-                model.origin[ix].astype(dt),
-                model.rotation[ix].astype(dt),
+                *_run_joints(model, ix, parent, rev, dt),
                 model.mass[ix].astype(dt),
                 model.com[ix].astype(dt),
                 model.inertia[ix].astype(dt),
@@ -458,15 +466,7 @@ def _mass_matrix_scan(model: Model, q):
         ix = np.asarray(idx)
         if kind == "run":
             qi = np.array([model.q_slice[i][0] for i in idx])
-            xs = (
-                jnp.asarray(ix),
-                jnp.asarray(parent[ix]),
-                jnp.asarray(rev[ix]),
-                model.axis[ix].astype(dt),
-                model.origin[ix].astype(dt),
-                model.rotation[ix].astype(dt),
-                q[qi],
-            )
+            xs = (*_run_joints(model, ix, parent, rev, dt), q[qi])
             carry, S = jax.lax.scan(_scan_pose, carry, xs)
             S_parts.append(S)
             continue

@@ -60,6 +60,21 @@ def _rmul_elementary(M, code: int, c, s):
     return jnp.stack(cols, axis=1)
 
 
+def _joint_frame_args(R_parent, p_parent, rotation, origin):
+    """Checked (R_parent, p_parent, rotation, origin) of a joint_frame / multi_joint_frame call."""
+    if (R_parent is None) != (p_parent is None):
+        raise ValueError("R_parent and p_parent must both be arrays or both None (the world)")
+    if R_parent is not None:
+        R_parent = real_array(R_parent, "R_parent", (3, 3))
+        p_parent = real_array(p_parent, "p_parent", (3,))
+    return (
+        R_parent,
+        p_parent,
+        real_array(rotation, "rotation", (3, 3)),
+        real_array(origin, "origin", (3,)),
+    )
+
+
 def joint_frame(
     R_parent,
     p_parent,
@@ -93,13 +108,7 @@ def joint_frame(
         (R (3, 3), p (3,), s (3,)): the body's world orientation, origin (m) and unit joint
         axis, world frame.
     """
-    if (R_parent is None) != (p_parent is None):
-        raise ValueError("R_parent and p_parent must both be arrays or both None (the world)")
-    if R_parent is not None:
-        R_parent = real_array(R_parent, "R_parent", (3, 3))
-        p_parent = real_array(p_parent, "p_parent", (3,))
-    rotation = real_array(rotation, "rotation", (3, 3))
-    origin = real_array(origin, "origin", (3,))
+    R_parent, p_parent, rotation, origin = _joint_frame_args(R_parent, p_parent, rotation, origin)
     axis = real_array(axis, "axis", (3,))
     q = real_array(q, "q", ())
     if not isinstance(revolute, bool | np.bool_):
@@ -152,13 +161,7 @@ def multi_joint_frame(kind: str, R_parent, p_parent, rotation, origin, q, rot_id
     """
     if kind not in ("ball", "free"):
         raise ValueError(f"kind must be 'ball' or 'free', got {kind!r}")
-    if (R_parent is None) != (p_parent is None):
-        raise ValueError("R_parent and p_parent must both be arrays or both None (the world)")
-    if R_parent is not None:
-        R_parent = real_array(R_parent, "R_parent", (3, 3))
-        p_parent = real_array(p_parent, "p_parent", (3,))
-    rotation = real_array(rotation, "rotation", (3, 3))
-    origin = real_array(origin, "origin", (3,))
+    R_parent, p_parent, rotation, origin = _joint_frame_args(R_parent, p_parent, rotation, origin)
     q = real_array(q, "q", (4,) if kind == "ball" else (7,))
     if rot_identity:
         Rf = R_parent
