@@ -179,7 +179,7 @@ def solve_small(A, B):
     A = _square(A, "A")
     B = real_array(B, "B")
     n = A.shape[-1]
-    vec = B.ndim == A.ndim - 1
+    vec = B.ndim == 1 or B.ndim == A.ndim - 1  # as jnp.linalg.solve: a vector or a matrix
     if B.ndim < 1 or B.shape[-1 if vec else -2] != n:
         raise ValueError(f"B must have shape (..., {n}) or (..., {n}, k), got shape {B.shape}")
     Bm = B[..., None] if vec else B

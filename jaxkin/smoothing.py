@@ -370,7 +370,7 @@ def spline_fit(t, y, p, order: int = 5, w=None, refine: int = 2):
     Args:
         t: (n,) strictly increasing sample times (s), n >= 2m.
         y: (n,) or (n, C) samples (any unit).
-        p: smoothing parameter (s^(2m-1) times the unit of w), >= 0; see smoothing_parameter.
+        p: smoothing parameter (s^(2m-1) times the unit of w), > 0; see smoothing_parameter.
         order: spline degree 2m - 1 (5 quintic, 3 cubic).
         w: optional (n,) non-negative weights (default 1); 0 drops a sample (missing data).
         refine: steps of iterative refinement of the banded solve (static). The system's
@@ -398,8 +398,9 @@ def spline_fit(t, y, p, order: int = 5, w=None, refine: int = 2):
     # p * int (d^m s/dt^m)^2 dt = p T^(1 - 2m) int (d^m s/dtau^m)^2 dtau
     p = real_array(p, "p", ()).astype(t.dtype)
     pc = concrete(p, float)
-    if pc is not None and not (np.isfinite(pc) and pc >= 0):
-        raise ValueError(f"p must be a finite smoothing parameter >= 0, got {float(pc)!r}")
+    if pc is not None and not (np.isfinite(pc) and pc > 0):
+        # p = 0 has no roughness term: the n + 2m - 2 coefficients are not determined by n samples
+        raise ValueError(f"p must be a finite smoothing parameter > 0, got {float(pc)!r}")
     p_scaled = p * T ** (1 - 2 * m)
     band, Bk, cols, u = _normal_equations(tau, w, p_scaled, m)
     nb = n + 2 * m - 2

@@ -112,6 +112,13 @@ def test_sym3_eigvals():
     assert np.all(np.isfinite(g))
 
 
+def test_batched_matrix_with_one_right_hand_side():
+    rng = np.random.default_rng(8)
+    A = rng.normal(size=(2, 3, 3)) + 3 * np.eye(3)
+    b = rng.normal(size=3)
+    np.testing.assert_allclose(nu.solve_small(A, b), np.linalg.solve(A, b), rtol=1e-13)
+
+
 def test_bad_shapes_name_the_argument():
     with pytest.raises(ValueError, match="A must be a square"):
         nu.solve_small(np.ones((2, 3)), np.ones(2))

@@ -4,6 +4,7 @@ gives finite results or a ValueError naming the argument (hypothesis picks the m
 import importlib
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -516,3 +517,35 @@ def test_gait_anthropometry_names_bad_arguments():
         an.inertia_about_com(5.0, np.zeros(2), 0.4, 0.3, 0.3, 0.1)  # was TypeError (dot)
     with pytest.raises(ValueError, match=r"I must be a real array of shape \(3, 3\)"):
         an.merge_point_mass(5.0, np.zeros(3), np.eye(2), 1.0, np.ones(3))  # was TypeError (add)
+
+
+def test_gait_and_spline_degenerate_inputs():
+    """Found by the fuzzer (int-dtype and None mutations): a zero-length segment, p = 0, None
+    designs and segment dicts."""
+    from jaxkin import smoothing
+    from jaxkin.mechanisms.gait_chain import anthropometry as an
+    from jaxkin.mechanisms.gait_chain import design as gd
+    from jaxkin.mechanisms.gait_chain import events, frames
+
+    I0 = an.inertia_about_com(5.0, np.zeros(3), 0.0, 0.3, 0.3, 0.1)  # was NaN (ell / 0)
+    np.testing.assert_array_equal(np.asarray(I0), np.zeros((3, 3)))
+    g = jax.grad(
+        lambda L: an.inertia_about_com(5.0, jnp.stack([0.0 * L, 0.0 * L, -L]), L, 0.3, 0.3, 0.1)[
+            0, 0
+        ]
+    )
+    assert np.isfinite(float(g(0.0)))
+    with pytest.raises(ValueError, match="L must be >= 0"):
+        an.inertia_about_com(5.0, np.zeros(3), -0.1, 0.3, 0.3, 0.1)
+    t = np.linspace(0.0, 1.0, 12)
+    with pytest.raises(ValueError, match="p must be a finite smoothing parameter > 0"):
+        smoothing.spline_fit(t, np.sin(t), 0.0)  # was NaN (singular normal equations)
+    with pytest.raises(ValueError, match="design must be a gait_chain Design"):
+        gd.segment_parameters(None)
+    with pytest.raises(ValueError, match="segments must be a segment mapping"):
+        events.align_walking_direction(None)
+    with pytest.raises(ValueError, match="static_left must be a segment mapping"):
+        frames.static_geometry(None)
+    seg = {k: np.eye(3) for k in ("R_UB", "R_TH", "R_SH", "R_FT")} | {"O_UB": np.zeros(3)}
+    with pytest.raises(ValueError, match="batched must be True or False"):
+        frames.check_segments(seg, batched=None)

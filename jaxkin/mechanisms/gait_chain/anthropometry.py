@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxkin.numerics import real_array
+from jaxkin.numerics import concrete, real_array
 from jaxkin.spatial import safe_norm
 
 __all__ = [
@@ -136,8 +136,12 @@ def inertia_about_com(m, ell, L, rho_sag, rho_trans, rho_long):
     rho_sag, rho_trans = real_array(rho_sag, "rho_sag", ()), real_array(rho_trans, "rho_trans", ())
     rho_long = real_array(rho_long, "rho_long", ())
     ell = real_array(ell, "ell", (3,))
+    Lc = concrete(L, float)
+    if Lc is not None and Lc < 0:
+        raise ValueError(f"L must be >= 0 (m), got {float(Lc)}")
     dt = ell.dtype
-    u = ell / L
+    # L = 0 (a point segment): I_C = 0, with finite values and gradients (u unused there)
+    u = ell / jnp.where(L > 0, L, 1.0)
     ey = jnp.array([0.0, 1.0, 0.0], dt)
     vy = ey - jnp.dot(ey, u) * u
     v = vy / safe_norm(vy)

@@ -316,6 +316,8 @@ def segment_parameters(design: Design, side: str = "left"):
         (m (4,) kg, c (4, 3) m, I_C (4, 3, 3) kg m^2): COM in each segment's frame ({UB}, {TH},
         {SH}, {FT}), inertia about the COM in that frame. Order (HAT, thigh, shank, foot).
     """
+    if not isinstance(design, Design):
+        raise ValueError(f"design must be a gait_chain Design, got {type(design).__name__}")
     s = side_index(side)
     lam = design.length_scale
     h_mid = jnp.mean(design.p_hip, axis=0)

@@ -62,6 +62,10 @@ def align_walking_direction(segments: Mapping, grf=None, cop=None, free_moment=N
     Returns:
         (segments, grf, cop, free_moment, direction) with direction the detected +1 / -1.
     """
+    if not isinstance(segments, Mapping) or "O_UB" not in segments:
+        raise ValueError(
+            f"segments must be a segment mapping with key 'O_UB', got {type(segments).__name__}"
+        )
     d = walking_direction(segments["O_UB"])
     if d > 0:
         return dict(segments), grf, cop, free_moment, d

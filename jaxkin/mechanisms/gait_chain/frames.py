@@ -167,6 +167,9 @@ def check_segments(segments: Mapping, need_centres: bool = False, batched: bool 
         raise ValueError(
             f"segments must be a mapping with keys {SEGMENT_KEYS}, got {type(segments).__name__}"
         )
+    for name, flag in (("need_centres", need_centres), ("batched", batched)):
+        if not isinstance(flag, bool | np.bool_):
+            raise ValueError(f"{name} must be True or False, got {flag!r}")
     keys = SEGMENT_KEYS + (JOINT_CENTRE_KEYS if need_centres else ())
     missing = [k for k in keys if k not in segments]
     if missing:
@@ -311,6 +314,11 @@ def static_geometry(static_left: Mapping, static_right: Mapping | None = None) -
     Returns:
         dict with "p_hip", "p_knee", "p_ankle", "p_toe" (2, 3) and "h_mid" (3,).
     """
+    if not isinstance(static_left, Mapping):
+        raise ValueError(
+            f"static_left must be a segment mapping (the right side may be None, mirrored), got "
+            f"{type(static_left).__name__}"
+        )
     sides = [static_left, static_right]
     out = {k: [] for k in ("p_hip", "p_knee", "p_ankle", "p_toe")}
     for s in sides:
