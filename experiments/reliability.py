@@ -143,6 +143,15 @@ def _finished(folder: Path) -> bool:
         return False
 
 
+def _remaining_fraction(folder: Path) -> float:
+    """The fraction of the sweep's chunks not yet recorded in ``folder`` (1.0 when unknown)."""
+    try:
+        man = json.loads((folder / "manifest.json").read_text())
+        return 1.0 - len(man.get("chunks", {})) / man["spec"]["n_chunks"]
+    except (OSError, ValueError, KeyError, ZeroDivisionError):
+        return 1.0
+
+
 def pending_damage(folder: Path) -> int:
     """Chunk files in ``folder`` that the next run will recompute (unrecorded or not matching
     their checksum in the manifest)."""
@@ -172,10 +181,12 @@ def kill_campaign(work, plan, ref_dir=None, seed=0, timeout_s=120.0) -> dict:
     Args:
         work: an empty folder; round r uses ``work/round_<r>``.
         plan: a list of (mode, n): a deterministic kill mode of :func:`child_main` with its N,
-            or ("random", 0): the parent kills a ``run`` child after a random delay (uniform in
-            0 to the longest sweep time of a child seen so far, 1 s at first, after its
-            ``start`` line). Every entry is retried (at most 3 times) until its kill hits a
-            running child, so the kill count is ``len(plan)`` unless a child keeps finishing.
+            or ("random", 0): the parent kills a ``run`` child after a random delay after its
+            ``start`` line: uniform in 0 to the longest sweep time of a child seen so far (1 s
+            at first), times the fraction of the sweep the folder still lacks (a resumed child
+            has less to do), halved on each retry. Every entry is retried (at most 6 times)
+            until its kill hits a running child, so the kill count is ``len(plan)`` unless a
+            child keeps finishing (then a test asserting ``len(plan)`` kills fails, as it should).
         ref_dir: the uninterrupted run's folder (None: no comparison).
         seed: for the random delays.
         timeout_s: per child (a hang raises).
@@ -199,17 +210,18 @@ def kill_campaign(work, plan, ref_dir=None, seed=0, timeout_s=120.0) -> dict:
 
     folder = None
     for mode, n in plan:
-        for _attempt in range(3):
+        for attempt in range(6):
             if folder is None:
                 folder = work / f"round_{len(folders):03d}"
                 folders.append(folder)
             if folder.exists():
                 tally["recomputed"] += pending_damage(folder)  # what this child will redo
+            scale = max(_remaining_fraction(folder), 0.05) * 0.5**attempt
             child = _spawn(folder, "run" if mode == "random" else mode, n)
             line = child.stdout.readline()  # "start" (or "" if it died while starting)
             t0 = time.monotonic()
             if mode == "random" and line.startswith("start"):
-                time.sleep(float(rng.uniform(0.0, span)))
+                time.sleep(float(rng.uniform(0.0, span)) * scale)
                 child.send_signal(signal.SIGKILL)
             try:
                 rest, err = child.communicate(timeout=timeout_s)
