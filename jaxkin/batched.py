@@ -43,6 +43,7 @@ from jax import lax
 
 from jaxkin.model import Model
 from jaxkin.numerics import concrete as _concrete
+from jaxkin.numerics import sincos
 
 __all__ = ["rnea", "rnea_columns", "rnea_flop_count", "local_mesh", "shard_batch"]
 
@@ -213,9 +214,19 @@ def _rodrigues(a, c, s):
     return tuple(rows)
 
 
+# (cos, sin) of a joint angle: XLA's own jnp.cos / jnp.sin (False) or numerics.sincos (True: one
+# range reduction and two polynomials). Measured on the gait chain (65536 states, 2 host devices,
+# load 3.2, both settings interleaved twice): float64 8.4-8.7e5 -> 1.1-1.2e6 states/s, float32
+# 1.2-1.5e6 -> 2.0-2.2e6; the torques are unchanged to 6e-13 N m against jk.rnea.
+FAST_SINCOS = True
+
+
 def _sincos(x):
     if _COUNT:
         _COUNT[-1].sincos += 1
+    if FAST_SINCOS and not isinstance(x, float | int):
+        s, c = sincos(x)
+        return c, s
     return jnp.cos(x), jnp.sin(x)
 
 

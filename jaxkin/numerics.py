@@ -24,6 +24,7 @@ __all__ = [
     "inv_small",
     "det_small",
     "sym3_eigvals",
+    "sincos",
 ]
 
 
@@ -243,3 +244,66 @@ def sym3_eigvals(A):
     hi = q + 2.0 * p * jnp.cos(phi)
     lo = q + 2.0 * p * jnp.cos(phi + 2.0 * np.pi / 3.0)
     return jnp.stack([lo, 3.0 * q - hi - lo, hi], axis=-1)
+
+
+# ---- sin and cos of one argument by one range reduction -----------------------------------------
+# XLA:CPU evaluates jnp.sin and jnp.cos separately, each with its own range reduction, and its
+# float64 versions do not vectorise well (about 30 ns per pair here). sincos reduces x once to
+# r in [-pi/4, pi/4] with x = k pi/2 + r (Cody & Waite: pi/2 split in three parts so that k times
+# the first is exact), evaluates the Taylor polynomials of sin r and cos r (to r^17 and r^18:
+# truncation below 1e-19 on [-pi/4, pi/4]) by Horner's rule in r^2, and picks sign and swap by
+# the quadrant k mod 4. Plain arithmetic: it vectorises and fuses with its neighbours.
+
+# pi/2 = P1 + P2 + P3, each with 33 significant bits (float64), or 8-12 (float32), so k * P1 and
+# k * P2 are exact for |k| < 2^20 (float64) or 2^12 (float32); the values of fdlibm's and
+# Cephes' reductions
+_PIO2_F64 = (1.57079632673412561417e00, 6.07710050630396597660e-11, 2.02226624871116645580e-21)
+_PIO2_F32 = (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8)
+_SIN_C = tuple((-1.0) ** j / float(np.prod(np.arange(1, 2 * j + 2))) for j in range(9))
+_COS_C = tuple((-1.0) ** j / float(np.prod(np.arange(1, 2 * j + 1))) for j in range(10))
+
+
+def sincos(x):
+    """(sin x, cos x) of real x (any shape) from one range reduction and two polynomials.
+
+    Accurate to about 1 ulp for |x| up to 1e5 (float64) or 1e3 (float32), well beyond any joint
+    angle; beyond that the reduction loses bits (use jnp.sin / jnp.cos). Differentiable: the
+    derivative is (cos x, -sin x) by the same formulas (a custom JVP), so gradients stay on the
+    fast path. NaN and inf give NaN, as jnp.sin does."""
+    x = jnp.asarray(x)
+    if not jnp.issubdtype(x.dtype, jnp.floating):
+        x = x.astype(jnp.result_type(float))
+    return _sincos(x)
+
+
+def _sincos_impl(x):
+    p1, p2, p3 = _PIO2_F32 if x.dtype == jnp.float32 else _PIO2_F64
+    k = jnp.round(x * (2.0 / np.pi))
+    r = ((x - k * p1) - k * p2) - k * p3
+    r2 = r * r
+    s = _SIN_C[-1]
+    for c in _SIN_C[-2::-1]:
+        s = s * r2 + c
+    s = s * r
+    c_ = _COS_C[-1]
+    for c in _COS_C[-2::-1]:
+        c_ = c_ * r2 + c
+    n = jnp.mod(k, 4.0)  # quadrant: x = k pi/2 + r
+    swap = (n == 1.0) | (n == 3.0)
+    sin = jnp.where(swap, c_, s)
+    cos = jnp.where(swap, s, c_)
+    sin = jnp.where(n >= 2.0, -sin, sin)
+    cos = jnp.where((n == 1.0) | (n == 2.0), -cos, cos)
+    return sin, cos
+
+
+@jax.custom_jvp
+def _sincos(x):
+    return _sincos_impl(x)
+
+
+@_sincos.defjvp
+def _sincos_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    s, c = _sincos(x)
+    return (s, c), (c * dx, -s * dx)

@@ -45,10 +45,13 @@ def test_gait_chain_equals_rnea_and_folds(rng):
     Q, QD, QDD = _states(rng, 700, model.nb)  # not a multiple of chunk * devices: padding
     f = jax.jit(lambda a, b, c: batched.rnea(model, a, b, c, chunk=128))
     _assert_same(f(Q, QD, QDD), _reference(model, Q, QD, QDD))
-    # the materialised stages keep one cos per revolute joint (XLA:CPU recomputed them per output)
+    # the materialised stages keep one sin/cos evaluation per revolute joint (XLA:CPU recomputed
+    # them per output): numerics.sincos's quadrant (one remainder) once per joint, no XLA cosine
     txt = f.lower(Q, QD, QDD).compile().as_text()
     n_rev = sum(k == "revolute" for k in model.kinds)
-    assert len(re.findall(r" cosine\(", txt)) == n_rev
+    assert batched.FAST_SINCOS
+    assert len(re.findall(r" remainder\(", txt)) == n_rev
+    assert len(re.findall(r" cosine\(", txt)) == 0
     # structure folding: the gait chain's hand count is far below a generic 15-body chain's
     cnt = batched.rnea_flop_count(model)
     generic = batched.rnea_flop_count(random_tree(1, 15, chain=True, p_coordinate_axis=0.0))

@@ -128,3 +128,55 @@ def test_bad_shapes_name_the_argument():
         nu.sym3_eigvals(np.eye(2))
     with pytest.raises(ValueError, match="A must be a square"):
         nu.det_small(np.ones(3))
+
+
+# ---- numerics.sincos (one range reduction, two polynomials) ---------------------------------
+
+SINCOS_ULP_F64 = 2.0  # ulp of the value, where |value| > 0.1 (|x| <= 2 pi)
+SINCOS_ULP_F64_FAR = 3.0  # the same for |x| <= 1e5
+SINCOS_ABS_EPS = 1.0  # absolute error in units of the dtype's eps, everywhere tested
+SINCOS_ULP_F32 = 2.0  # float32 (numpy's own float32 sin reaches 1.4-1.5 ulp here)
+
+
+def _ulp_err(got, ref, dtype):
+    big = np.abs(ref) > 0.1
+    sp = np.spacing(np.abs(ref).astype(dtype)).astype(np.float64)
+    return (np.abs(got - ref) / sp)[big].max(), np.abs(got - ref).max() / np.finfo(dtype).eps
+
+
+@pytest.mark.parametrize(
+    "dtype, lim, ulp",
+    [
+        (np.float64, 2 * np.pi, SINCOS_ULP_F64),
+        (np.float64, 1e5, SINCOS_ULP_F64_FAR),
+        (np.float32, 2 * np.pi, SINCOS_ULP_F32),
+        (np.float32, 1e3, SINCOS_ULP_F32),
+    ],
+)
+def test_sincos_matches_numpy_to_ulps(dtype, lim, ulp):
+    from jaxkin.numerics import sincos
+
+    x = np.random.default_rng(3).uniform(-lim, lim, 100_000).astype(dtype)
+    x = np.concatenate([x, (np.arange(-16, 17) * np.pi / 4).astype(dtype)])  # quadrant edges
+    s, c = (np.asarray(a, np.float64) for a in jax.jit(sincos)(x))
+    xs = x.astype(np.float64)  # reference: numpy in float64 at the same (rounded) arguments
+    for got, ref in ((s, np.sin(xs)), (c, np.cos(xs))):
+        u, a = _ulp_err(got, ref, dtype)
+        assert u <= ulp, u
+        assert a <= SINCOS_ABS_EPS, a
+    assert jax.jit(sincos)(x)[0].dtype == dtype
+
+
+def test_sincos_gradient_vmap_and_special_values():
+    from jaxkin.numerics import sincos
+
+    x = jnp.linspace(-7.0, 7.0, 29)
+    g = jax.vmap(jax.grad(lambda t: 2.0 * sincos(t)[0] + sincos(t)[1]))(x)
+    np.testing.assert_allclose(g, 2.0 * np.cos(x) - np.sin(x), rtol=0, atol=1e-15)
+    loop = np.array([np.asarray(sincos(t)) for t in x])
+    np.testing.assert_array_equal(np.stack(jax.vmap(sincos)(x), axis=1), loop)
+    s, c = sincos(jnp.array([np.nan, np.inf, -np.inf, 0.0]))
+    assert np.isnan(s[:3]).all() and np.isnan(c[:3]).all()
+    assert float(s[3]) == 0.0 and float(c[3]) == 1.0
+    s, c = sincos(jnp.array([1, 2]))  # integers become floats
+    np.testing.assert_allclose(s, np.sin([1.0, 2.0]), rtol=1e-15)
