@@ -270,10 +270,7 @@ def sincos(x):
     angle; beyond that the reduction loses bits (use jnp.sin / jnp.cos). Differentiable: the
     derivative is (cos x, -sin x) by the same formulas (a custom JVP), so gradients stay on the
     fast path. NaN and inf give NaN, as jnp.sin does."""
-    x = jnp.asarray(x)
-    if not jnp.issubdtype(x.dtype, jnp.floating):
-        x = x.astype(jnp.result_type(float))
-    return _sincos(x)
+    return _sincos(real_array(x, "x"))
 
 
 def _sincos_impl(x):

@@ -180,3 +180,11 @@ def test_sincos_gradient_vmap_and_special_values():
     assert float(s[3]) == 0.0 and float(c[3]) == 1.0
     s, c = sincos(jnp.array([1, 2]))  # integers become floats
     np.testing.assert_allclose(s, np.sin([1.0, 2.0]), rtol=1e-15)
+
+
+@pytest.mark.parametrize("bad", [None, "1.0", [1.0, [2.0]], np.array([1 + 2j])])
+def test_sincos_names_bad_input(bad):
+    from jaxkin.numerics import sincos
+
+    with pytest.raises(ValueError, match="x must be a real array"):
+        sincos(bad)
