@@ -44,7 +44,16 @@ from jax import lax
 from jaxkin.model import Model
 from jaxkin.numerics import concrete as _concrete
 
-__all__ = ["rnea", "rnea_columns", "rnea_flop_count", "local_mesh", "shard_batch"]
+__all__ = [
+    "rnea",
+    "rnea_columns",
+    "rnea_flop_count",
+    "mass_matrix",
+    "mass_matrix_columns",
+    "mass_matrix_flop_count",
+    "local_mesh",
+    "shard_batch",
+]
 
 
 # ----------------------------------------------------------------------------- folded scalars
@@ -534,6 +543,228 @@ def rnea_flop_count(model: Model, dtype=jnp.float64) -> dict:
     return {"flops": counter.flops, "sincos": counter.sincos}
 
 
+# ----------------------------------------------------------------------------- mass matrix
+
+
+def _sym(xx, xy, xz, yy, yz, zz):
+    """A symmetric 3x3 matrix as rows that share their mirrored entries."""
+    return ((xx, xy, xz), (xy, yy, yz), (xz, yz, zz))
+
+
+def _sym_add(A, B):
+    return _sym(*(_add(A[i][j], B[i][j]) for i, j in _UPPER))
+
+
+_UPPER = ((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))
+
+
+def _sym_rotate(E, I):
+    """E I E^T for a symmetric I: the upper triangle only (the lower one is the same entries)."""
+    A = _matmul(E, I)
+    return _sym(*(_dot(A[i], E[j]) for i, j in _UPPER))
+
+
+def _own_inertia(K, model: Model, i: int):
+    """Body i's (m, h = m c, I_o): mass, first moment and rotational inertia about the body
+    origin, body frame (I_o = I_c + m (|c|^2 1 - c c^T))."""
+    if model.massless[i]:
+        return 0.0, _ZERO3, _sym(*(0.0,) * 6)
+    m, c, Ic = K["mass"][i], K["com"][i], K["inertia"][i]
+    h = _vscale(m, c)
+    cc = _dot(c, c)
+    I_o = []
+    for a, b in _UPPER:
+        e = _sub(_mul(cc, m) if a == b else 0.0, _mul(h[a], c[b]))
+        I_o.append(_add(Ic[a][b], e))
+    return m, h, _sym(*I_o)
+
+
+def _composite_to_parent(E, P, m, h, I):
+    """A composite inertia (m, h, I about the body origin, body frame) in its parent's frame,
+    about the parent's origin: h' = E h + m P, I' = E I E^T + 2 (P . g) 1 - (g P^T + P g^T)
+    with g = E h + m P / 2 (the parallel-axis terms of the moved first moment)."""
+    h_r = _matvec(E, h)
+    mP = _vscale(m, P)
+    g = _vadd(h_r, _vscale(0.5, mP))
+    h_p = _vadd(h_r, mP)
+    pg2 = _mul(2.0, _dot(P, g))
+    rot = _sym_rotate(E, I)
+    out = []
+    for a, b in _UPPER:
+        e = _add(_mul(g[a], P[b]), _mul(P[a], g[b]))
+        if a == b:
+            e = _sub(pg2, e)
+        else:
+            e = _neg(e)
+        out.append(_add(rot[a][b], e))
+    return h_p, _sym(*out)
+
+
+def _motion_columns(model: Model, K: dict, i: int, rq):
+    """Body i's motion subspace in its own frame: a list of (angular, linear) per velocity
+    coordinate (MuJoCo's qvel order; a free joint's linear velocity in the joint frame: the
+    body-frame linear axes are the rows of Rq, i.e. Rq^T e_a)."""
+    kind = model.kinds[i]
+    ax = K["axis"][i]
+    if kind == "revolute":
+        return [(ax, _ZERO3)]
+    if kind == "prismatic":
+        return [(_ZERO3, ax)]
+    unit = [tuple(1.0 if j == a else 0.0 for j in range(3)) for a in range(3)]
+    ang = [(u, _ZERO3) for u in unit]
+    if kind == "ball":
+        return ang
+    return [(_ZERO3, rq[a]) for a in range(3)] + ang
+
+
+def _momentum(m, h, I, w, v):
+    """The spatial force (f, n about the origin) of inertia (m, h, I) moving with (w, v):
+    f = m v + w x h, n = I w + h x v."""
+    f = _vadd(_vscale(m, v), _cross(w, h))
+    n = _vadd(_matvec(I, w), _cross(h, v))
+    return f, n
+
+
+def _project(model: Model, K: dict, i: int, rq, f, n, r: int):
+    """Row r of S_i^T (f, n): the generalised force of body i's coordinate r (as rnea_columns'
+    tau: a . n revolute, a . f prismatic, n ball, (Rq f, n) free)."""
+    kind = model.kinds[i]
+    if kind == "revolute":
+        return _dot(K["axis"][i], n)
+    if kind == "prismatic":
+        return _dot(K["axis"][i], f)
+    if kind == "ball":
+        return n[r]
+    return _dot(rq[r], f) if r < 3 else n[r - 3]
+
+
+def mass_matrix_columns(model: Model, q, stage=None, group: int | None = None):
+    """The joint-space inertia matrix on columns: :func:`jaxkin.mass_matrix`, structure folded.
+
+    The composite-rigid-body algorithm in body frames, one inward pass (leaf to root). Body i's
+    composite inertia, about its origin in its frame, is (m, h, I) = its own (m, m c,
+    I_c + m (|c|^2 1 - c c^T)) plus its children's moved into its frame
+    (h' = E h + m P, I' = E I E^T + 2 (P . g) 1 - g P^T - P g^T, g = E h + m P / 2). Each of its
+    velocity coordinates b (motion axis (w_b, v_b) in body i's frame) starts the force column
+    F_b = (m v_b + w_b x h, I w_b + h x v_b); every column present at body j (its own and those
+    passed up from its subtree) gives M[a, b] = S_a^T F_b for j's coordinates a, then moves to
+    the parent as RNEA's inward forces do (f_k = E f, n_k = E n + P x f_k). The entries with
+    a <= b are computed, the others mirrored (M is exactly symmetric); a model's armature adds to
+    the diagonal.
+
+    Args:
+        model: the tree (concrete leaves fold; traced leaves work unfolded).
+        q: a sequence of nq arrays of one common shape (qpos layout).
+        stage, group: as :func:`rnea_columns`.
+    Returns:
+        nv lists of nv entries (arrays, or Python floats where an entry folds to a constant).
+    References:
+        R. Featherstone, Rigid Body Dynamics Algorithms (2008), sec. 6.2 (CRBA).
+    """
+    nb, nv = model.nb, model.nv
+    run = stage or _direct
+    K = _body_constants(model)
+    ranges = _ranges(nb, group or nb)
+    kinds = model.kinds
+    qs, vs = model.q_slice, model.v_slice
+    revolute = [i for i in range(nb) if kinds[i] == "revolute"]
+    multi = [i for i in range(nb) if kinds[i] in ("ball", "free")]
+    translated = [i for i in range(nb) if kinds[i] in ("prismatic", "free")]
+
+    def q_of(i):
+        a, _ = qs[i]
+        return q[a] if kinds[i] == "prismatic" else tuple(q[a : a + 3])
+
+    cs_list = run(lambda x: [_sincos(e) for e in x], [q[qs[i][0]] for i in revolute])
+    CS = dict(zip(revolute, cs_list))
+    RQ = {}
+    if multi:
+        quats = [tuple(q[qs[i][1] - 4 : qs[i][1]]) for i in multi]
+        RQ = dict(zip(multi, run(lambda x: [_quat_matrix(e) for e in x], quats)))
+    # the composite masses do not depend on q: trace-time sums (Python floats when concrete)
+    m_c = [_own_inertia(K, model, i)[0] for i in range(nb)]
+    for i in reversed(range(nb)):
+        if model.parents[i] >= 0:
+            m_c[model.parents[i]] = _add(m_c[model.parents[i]], m_c[i])
+
+    # pend[k]: the (h, I) and force columns {b: (f, n)} that body k's children moved into k's frame
+    pend: dict = {}
+    M: dict = {}
+    for rng_ in reversed(ranges):
+        inputs = {
+            "pend": {k: pend[k] for k in list(rng_) if k in pend},
+            "cs": {i: CS[i] for i in rng_ if i in CS},
+            "rq": {i: RQ[i] for i in rng_ if i in RQ},
+            "q": {i: q_of(i) for i in rng_ if i in translated},
+        }
+
+        def inward(inp, rng_=rng_):
+            acc = {k: list(v) for k, v in inp["pend"].items()}
+            entries, up = {}, {}
+            for i in reversed(rng_):
+                _, h, I = _own_inertia(K, model, i)
+                cols = {}
+                for h_j, I_j, cols_j in acc.get(i, ()):
+                    h, I = _vadd(h, h_j), _sym_add(I, I_j)
+                    cols.update(cols_j)
+                m = m_c[i]
+                rq = inp["rq"].get(i)
+                a0, _ = vs[i]
+                own = {}
+                for r, (w, v) in enumerate(_motion_columns(model, K, i, rq)):
+                    own[a0 + r] = _momentum(m, h, I, w, v)
+                nvi = vs[i][1] - a0
+                for b, (f, n) in own.items():  # the diagonal block: rows a <= b
+                    for r in range(b - a0 + 1):
+                        entries[(a0 + r, b)] = _project(model, K, i, rq, f, n, r)
+                for b, (f, n) in cols.items():  # the columns of i's descendants: a < b
+                    for r in range(nvi):
+                        entries[(a0 + r, b)] = _project(model, K, i, rq, f, n, r)
+                cols.update(own)
+                k = model.parents[i]
+                if k < 0:
+                    continue
+                E, P = _joint_transform(
+                    model, K, i, inp["cs"].get(i), inp["q"].get(i), inp["rq"].get(i)
+                )
+                moved = {}
+                for b, (f, n) in cols.items():
+                    fk = _matvec(E, f)
+                    moved[b] = (fk, _vadd(_matvec(E, n), _cross(P, fk)))
+                h_k, I_k = _composite_to_parent(E, P, m, h, I)
+                tgt = acc if k in rng_ else up
+                tgt.setdefault(k, []).append((h_k, I_k, moved))
+            return entries, up
+
+        entries, up = run(inward, inputs)
+        M.update(entries)
+        for k, v in up.items():
+            pend.setdefault(k, []).extend(v)
+    arm = K["armature"]
+    out = [[0.0] * nv for _ in range(nv)]
+    for (a, b), t in M.items():
+        if a == b and arm is not None:
+            t = _add(t, arm[a])
+        out[a][b] = out[b][a] = t
+    return out
+
+
+def mass_matrix_flop_count(model: Model, dtype=jnp.float64) -> dict:
+    """The arithmetic :func:`mass_matrix_columns` emits per state (as :func:`rnea_flop_count`)."""
+    counter = _Counter()
+    _COUNT.append(counter)
+    try:
+
+        def f(q):
+            M = mass_matrix_columns(model, list(q))
+            return jnp.stack([jnp.broadcast_to(jnp.asarray(t, dtype), (1,)) for r in M for t in r])
+
+        jax.eval_shape(f, jax.ShapeDtypeStruct((model.nq, 1), dtype))
+    finally:
+        _COUNT.pop()
+    return {"flops": counter.flops, "sincos": counter.sincos}
+
+
 # ----------------------------------------------------------------------------- batching
 
 
@@ -668,34 +899,43 @@ def rnea(
                 f"f_ext must have shape ({n}, {nb}, 6) [moment about the world origin; force], "
                 f"got {f_ext.shape}"
             )
-    for name, v in (("chunk", chunk), ("group", group), ("n_sub", n_sub)):
+    _check_positive(chunk=chunk, group=group, n_sub=n_sub)
+    kernel = _chunk_kernel(model, f_ext is not None, group, n_sub)
+    args = [Q, QD, QDD] + ([f_ext] if f_ext is not None else [])
+
+    def body(c):
+        return kernel(c[0], c[1], c[2], c[3] if len(c) > 3 else None)
+
+    return _map_batch(model, body, [X.astype(dtype) for X in args], devices, chunk, n_sub)
+
+
+def _check_positive(**kw):
+    for name, v in kw.items():
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
+
+
+def _map_batch(model: Model, body, args, devices, chunk: int, n_sub: int):
+    """``body`` (a tuple of (chunk, ...) blocks -> (chunk, ...)) over the batch of ``args``
+    (a list of (N, ...) arrays): padded to whole chunks on every device, ``lax.map`` over each
+    device's chunks, the devices by ``jax.shard_map``. Returns (N, ...)."""
+    n, dtype = args[0].shape[0], args[0].dtype
     devs = list(jax.local_devices() if devices is None else devices)
     nd = len(devs)
     chunk = min(chunk, max(n_sub, math.ceil(n / nd)))
     chunk = math.ceil(chunk / n_sub) * n_sub  # whole sub-blocks
     per = nd * chunk
     n_pad = math.ceil(n / per) * per
-    Q, QD, QDD = (X.astype(dtype) for X in (Q, QD, QDD))
-    args = [Q, QD, QDD] + ([f_ext] if f_ext is not None else [])
     if n_pad != n:
         # padding states: ones for a model with quaternions (a zero quaternion has no rotation)
         fill = jnp.zeros if model.simple else jnp.ones
         args = [jnp.concatenate([X, fill((n_pad - n,) + X.shape[1:], dtype)]) for X in args]
     m = n_pad // per  # chunks per device
     args = [X.reshape((nd, m, chunk) + X.shape[1:]) for X in args]
-    kernel = _chunk_kernel(model, f_ext is not None, group, n_sub)
 
     def per_device(*xs):
         xs = [x[0] for x in xs]  # this device's (m, chunk, ...) block
-
-        def body(c):
-            Fc = c[3] if len(c) > 3 else None
-            return kernel(c[0], c[1], c[2], Fc)
-
-        out = lax.map(body, tuple(xs))
-        return out[None]
+        return lax.map(body, tuple(xs))[None]
 
     if nd == 1:
         out = per_device(*args)
@@ -705,4 +945,44 @@ def rnea(
         out = jax.shard_map(
             per_device, mesh=mesh, in_specs=(spec,) * len(args), out_specs=spec, check_vma=False
         )(*args)
-    return out.reshape(n_pad, nv)[:n]
+    return out.reshape((n_pad,) + out.shape[3:])[:n]
+
+
+def _mass_kernel(model: Model, group: int, n_sub: int):
+    stage = _stage_loop(n_sub) if n_sub > 1 else None
+    nv = model.nv
+
+    def kernel(Qc):
+        q = list(jnp.transpose(Qc))  # (nq, chunk): transpose in cache
+        M = mass_matrix_columns(model, q, stage=stage, group=group)
+        flat = [jnp.broadcast_to(jnp.asarray(t, Qc.dtype), Qc.shape[:1]) for r in M for t in r]
+        return jnp.stack(flat, axis=1).reshape(Qc.shape[0], nv, nv)
+
+    return kernel
+
+
+def mass_matrix(model: Model, Q, chunk: int = 1024, devices=None, group: int = 1, n_sub: int = 2):
+    """Batched joint-space inertia matrix: ``jax.vmap(jaxkin.mass_matrix)`` to round-off, faster.
+
+    The composite-rigid-body algorithm of :func:`mass_matrix_columns` on batch-last chunks,
+    split over the local devices, as :func:`rnea`.
+
+    Args:
+        model: the tree; close over it (do not pass it traced) so that its numbers fold.
+        Q: (N, nq) joint positions (batch first; MuJoCo's qpos layout, quaternions (w, x, y, z)).
+        chunk, devices, group, n_sub: as :func:`rnea`.
+    Returns:
+        M (N, nv, nv), symmetric (+ the armature on the diagonal when the model has one).
+    Raises:
+        ValueError: Q not of shape (N, nq); a non-positive chunk, group or n_sub.
+    """
+    Q = jnp.asarray(Q)
+    if Q.ndim != 2 or Q.shape[1] != model.nq:
+        raise ValueError(
+            f"Q must have shape (N, nq) = (N, {model.nq}) (batch first), got {Q.shape}"
+        )
+    _check_positive(chunk=chunk, group=group, n_sub=n_sub)
+    if not jnp.issubdtype(Q.dtype, jnp.floating):
+        Q = Q.astype(model.origin.dtype)
+    kernel = _mass_kernel(model, group, n_sub)
+    return _map_batch(model, lambda c: kernel(c[0]), [Q], devices, chunk, n_sub)

@@ -277,3 +277,119 @@ def test_humanoids_equal_rnea(name):
     got32 = jax.jit(lambda a, b, c: batched.rnea(m32, a, b, c, chunk=32))(*args32)
     ref32 = np.asarray(jax.jit(jax.vmap(lambda a, b, c: jk.rnea(m32, a, b, c)))(*args32))
     _assert_same(got32, ref32, rel=TOL_F32_SAME_REL)
+
+
+# ----------------------------------------------------------------------------- mass matrix
+# batched.mass_matrix against jk.mass_matrix: both float64 CRBAs, another operation order; the
+# issue's bar, relative to the largest entry
+TOL_M_SAME_REL = 1e-12
+# against MuJoCo's mj_fullM (kg m^2, O(1-10) entries): the absolute bound
+TOL_M_MJ = 1e-8
+
+
+def _mass_reference(model, Q):
+    return np.asarray(jax.jit(jax.vmap(lambda q: jk.mass_matrix(model, q)))(Q))
+
+
+def _assert_symmetric(M):
+    M = np.asarray(M)
+    np.testing.assert_array_equal(M, np.swapaxes(M, -1, -2))
+
+
+def _check_mass_matrix(model, Q, **kw):
+    got = jax.jit(lambda x: batched.mass_matrix(model, x, **kw))(Q)
+    assert got.shape == (len(Q), model.nv, model.nv)
+    _assert_symmetric(got)
+    _assert_same(got, _mass_reference(model, Q), rel=TOL_M_SAME_REL)
+    cnt = batched.mass_matrix_flop_count(model)
+    assert cnt["sincos"] == sum(k == "revolute" for k in model.kinds) and cnt["flops"] > 0
+
+
+def test_mass_matrix_random_tree(rng):
+    model = random_tree(0, 6)  # generic axes, prismatic joints, rotated placements
+    _check_mass_matrix(model, rng.normal(size=(70, model.nq)), chunk=16)  # 70: padding
+
+
+@pytest.mark.slow  # ~20 s: compiles the 15-body kernel (every stage carries its subtree's columns)
+def test_mass_matrix_gait_chain(rng):
+    model = _gait_model()
+    _check_mass_matrix(model, rng.normal(size=(70, model.nq)), chunk=16)
+    _check_mass_matrix(model, rng.normal(size=(70, model.nq)), chunk=16, group=4)
+
+
+@pytest.mark.parametrize(
+    "kinds",
+    # the six-body tree compiles for ~10 s: slow; the free joint is in the fast armature test
+    (pytest.param(BALL_FREE_KINDS[0], marks=pytest.mark.slow), BALL_FREE_KINDS[1]),
+)
+def test_mass_matrix_ball_free_trees(kinds):
+    model = _ball_free_tree(5, kinds)
+    Q = _ball_free_states(model, 40, 5, scale=1.3)[0]  # quaternions off the unit sphere
+    _check_mass_matrix(model, Q, chunk=8)
+
+
+def test_mass_matrix_free_base_armature_float32_and_one_device():
+    base = _ball_free_tree(6, ("free", "ball", "revolute"))
+    model = base.replace(armature=jnp.asarray(np.linspace(0.01, 0.1, base.nv)))
+    Q = _ball_free_states(model, 40, 6, scale=1.2)[0]
+    got = jax.jit(lambda x: batched.mass_matrix(model, x, chunk=16))(Q)
+    _assert_same(got, _mass_reference(model, Q), rel=TOL_M_SAME_REL)
+    m32 = model.astype(jnp.float32)
+    Q32 = jnp.asarray(Q, jnp.float32)
+    dev = jax.local_devices()[:1]
+    got32 = jax.jit(lambda x: batched.mass_matrix(m32, x, chunk=16, devices=dev))(Q32)
+    assert got32.dtype == jnp.float32
+    _assert_symmetric(got32)
+    _assert_same(got32, _mass_reference(m32, Q32), rel=TOL_F32_SAME_REL)
+
+
+def test_mass_matrix_traced_model_and_one_trace_per_batch_size(monkeypatch, rng):
+    model = random_tree(4, 2, chain=True)
+    calls = []
+    inner = batched.mass_matrix_columns
+    monkeypatch.setattr(
+        batched, "mass_matrix_columns", lambda *a, **k: calls.append(1) or inner(*a, **k)
+    )
+    f = jax.jit(lambda m, x: batched.mass_matrix(m, x, chunk=8))  # the model traced: no folding
+    for n in (20, 20, 33, 20):
+        Q = rng.normal(size=(n, model.nq))
+        _assert_same(f(model, Q), _mass_reference(model, Q), rel=TOL_M_SAME_REL)
+    assert len(calls) == 2  # one trace per batch size, the chunks and devices inside it
+
+
+def test_mass_matrix_shape_errors():
+    model = random_tree(0, 3)
+    with pytest.raises(ValueError, match="Q must have shape"):
+        batched.mass_matrix(model, np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="chunk must be a positive integer"):
+        batched.mass_matrix(model, np.zeros((4, 3)), chunk=0)
+
+
+@pytest.mark.slow  # compiles the kernel and the core's CRBA for 22 and 57 bodies
+@pytest.mark.parametrize("name", ("humanoid", "humanoid_CMU"))
+def test_humanoid_mass_matrix_equals_core_and_mujoco(name):
+    import mujoco
+
+    from jaxkin.data_paths import external_dir
+    from jaxkin.io.mjcf import rigid_body_only
+
+    path = str(external_dir("mjcf", f"{name}.xml"))
+    model = jk.Model.from_mjcf(path, dtype=jnp.float64)
+    Q = _ball_free_states(model, 64, 3)[0]
+    got = np.asarray(jax.jit(lambda x: batched.mass_matrix(model, x, chunk=16))(Q))
+    _assert_symmetric(got)
+    ref = np.asarray(jax.jit(jax.vmap(lambda q: jk.mass_matrix(model, q)))(Q))
+    _assert_same(got, ref, rel=TOL_M_SAME_REL)
+    mm = rigid_body_only(mujoco.MjModel.from_xml_path(path))
+    d = mujoco.MjData(mm)
+    M_mj = np.zeros((mm.nv, mm.nv))
+    for q, M in zip(Q[:16], got[:16]):
+        d.qpos[:] = q
+        mujoco.mj_forward(mm, d)
+        mujoco.mj_fullM(mm, d, M_mj)
+        np.testing.assert_allclose(M, M_mj, rtol=0, atol=TOL_M_MJ)
+    m32 = model.astype(jnp.float32)
+    Q32 = jnp.asarray(Q, jnp.float32)
+    got32 = jax.jit(lambda x: batched.mass_matrix(m32, x, chunk=16))(Q32)
+    assert got32.dtype == jnp.float32
+    _assert_same(got32, ref, rel=TOL_F32_SAME_REL)
