@@ -4,7 +4,9 @@ Batched inverse dynamics (RNEA) and mass matrix (CRBA) of ``jaxkin/data/mjcf/hum
 
 - jaxkin: ``jaxkin.batched.rnea`` (the batch-last column kernel, both devices when the entry
   point makes two; the headline ``states_per_s_jaxkin``), ``jax.jit(jax.vmap(jk.rnea))``
-  (``states_per_s_jaxkin_vmap``) and ``jax.jit(jax.vmap(jk.mass_matrix))`` on the Model of
+  (``states_per_s_jaxkin_vmap``), ``jaxkin.batched.mass_matrix`` (the CRBA column kernel,
+  ``mass_matrix_states_per_s_jaxkin``) and ``jax.jit(jax.vmap(jk.mass_matrix))``
+  (``mass_matrix_states_per_s_jaxkin_vmap``) on the Model of
   ``jk.Model.from_mjcf`` (MuJoCo's qpos/qvel layout); the states are split over the local
   devices beforehand (``inputs_sharded``), so every jitted path (MJX's too) uses them all;
 - Pinocchio: the model of ``pin.buildModelFromMJCF`` from the same file, ``pin.rnea`` /
@@ -17,7 +19,8 @@ Batched inverse dynamics (RNEA) and mass matrix (CRBA) of ``jaxkin/data/mjcf/hum
 Every peer's torques are compared with jaxkin's on the same states (``max_abs_diff_*``). The
 function returns a flat dict of ``rnea_humanoid.*`` keys (rates in states per second, wall time;
 ``ratio_vs_<peer>`` = the batched kernel's rate / the peer's, ``ratio_vmap_vs_<peer>`` = the
-vmapped core's).
+vmapped core's; ``mass_matrix_ratio_vs_<peer>`` / ``mass_matrix_ratio_vmap_vs_<peer>`` the same
+for the mass matrix).
 """
 
 from __future__ import annotations
@@ -98,8 +101,10 @@ def humanoid_benchmark(
     Returns:
         dict of ``rnea_humanoid.*`` keys: ``states_per_s_<engine>`` (``jaxkin``: the batched
         kernel, also ``jaxkin_batched``; ``jaxkin_vmap``: ``jit(vmap(jk.rnea))``),
-        ``mass_matrix_states_per_s_<engine>``, ``ratio_vs_<engine>`` (batched kernel rate / peer rate; ``ratio_vmap_vs_<engine>`` the
-        vmapped core's),
+        ``mass_matrix_states_per_s_<engine>`` (``jaxkin``: ``batched.mass_matrix``,
+        ``jaxkin_vmap``: ``jit(vmap(jk.mass_matrix))``), ``ratio_vs_<engine>`` (batched kernel
+        rate / peer rate; ``ratio_vmap_vs_<engine>`` the vmapped core's; ``mass_matrix_ratio_*``
+        the same for the mass matrix),
         ``max_abs_diff_vs_<engine>`` (N m), ``compile_s_jaxkin_*``, the model's sizes, and
         ``skipped.<engine>`` reasons.
     """
@@ -132,6 +137,7 @@ def humanoid_benchmark(
     f_fast = jax.jit(lambda Q, V, A: batched.rnea(model, Q, V, A))
     f_rnea = jax.jit(jax.vmap(lambda q, v, a: jk.rnea(model, q, v, a)))
     f_M = jax.jit(jax.vmap(lambda q: jk.mass_matrix(model, q)))
+    f_M_fast = jax.jit(lambda Q: batched.mass_matrix(model, Q))
     Qj, Vj, Aj = (jnp.asarray(x, model.origin.dtype) for x in (Q, V, A))
     # the states split over the local devices beforehand (as rneaInParallel's input is laid out
     # beforehand): jit(vmap(...)) of the core, of the mass matrix and of MJX then runs on every
@@ -147,19 +153,28 @@ def humanoid_benchmark(
     M = np.asarray(jax.block_until_ready(f_M(Qj)))
     s[P + "compile_s_jaxkin_mass_matrix"] = time.perf_counter() - t
     t = time.perf_counter()
+    M_fast = np.asarray(jax.block_until_ready(f_M_fast(Qj)))
+    s[P + "compile_s_jaxkin_mass_matrix_batched"] = time.perf_counter() - t
+    s[P + "mass_matrix_max_abs_diff_batched_vs_vmap"] = float(np.abs(M_fast - M).max())
+    s[P + "max_abs_mass_matrix"] = float(np.abs(M).max())
+    t = time.perf_counter()
     tau_fast = np.asarray(jax.block_until_ready(f_fast(Qj, Vj, Aj)))
     s[P + "compile_s_jaxkin_batched"] = time.perf_counter() - t
     s[P + "max_abs_diff_batched_vs_vmap"] = float(np.abs(tau_fast - tau).max())
     s[P + "max_abs_tau"] = float(np.abs(tau).max())  # the scale of the differences (N m)
     rate_vmap = batch / _best(lambda: f_rnea(Qj, Vj, Aj), repeats)
     rate = batch / _best(lambda: f_fast(Qj, Vj, Aj), repeats)
-    rate_M = batch / _best(lambda: f_M(Qj), repeats)
+    rate_M_vmap = batch / _best(lambda: f_M(Qj), repeats)
+    rate_M = batch / _best(lambda: f_M_fast(Qj), repeats)
     s[P + "states_per_s_jaxkin"] = rate
     s[P + "states_per_s_jaxkin_batched"] = rate
     s[P + "states_per_s_jaxkin_vmap"] = rate_vmap
     s[P + "ratio_batched_vs_vmap"] = rate / rate_vmap
     s[P + "jaxkin_devices"] = len(jax.local_devices())
     s[P + "mass_matrix_states_per_s_jaxkin"] = rate_M
+    s[P + "mass_matrix_states_per_s_jaxkin_batched"] = rate_M
+    s[P + "mass_matrix_states_per_s_jaxkin_vmap"] = rate_M_vmap
+    s[P + "mass_matrix_ratio_batched_vs_vmap"] = rate_M / rate_M_vmap
 
     # MuJoCo loop. Contacts and sensors off too: neither enters qfrc_inverse once constraints are
     # disabled, and MJX (3.17) fails on them: its acceleration-stage sensors (the humanoid's
@@ -183,7 +198,7 @@ def humanoid_benchmark(
     s[P + "max_abs_diff_batched_vs_mujoco"] = float(np.abs(tau_mj - tau_fast[:nl]).max())
     Mm = np.zeros((model.nv, model.nv))
     best = math.inf
-    err = 0.0
+    err = err_fast = 0.0
     for _ in range(repeats):
         t = time.perf_counter()
         for i in range(nl):
@@ -193,9 +208,11 @@ def humanoid_benchmark(
             mujoco.mj_crb(mm, d)
             mujoco.mj_fullM(mm, d, Mm)
         best = min(best, time.perf_counter() - t)
-    err = float(np.abs(Mm - M[nl - 1]).max())
+        err = max(err, float(np.abs(Mm - M[nl - 1]).max()))
+        err_fast = max(err_fast, float(np.abs(Mm - M_fast[nl - 1]).max()))
     s[P + "mass_matrix_states_per_s_mujoco_loop"] = nl / best
     s[P + "mass_matrix_max_abs_diff_vs_mujoco"] = err
+    s[P + "mass_matrix_max_abs_diff_batched_vs_mujoco"] = err_fast
 
     # Pinocchio, built by its own MJCF parser from the same file
     if _installed("pinocchio"):
@@ -265,9 +282,9 @@ def humanoid_benchmark(
             s[P + f"ratio_vmap_vs_{peer}"] = rate_vmap / s[P + f"states_per_s_{peer}"]
     for peer in ("pinocchio_loop", "mujoco_loop"):
         if P + f"mass_matrix_states_per_s_{peer}" in s:
-            s[P + f"mass_matrix_ratio_vs_{peer}"] = (
-                rate_M / s[P + f"mass_matrix_states_per_s_{peer}"]
-            )
+            peer_rate = s[P + f"mass_matrix_states_per_s_{peer}"]
+            s[P + f"mass_matrix_ratio_vs_{peer}"] = rate_M / peer_rate
+            s[P + f"mass_matrix_ratio_vmap_vs_{peer}"] = rate_M_vmap / peer_rate
     return s
 
 

@@ -828,13 +828,16 @@ def _humanoid(b: _Bench):
         for k, v in s.items()
         if k.startswith(P + "mass_matrix_ratio_vs_")
     )
+    nan = float("nan")
     b.notes.append(
         f"- Humanoid (dm-control MJCF, free base, {s.get(P + 'nv', '?')} dofs, batch "
         f"{cfg.humanoid_batch}): `jaxkin.batched.rnea` {rate:.3g} states/s "
-        f"(`jit(vmap(jk.rnea))` {s.get(P + 'states_per_s_jaxkin_vmap', float('nan')):.3g}); "
+        f"(`jit(vmap(jk.rnea))` {s.get(P + 'states_per_s_jaxkin_vmap', nan):.3g}); "
         f"ratios (batched / peer): {peers or 'no peer measured'}. Mass matrix "
-        f"`jit(vmap(jk.mass_matrix))` {s.get(P + 'mass_matrix_states_per_s_jaxkin', float('nan')):.3g}"
-        f" states/s; ratios: {m_peers or 'no peer measured'}."
+        f"`jaxkin.batched.mass_matrix` {s.get(P + 'mass_matrix_states_per_s_jaxkin', nan):.3g}"
+        f" states/s (`jit(vmap(jk.mass_matrix))` "
+        f"{s.get(P + 'mass_matrix_states_per_s_jaxkin_vmap', nan):.3g}); ratios (batched / "
+        f"peer): {m_peers or 'no peer measured'}."
     )
     # a peer that did not run (not installed, or its failure): rnea_humanoid.<peer>_skipped_reason
     for k, v in s.items():
@@ -904,6 +907,7 @@ _TABLE = (
     ("rnea_humanoid.ratio_vs_mujoco_loop", "rnea_humanoid"),
     ("rnea_humanoid.ratio_vs_mjx", "rnea_humanoid.mjx"),
     ("rnea_humanoid.mass_matrix_states_per_s_jaxkin", "rnea_humanoid"),
+    ("rnea_humanoid.mass_matrix_states_per_s_jaxkin_vmap", "rnea_humanoid"),
     ("rnea_humanoid.mass_matrix_ratio_vs_pinocchio_loop", "rnea_humanoid.pinocchio"),
     ("rnea_humanoid.mass_matrix_ratio_vs_mujoco_loop", "rnea_humanoid"),
 )

@@ -130,8 +130,44 @@ def test_humanoid_benchmark_keys_and_agreement():
     scale = max(1.0, s["rnea_humanoid.max_abs_tau"])
     assert s["rnea_humanoid.max_abs_diff_batched_vs_vmap"] < 1e-12 * scale
     assert s["rnea_humanoid.mass_matrix_max_abs_diff_vs_mujoco"] < 1e-8
+    assert s["rnea_humanoid.mass_matrix_max_abs_diff_batched_vs_mujoco"] < 1e-8
+    m_scale = max(1.0, s["rnea_humanoid.max_abs_mass_matrix"])
+    assert s["rnea_humanoid.mass_matrix_max_abs_diff_batched_vs_vmap"] < 1e-12 * m_scale
+    assert s["rnea_humanoid.mass_matrix_ratio_vs_mujoco_loop"] == pytest.approx(
+        s["rnea_humanoid.mass_matrix_states_per_s_jaxkin"]
+        / s["rnea_humanoid.mass_matrix_states_per_s_mujoco_loop"]
+    )
     assert s["rnea_humanoid.ratio_vs_mujoco_loop"] == pytest.approx(
         s["rnea_humanoid.states_per_s_jaxkin"] / s["rnea_humanoid.states_per_s_mujoco_loop"]
     )
     if "rnea_humanoid.skipped.pinocchio" not in s:
         assert s["rnea_humanoid.max_abs_diff_vs_pinocchio"] < 1e-8
+
+
+def test_humanoid_notes_report_the_mass_matrix_ratios(monkeypatch):
+    """_humanoid's note line names the batched mass-matrix kernel, the vmapped core and the
+    ratios against each peer (from bench_models' keys; a stub result, nothing timed)."""
+    import types
+
+    import experiments.bench_models as bm
+    from experiments import benchmarks
+
+    P = "rnea_humanoid."
+    fake = {
+        P + "nv": 27,
+        P + "states_per_s_jaxkin": 3.0e5,
+        P + "states_per_s_jaxkin_vmap": 1.0e5,
+        P + "ratio_vs_mujoco_loop": 2.0,
+        P + "mass_matrix_states_per_s_jaxkin": 2.5e5,
+        P + "mass_matrix_states_per_s_jaxkin_vmap": 9.0e4,
+        P + "mass_matrix_ratio_vs_pinocchio_loop": 1.25,
+        P + "mass_matrix_ratio_vs_mujoco_loop": 1.5,
+    }
+    monkeypatch.setattr(bm, "humanoid_benchmark", lambda **kw: dict(fake))
+    b = types.SimpleNamespace(cfg=benchmarks.Config(), summary={}, notes=[], skip=None)
+    benchmarks._humanoid(b)
+    (line,) = b.notes
+    assert "`jaxkin.batched.mass_matrix` 2.5e+05 states/s" in line
+    assert "`jit(vmap(jk.mass_matrix))` 9e+04" in line
+    assert "pinocchio_loop 1.25x, mujoco_loop 1.5x." in line
+    assert b.summary[P + "mass_matrix_ratio_vs_mujoco_loop"] == 1.5
