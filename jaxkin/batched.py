@@ -961,7 +961,7 @@ def _mass_kernel(model: Model, group: int, n_sub: int):
     return kernel
 
 
-def mass_matrix(model: Model, Q, chunk: int = 1024, devices=None, group: int = 1, n_sub: int = 2):
+def mass_matrix(model: Model, Q, chunk: int = 1024, devices=None, group: int = 3, n_sub: int = 2):
     """Batched joint-space inertia matrix: ``jax.vmap(jaxkin.mass_matrix)`` to round-off, faster.
 
     The composite-rigid-body algorithm of :func:`mass_matrix_columns` on batch-last chunks,
@@ -970,7 +970,11 @@ def mass_matrix(model: Model, Q, chunk: int = 1024, devices=None, group: int = 1
     Args:
         model: the tree; close over it (do not pass it traced) so that its numbers fold.
         Q: (N, nq) joint positions (batch first; MuJoCo's qpos layout, quaternions (w, x, y, z)).
-        chunk, devices, group, n_sub: as :func:`rnea`.
+        chunk, devices, n_sub: as :func:`rnea`.
+        group: bodies per materialised stage, as :func:`rnea`. Default 3: each stage passes on
+            every force column of its subtree, so one-body stages spend more on copies than they
+            save (dm-control humanoid, float64, 2 devices: ~1.3x the rate of group 1 and ~2/3
+            of its compile time).
     Returns:
         M (N, nv, nv), symmetric (+ the armature on the diagonal when the model has one).
     Raises:
