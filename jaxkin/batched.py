@@ -955,8 +955,19 @@ def _mass_kernel(model: Model, group: int, n_sub: int):
     def kernel(Qc):
         q = list(jnp.transpose(Qc))  # (nq, chunk): transpose in cache
         M = mass_matrix_columns(model, q, stage=stage, group=group)
-        flat = [jnp.broadcast_to(jnp.asarray(t, Qc.dtype), Qc.shape[:1]) for r in M for t in r]
-        return jnp.stack(flat, axis=1).reshape(Qc.shape[0], nv, nv)
+        # the distinct entries (the upper triangle's arrays, each constant once) side by side,
+        # then one gather into (chunk, nv * nv): faster than stacking all nv^2 columns
+        cols, where, index = [], {}, []
+        for a in range(nv):
+            for b in range(nv):
+                t = M[a][b]
+                key = ("const", t) if _const(t) else (min(a, b), max(a, b))
+                if key not in where:
+                    where[key] = len(cols)
+                    cols.append(jnp.broadcast_to(jnp.asarray(t, Qc.dtype), Qc.shape[:1]))
+                index.append(where[key])
+        X = jnp.stack(cols, axis=1)
+        return jnp.take(X, np.asarray(index, np.int32), axis=1).reshape(Qc.shape[0], nv, nv)
 
     return kernel
 

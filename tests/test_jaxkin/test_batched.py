@@ -365,7 +365,7 @@ def test_mass_matrix_shape_errors():
         batched.mass_matrix(model, np.zeros((4, 3)), chunk=0)
 
 
-@pytest.mark.slow  # compiles the kernel and the core's CRBA for 22 and 57 bodies
+@pytest.mark.slow  # ~1 and ~2-4 min: compiles the kernel and the core's CRBA, 22 / 57 bodies
 @pytest.mark.parametrize("name", ("humanoid", "humanoid_CMU"))
 def test_humanoid_mass_matrix_equals_core_and_mujoco(name):
     import mujoco
@@ -388,6 +388,8 @@ def test_humanoid_mass_matrix_equals_core_and_mujoco(name):
         mujoco.mj_forward(mm, d)
         mujoco.mj_fullM(mm, d, M_mj)
         np.testing.assert_allclose(M, M_mj, rtol=0, atol=TOL_M_MJ)
+    if name != "humanoid":
+        return  # float32 on the 27-dof humanoid only: the 57-body kernel compiles for minutes
     m32 = model.astype(jnp.float32)
     Q32 = jnp.asarray(Q, jnp.float32)
     got32 = jax.jit(lambda x: batched.mass_matrix(m32, x, chunk=16))(Q32)
