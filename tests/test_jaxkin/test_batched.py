@@ -285,6 +285,9 @@ def test_humanoids_equal_rnea(name):
 TOL_M_SAME_REL = 1e-12
 # against MuJoCo's mj_fullM (kg m^2, O(1-10) entries): the absolute bound
 TOL_M_MJ = 1e-8
+# the float32 kernel against float64 (relative to the largest entry): the bar; a CRBA of
+# depth <= 10 in float32 rounds at ~1e-6
+TOL_M_F32_REL = 1e-5
 
 
 def _mass_reference(model, Q):
@@ -317,11 +320,9 @@ def test_mass_matrix_gait_chain(rng):
     _check_mass_matrix(model, rng.normal(size=(70, model.nq)), chunk=16, group=4)
 
 
-@pytest.mark.parametrize(
-    "kinds",
-    # the six-body tree compiles for ~10 s: slow; the free joint is in the fast armature test
-    (pytest.param(BALL_FREE_KINDS[0], marks=pytest.mark.slow), BALL_FREE_KINDS[1]),
-)
+@pytest.mark.slow  # ~6 and ~10 s of compiles; the fast tests cover free/ball/revolute (the
+# armature test) and prismatic joints with generic axes (the random tree)
+@pytest.mark.parametrize("kinds", BALL_FREE_KINDS)
 def test_mass_matrix_ball_free_trees(kinds):
     model = _ball_free_tree(5, kinds)
     Q = _ball_free_states(model, 40, 5, scale=1.3)[0]  # quaternions off the unit sphere
@@ -340,7 +341,7 @@ def test_mass_matrix_free_base_armature_float32_and_one_device():
     got32 = jax.jit(lambda x: batched.mass_matrix(m32, x, chunk=16, devices=dev))(Q32)
     assert got32.dtype == jnp.float32
     _assert_symmetric(got32)
-    _assert_same(got32, _mass_reference(m32, Q32), rel=TOL_F32_SAME_REL)
+    _assert_same(got32, got, rel=TOL_M_F32_REL)
 
 
 def test_mass_matrix_traced_model_and_one_trace_per_batch_size(monkeypatch, rng):
@@ -394,4 +395,4 @@ def test_humanoid_mass_matrix_equals_core_and_mujoco(name):
     Q32 = jnp.asarray(Q, jnp.float32)
     got32 = jax.jit(lambda x: batched.mass_matrix(m32, x, chunk=16))(Q32)
     assert got32.dtype == jnp.float32
-    _assert_same(got32, ref, rel=TOL_F32_SAME_REL)
+    _assert_same(got32, ref, rel=TOL_M_F32_REL)
