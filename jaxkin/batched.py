@@ -21,6 +21,8 @@ a batch with the optimisations measured in PERFORMANCE.md:
    shared producers into each of the outputs of a straight-line kernel.
 
 The results equal ``jaxkin.rnea`` to round-off (tests: 1e-12 relative in float64).
+:func:`mass_matrix` is the composite-rigid-body algorithm in the same style (columns, body
+frames, chunks, devices; :func:`mass_matrix_columns`) and equals ``jaxkin.mass_matrix`` likewise.
 
 Deviation from ARCHITECTURE.md ("no batch axis inside algorithms"): the functions here take a
 leading batch axis by design; they are the fast path for sweeps and benchmarks. They do not call
