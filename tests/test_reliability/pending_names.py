@@ -4,6 +4,9 @@ or given a Fuzz example in fuzz_table.TABLE)."""
 
 PENDING = (
     "jaxkin.batched.local_mesh",
+    "jaxkin.batched.mass_matrix",
+    "jaxkin.batched.mass_matrix_columns",
+    "jaxkin.batched.mass_matrix_flop_count",
     "jaxkin.batched.rnea",
     "jaxkin.batched.rnea_columns",
     "jaxkin.batched.rnea_flop_count",
