@@ -549,3 +549,79 @@ def test_gait_and_spline_degenerate_inputs():
     seg = {k: np.eye(3) for k in ("R_UB", "R_TH", "R_SH", "R_FT")} | {"O_UB": np.zeros(3)}
     with pytest.raises(ValueError, match="batched must be True or False"):
         frames.check_segments(seg, batched=None)
+
+
+def test_gait_dynamics_plates_events_design_name_bad_inputs():
+    """Issue 17, the gait_chain entries once in fuzz_examples.TODO_FAILURES: each input below
+    failed (the fuzzer's label and the old error in the comment); now a ValueError names it."""
+    from jaxkin.mechanisms.gait_chain import design as gd
+    from jaxkin.mechanisms.gait_chain import dynamics as gy
+    from jaxkin.mechanisms.gait_chain import events, frames, plates
+
+    d = gd.design_from_geometry()
+    with pytest.raises(ValueError, match="x must be a real array"):
+        gd.check_shape("abc", (3,), "x")  # string: TypeError of jnp.asarray
+    with pytest.raises(ValueError, match=r"v must be a point or vector of shape \(\.\.\., 3\)"):
+        gd.mirror_y(np.zeros(2))  # one element short: TypeError (mul)
+    with pytest.raises(ValueError, match="height must be a real array"):
+        gd.design_from_geometry(height=None)  # ValueError of jnp.array not naming height
+    seg_args = dict(
+        masses=np.array([7.0, 3.2, 1.0]),
+        com_fracs=np.array([0.43, 0.43, 0.5]),
+        inertias=np.array([0.1, 0.04, 0.004]),
+        p_knee=np.array([0.0, 0.0, -0.4]),
+        p_ankle=np.array([0.0, 0.0, -0.4]),
+        p_toe=np.array([0.15, 0.0, -0.05]),
+    )
+    with pytest.raises(ValueError, match="masses must be > 0"):
+        gd.design_from_segment_params(**{**seg_args, "masses": -seg_args["masses"]})  # NaN rho
+    with pytest.raises(ValueError, match="inertias must be >= 0"):
+        gd.design_from_segment_params(**{**seg_args, "inertias": -seg_args["inertias"] - 1})
+    with pytest.raises(ValueError, match="p_knee must be a nonzero"):  # int dtype: rounds to 0
+        gd.design_from_segment_params(**{**seg_args, "p_knee": np.zeros(3, np.int32)})
+    with pytest.raises(ValueError, match="p_toe must be a real array"):
+        gd.design_from_segment_params(**{**seg_args, "p_toe": None})  # was NaN (norm of None)
+    with pytest.raises(ValueError, match=r"body_mass must have shape \(\)"):
+        gd.design_from_segment_params(**seg_args, body_mass=np.ones(2))  # TypeError of float()
+    q = np.array([0.1, 0.0, 0.9, 0.05, -0.02, 0.1, 0.3, 0.05, -0.1, -0.5, 0, 0, 0.2, 0.05, 0.1])
+    g, c = np.array([10.0, -5.0, 600.0]), np.array([0.1, 0.05, 0.0])
+    with pytest.raises(ValueError, match="qd must be a real array"):
+        gy.inverse_dynamics_sample(d, q, "abc", q, g, c)  # string: TypeError of jnp.asarray
+    with pytest.raises(ValueError, match="x must be a real array"):
+        gy.anatomical(None)
+    with pytest.raises(ValueError, match="grf must have a last axis of 3"):
+        gy.mirror_state(q, g[:2], c, 0.1)  # TypeError (mul)
+    qs = np.stack([q] * 4)
+    with pytest.raises(ValueError, match=r"cop must have shape \(4, 3\)"):
+        gy.joint_loads(d, qs, qs, qs, np.stack([g] * 4), np.zeros((4, 2)))  # error inside vmap
+    with pytest.raises(ValueError, match="design must be a gait_chain Design"):
+        gy.inverse_dynamics(None, qs, qs, qs, np.stack([g] * 4), np.stack([c] * 4))
+    with pytest.raises(ValueError, match=r"surface must have shape \(\)"):
+        plates.plate_to_ground(-g, np.zeros(3), surface=np.zeros(2))  # stack error
+    with pytest.raises(ValueError, match="threshold must be a real array"):
+        plates.plate_series_to_ground(-np.stack([g] * 3), np.zeros((3, 3)), threshold=None)
+    with pytest.raises(ValueError, match=r"free_moment must have shape \(\)"):
+        plates.ground_to_plate(g, c, np.zeros(2))  # TypeError (mul)
+    with pytest.raises(ValueError, match="design must be a gait_chain Design"):
+        plates.ground_wrench(None, g, c)  # AttributeError
+    with pytest.raises(ValueError, match="n must be an int >= 2"):
+        events.normalize_cycle(np.linspace(0, 1, 5), np.ones(5), 0.1, 0.9, n=np.nan)
+    with pytest.raises(ValueError, match="t_start must be a real array"):
+        events.normalize_cycle(np.linspace(0, 1, 5), np.ones(5), None, 0.9)  # TypeError float()
+    with pytest.raises(ValueError, match="threshold must be a real array"):
+        events.gait_events(np.linspace(0, 1, 5), np.ones(5), threshold="abc")  # UFuncTypeError
+    with pytest.raises(ValueError, match="toe_x must be a real array"):
+        events.zeni_events(np.linspace(0, 1, 5), np.ones(5), "abc", np.ones(5))
+    with pytest.raises(ValueError, match=r"grf must have shape \(\.\.\., 3\)"):
+        events.rotate_about_z(np.pi, None, np.zeros((4, 2)))  # dot_general TypeError
+    with pytest.raises(ValueError, match="angle must be a real array"):
+        events.rotate_about_z(np.ones(2))  # concatenate TypeError
+    P = np.tile([0.0, 0.1, 0.9], (4, 1))
+    with pytest.raises(ValueError, match="KJC must be a real array"):  # was named D
+        frames.segments_from_landmarks(P, np.stack([np.eye(3)] * 4), P, None, P, P, P)
+    with pytest.raises(ValueError, match="TOE must have the shape of O_UB"):
+        frames.segments_from_landmarks(P, np.stack([np.eye(3)] * 4), P, P, P, P[None], P)
+    # the checks keep valid input valid: a turn by pi about z maps (x, y, z) -> (-x, -y, z)
+    _, g2, c2, _ = events.rotate_about_z(np.pi, None, g, c)
+    np.testing.assert_allclose(np.asarray(g2), [-10.0, 5.0, 600.0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(c2), [-0.1, -0.05, 0.0], rtol=0, atol=1e-12)

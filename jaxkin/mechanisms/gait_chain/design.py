@@ -32,7 +32,7 @@ from jaxkin.mechanisms.gait_chain.anthropometry import (
     merge_point_mass,
     table_fractions,
 )
-from jaxkin.numerics import concrete
+from jaxkin.numerics import concrete, real_array
 from jaxkin.spatial import safe_norm
 
 __all__ = [
@@ -144,9 +144,15 @@ class Design:
 
 
 def check_shape(x, shape, name, dtype=None):
-    """``x`` as a JAX array of ``dtype``; raises ValueError naming ``name`` unless of ``shape``."""
-    x = jnp.asarray(x, dtype=dtype)
-    if x.shape != shape:
+    """``x`` as a real JAX array of ``dtype``; raises ValueError naming ``name`` unless of ``shape``.
+
+    None, a string, a complex or non-numeric value is refused as by
+    :func:`jaxkin.numerics.real_array` (integer input becomes float); ``shape`` is exact.
+    """
+    x = real_array(x, name)
+    if dtype is not None:
+        x = x.astype(dtype)
+    if x.shape != tuple(shape):
         raise ValueError(f"{name} must have shape {shape}, got {x.shape}")
     return x
 
@@ -160,7 +166,10 @@ def side_index(side: str) -> int:
 
 def mirror_y(v):
     """The mirror image of a point or vector (..., 3) through the X-Z plane (y -> -y)."""
-    return jnp.asarray(v) * jnp.array([1.0, -1.0, 1.0])
+    v = real_array(v, "v")
+    if v.ndim < 1 or v.shape[-1] != 3:
+        raise ValueError(f"v must be a point or vector of shape (..., 3), got shape {v.shape}")
+    return v * jnp.array([1.0, -1.0, 1.0], v.dtype)
 
 
 # ----------------------------------------------------------------------------- designs
@@ -195,8 +204,8 @@ def design_from_geometry(
         ValueError: bad shapes, a non-positive body_mass or height, an unknown table or knob.
     """
     dtype = dtype or jnp.zeros(()).dtype
-    M = jnp.asarray(body_mass, dtype)
-    H = jnp.asarray(height, dtype)
+    M = real_array(body_mass, "body_mass").astype(dtype)
+    H = real_array(height, "height").astype(dtype)
     for name, v in (("body_mass", M), ("height", H)):
         if v.shape != ():
             raise ValueError(f"{name} must be a scalar, got shape {v.shape}")
@@ -275,15 +284,33 @@ def design_from_segment_params(
         p_knee, p_ankle, p_toe: (3,) geometry of the left side (mirrored for the right).
         p_hip: (3,) HJC in {UB}; body_mass: M (default: the sum of the masses; the HAT gets
             mass_frac 0, i.e. a massless frame at the hip).
+    Raises:
+        ValueError: naming the argument: a shape other than (3,), None, a string or complex
+        value, a mass <= 0, an inertia < 0, a zero-length p_knee / p_ankle / p_toe (the radius
+        of gyration divides by it), a body_mass that is not a scalar > 0 (concrete input only:
+        the fractions are computed with numpy).
     """
-    masses = np.asarray(masses, float)
-    com_fracs = np.asarray(com_fracs, float)
-    inertias = np.asarray(inertias, float)
+    arrs = {}
     for n, v in (("masses", masses), ("com_fracs", com_fracs), ("inertias", inertias)):
-        if v.shape != (3,):
-            raise ValueError(f"{n} must have shape (3,) (thigh, shank, foot), got {v.shape}")
-    M = float(masses.sum()) if body_mass is None else float(body_mass)
-    L = np.array([np.linalg.norm(np.asarray(p, float)) for p in (p_knee, p_ankle, p_toe)])
+        a = np.asarray(check_shape(v, (3,), n), float)
+        arrs[n] = a
+    masses, com_fracs, inertias = arrs["masses"], arrs["com_fracs"], arrs["inertias"]
+    if not np.all(masses > 0):  # NaN fails too: the fractions divide by the masses
+        raise ValueError(f"masses must be > 0 kg (thigh, shank, foot), got {masses}")
+    if not np.all(inertias >= 0):
+        raise ValueError(f"inertias must be >= 0 kg m^2 (thigh, shank, foot), got {inertias}")
+    if body_mass is None:
+        M = float(masses.sum())
+    else:
+        M = float(check_shape(body_mass, (), "body_mass"))
+        if not M > 0:
+            raise ValueError(f"body_mass must be a scalar > 0 kg, got {M}")
+    L = []
+    for n, p in (("p_knee", p_knee), ("p_ankle", p_ankle), ("p_toe", p_toe)):
+        L.append(float(np.linalg.norm(np.asarray(check_shape(p, (3,), n), float))))
+        if not L[-1] > 0:
+            raise ValueError(f"{n} must be a nonzero (3,) vector (a segment length), got {p!r}")
+    L = np.array(L)
     rho = np.sqrt(inertias / masses) / L
     mass_frac = np.concatenate([[1.0 - masses.sum() / M], masses / M])
     mass_frac[0] = max(mass_frac[0], 0.0)

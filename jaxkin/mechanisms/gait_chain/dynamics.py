@@ -36,7 +36,7 @@ from jaxkin.mechanisms.gait_chain.design import (
 )
 from jaxkin.mechanisms.gait_chain.plates import ground_wrench
 from jaxkin.model import Body, Joint, Model
-from jaxkin.numerics import concrete
+from jaxkin.numerics import concrete, real_array
 from jaxkin.spatial import safe_norm
 
 __all__ = [
@@ -205,10 +205,15 @@ def _f_ext(design: Design, model: Model, q, grf, cop, free_moment, cop_local, fo
     return jnp.zeros((model.nb, 6), w.dtype).at[foot].set(w)
 
 
+def _check_design(design):
+    if not isinstance(design, Design):
+        raise ValueError(f"design must be a gait_chain Design, got {type(design).__name__}")
+
+
 def _check_state(model: Model, q, qd, qdd):
     out = []
     for name, x in (("q", q), ("qd", qd), ("qdd", qdd)):
-        x = jnp.asarray(x)
+        x = real_array(x, name)
         if x.shape != (model.nb,):
             raise ValueError(f"{name} must have shape ({model.nb},), got {x.shape}")
         out.append(x)
@@ -247,7 +252,7 @@ def inverse_dynamics_sample(
 
 
 def _check_series(name, x, T, tail, dtype):
-    x = jnp.asarray(x, dtype)
+    x = real_array(x, name).astype(dtype)
     if x.shape == tail and tail == ():
         return jnp.broadcast_to(x, (T,))
     if x.shape != (T,) + tail:
@@ -302,9 +307,12 @@ def inverse_dynamics(
     Raises:
         ValueError: bad shapes; NaN in a concrete grf, or in cop during contact.
     """
+    _check_design(design)
     side_index(side)
+    if not isinstance(length_joints, bool | np.bool_):
+        raise ValueError(f"length_joints must be True or False, got {length_joints!r}")
     n = N_DOF + (2 if length_joints else 0)
-    q = jnp.asarray(q)
+    q = real_array(q, "q")
     if q.ndim != 2 or q.shape[1] != n:
         raise ValueError(f"q must have shape (T, {n}), got {q.shape}")
     T = q.shape[0]
@@ -383,13 +391,29 @@ def joint_loads_sample(
 
 
 def joint_loads(design: Design, q, qd, qdd, grf, cop, free_moment=0.0, side="left", cop_local=None):
-    """:func:`joint_loads_sample` over T samples: dict of (T, 3) arrays and tau (T, 15)."""
-    q = jnp.asarray(q)
+    """:func:`joint_loads_sample` over T samples: dict of (T, 3) arrays and tau (T, 15).
+
+    Args:
+        as :func:`inverse_dynamics` (q, qd, qdd (T, 15); grf, cop (T, 3); free_moment scalar or
+        (T,); cop_local (T, 3) or None).
+    Raises:
+        ValueError: naming the argument: bad shapes or dtypes, None, a non-Design design; NaN in
+        a concrete grf, or in cop during contact.
+    """
+    _check_design(design)
+    side_index(side)
+    q = real_array(q, "q")
     if q.ndim != 2 or q.shape[1] != N_DOF:
         raise ValueError(f"q must have shape (T, {N_DOF}), got {q.shape}")
     T = q.shape[0]
     dt = jnp.result_type(q, design.body_mass)
+    qd = _check_series("qd", qd, T, (N_DOF,), dt)
+    qdd = _check_series("qdd", qdd, T, (N_DOF,), dt)
+    grf = _check_series("grf", grf, T, (3,), dt)
+    cop = _check_series("cop", cop, T, (3,), dt)
     Tz = _check_series("free_moment", free_moment, T, (), dt)
+    if cop_local is not None:
+        cop_local = _check_series("cop_local", cop_local, T, (3,), dt)
     _check_nan_inputs(grf, cop, design.contact_threshold)
     return jax.vmap(
         lambda *a: joint_loads_sample(design, *a[:6], side, a[6]),
@@ -417,7 +441,7 @@ def anatomical_sign(side: str = "left") -> np.ndarray:
 
 def anatomical(x, side: str = "left"):
     """q or tau (..., 15) in the anatomical sign convention of spec 8.3."""
-    x = jnp.asarray(x)
+    x = real_array(x, "x")
     if x.shape[-1:] != (N_DOF,):
         raise ValueError(f"x must have a last axis of {N_DOF}, got {x.shape}")
     return x * jnp.asarray(anatomical_sign(side), x.dtype)
@@ -427,11 +451,22 @@ def mirror_state(q, grf, cop, free_moment):
     """The mirror image through the X-Z plane (spec 9): (S q, diag(1,-1,1) F, diag(1,-1,1) c, -T_z).
 
     Works for single samples or time series (last axis 15 resp. 3).
+
+    Raises:
+        ValueError: naming the argument: q not (..., 15), grf or cop not (..., 3), None, a
+        string or complex value.
     """
-    D = jnp.array([1.0, -1.0, 1.0])
+    out = []
+    for name, x, n in (("q", q, N_DOF), ("grf", grf, 3), ("cop", cop, 3)):
+        x = real_array(x, name)
+        if x.shape[-1:] != (n,):
+            raise ValueError(f"{name} must have a last axis of {n}, got shape {x.shape}")
+        out.append(x)
+    q, grf, cop = out
+    D = jnp.array([1.0, -1.0, 1.0], grf.dtype)
     return (
-        jnp.asarray(q) * jnp.asarray(MIRROR_SIGN),
-        jnp.asarray(grf) * D,
-        jnp.asarray(cop) * D,
-        -jnp.asarray(free_moment),
+        q * jnp.asarray(MIRROR_SIGN, q.dtype),
+        grf * D,
+        cop * jnp.array([1.0, -1.0, 1.0], cop.dtype),
+        -real_array(free_moment, "free_moment"),
     )

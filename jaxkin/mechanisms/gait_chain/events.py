@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxkin.numerics import concrete
+from jaxkin.numerics import concrete, real_array
 
 __all__ = [
     "walking_direction",
@@ -43,17 +43,37 @@ def rotate_about_z(angle, segments: Mapping | None = None, grf=None, cop=None, f
             (T, 3); free_moment: (T,) (a vertical vector: unchanged).
     Returns:
         (segments, grf, cop, free_moment) rotated (None stays None).
+    Raises:
+        ValueError: naming the argument: an angle that is not a real scalar, segments that is
+        not a mapping of (..., 3, 3) rotations / (..., 3) points, a grf or cop not (..., 3).
     """
+    angle = real_array(angle, "angle", ())
     c, s = jnp.cos(angle), jnp.sin(angle)
-    Rz = jnp.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    z, o = jnp.zeros_like(c), jnp.ones_like(c)
+    Rz = jnp.stack([jnp.stack([c, -s, z]), jnp.stack([s, c, z]), jnp.stack([z, z, o])])
+
+    def vec3(x, name):
+        x = real_array(x, name)
+        if x.ndim < 1 or x.shape[-1] != 3:
+            raise ValueError(f"{name} must have shape (..., 3), got {x.shape}")
+        return x
+
     seg = None
     if segments is not None:
+        if not isinstance(segments, Mapping):
+            raise ValueError(f"segments must be a mapping or None, got {type(segments).__name__}")
         seg = {}
         for k, v in segments.items():
-            v = jnp.asarray(v)
-            seg[k] = jnp.einsum("ij,...jk->...ik", Rz, v) if k.startswith("R_") else v @ Rz.T
-    rot = lambda x: None if x is None else jnp.asarray(x) @ Rz.T
-    return seg, rot(grf), rot(cop), free_moment
+            v = vec3(v, f"segments[{k!r}]")
+            if k.startswith("R_"):
+                if v.ndim < 2 or v.shape[-2] != 3:
+                    raise ValueError(f"segments[{k!r}] must have shape (..., 3, 3), got {v.shape}")
+                seg[k] = jnp.einsum("ij,...jk->...ik", Rz, v)
+            else:
+                seg[k] = v @ Rz.T
+    grf = None if grf is None else vec3(grf, "grf") @ Rz.T
+    cop = None if cop is None else vec3(cop, "cop") @ Rz.T
+    return seg, grf, cop, free_moment
 
 
 def align_walking_direction(segments: Mapping, grf=None, cop=None, free_moment=None):
@@ -83,11 +103,15 @@ def gait_events(t, fz, threshold=20.0):
     Returns:
         (strikes, toe_offs): numpy arrays of crossing times (linear interpolation), s.
         Edge utility on concrete data (not for jit).
+    Raises:
+        ValueError: naming the argument: t, fz not real 1-D arrays of equal length, a threshold
+        that is not a real scalar.
     """
-    t = np.asarray(t, float)
-    fz = np.asarray(fz, float)
+    t = np.asarray(real_array(t, "t"), float)
+    fz = np.asarray(real_array(fz, "fz"), float)
     if t.shape != fz.shape or t.ndim != 1:
         raise ValueError(f"t and fz must be 1-D of equal length, got {t.shape} and {fz.shape}")
+    threshold = float(real_array(threshold, "threshold", ()))
     on = np.nan_to_num(fz, nan=0.0) > threshold
     strikes, offs = [], []
     for k in np.flatnonzero(on[1:] != on[:-1]):
@@ -105,15 +129,23 @@ def normalize_cycle(t, y, t_start, t_end, n: int = 101):
         t: (T,) s, increasing; y: (T,) or (T, k); t_start, t_end: s.
     Returns:
         (percent (n,), y (n,) or (n, k)).
+    Raises:
+        ValueError: naming the argument: t not a real 1-D array, y without t's length on its
+        first axis, t_start / t_end not real scalars (or t_end <= t_start where concrete), n not
+        an int >= 2.
     """
-    t = jnp.asarray(t)
-    y = jnp.asarray(y)
-    if t.ndim != 1 or y.shape[0] != t.shape[0]:
+    t = real_array(t, "t")
+    if t.ndim != 1:
+        raise ValueError(f"t must be a 1-D array of sample times (s), got shape {t.shape}")
+    y = real_array(y, "y")
+    if y.ndim < 1 or y.shape[0] != t.shape[0]:
         raise ValueError(
             f"y must have the length of t ({t.shape}) on its first axis, got {y.shape}"
         )
-    if n < 2:
-        raise ValueError(f"n must be >= 2, got {n}")
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 2:
+        raise ValueError(f"n must be an int >= 2 (points of the cycle), got {n!r}")
+    t_start = real_array(t_start, "t_start", ())
+    t_end = real_array(t_end, "t_end", ())
     tc = concrete(t_start), concrete(t_end)
     if tc[0] is not None and tc[1] is not None and not float(tc[1]) > float(tc[0]):
         raise ValueError(f"t_end must be > t_start, got {float(tc[0])} .. {float(tc[1])}")
@@ -145,8 +177,11 @@ def zeni_events(t, heel_x, toe_x, sacrum_x):
         events during treadmill and overground walking using kinematic data", Gait Posture 27
         (2008) 710-714.
     """
-    t = np.asarray(t, float)
-    arrs = [np.asarray(a, float) for a in (heel_x, toe_x, sacrum_x)]
+    t = np.asarray(real_array(t, "t"), float)
+    arrs = [
+        np.asarray(real_array(a, n), float)
+        for a, n in ((heel_x, "heel_x"), (toe_x, "toe_x"), (sacrum_x, "sacrum_x"))
+    ]
     if t.ndim != 1 or any(a.shape != t.shape for a in arrs):
         raise ValueError("t, heel_x, toe_x and sacrum_x must be 1-D of equal length")
     heel, toe, sac = arrs

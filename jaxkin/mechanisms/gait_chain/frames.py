@@ -131,19 +131,53 @@ def segments_from_landmarks(
         lateral_thigh, lateral_shank, lateral_foot: (T, 3) directions to the subject's left (e.g.
             medial -> lateral epicondyle on the left leg, lateral -> medial on the right); the shank
             and foot default to the thigh's.
+    Raises:
+        ValueError: naming the argument: None, a string or complex value, a point array that is
+        not (..., 3) or does not broadcast with the others, an R_UB that is not (..., 3, 3).
     """
     lateral_shank = lateral_thigh if lateral_shank is None else lateral_shank
     lateral_foot = lateral_shank if lateral_foot is None else lateral_foot
+    # checked here under the caller's names (segment_frame / foot_frame name theirs P, D, l)
+    (O_UB,) = _points(O_UB=O_UB)
+    shape = O_UB.shape
+    pts = {}
+    for name, x in (("HJC", HJC), ("KJC", KJC), ("AJC", AJC), ("TOE", TOE)):
+        (pts[name],) = _points(**{name: x})
+        if pts[name].shape != shape:
+            raise ValueError(f"{name} must have the shape of O_UB {shape}, got {pts[name].shape}")
+    for name, x in (
+        ("lateral_thigh", lateral_thigh),
+        ("lateral_shank", lateral_shank),
+        ("lateral_foot", lateral_foot),
+    ):
+        (x,) = _points(**{name: x})
+        try:
+            ok = jnp.broadcast_shapes(x.shape, shape) == shape
+        except ValueError:
+            ok = False
+        if not ok:
+            raise ValueError(
+                f"{name} must be (3,) or broadcast to the shape of O_UB {shape}, got {x.shape}"
+            )
+        pts[name] = jnp.broadcast_to(x, shape)
+    HJC, KJC, AJC, TOE = (pts[k] for k in ("HJC", "KJC", "AJC", "TOE"))
+    l_th, l_sh, l_ft = (pts[k] for k in ("lateral_thigh", "lateral_shank", "lateral_foot"))
+    R_UB = real_array(R_UB, "R_UB")
+    if R_UB.shape != O_UB.shape[:-1] + (3, 3):
+        raise ValueError(
+            f"R_UB must have shape {O_UB.shape[:-1] + (3, 3)} (a rotation per O_UB point), "
+            f"got {R_UB.shape}"
+        )
     return {
-        "O_UB": jnp.asarray(O_UB),
-        "R_UB": jnp.asarray(R_UB),
-        "R_TH": segment_frame(HJC, KJC, lateral_thigh),
-        "R_SH": segment_frame(KJC, AJC, lateral_shank),
-        "R_FT": foot_frame(AJC, TOE, lateral_foot),
-        "HJC": jnp.asarray(HJC),
-        "KJC": jnp.asarray(KJC),
-        "AJC": jnp.asarray(AJC),
-        "TOE": jnp.asarray(TOE),
+        "O_UB": O_UB,
+        "R_UB": R_UB,
+        "R_TH": segment_frame(HJC, KJC, l_th),
+        "R_SH": segment_frame(KJC, AJC, l_sh),
+        "R_FT": foot_frame(AJC, TOE, l_ft),
+        "HJC": HJC,
+        "KJC": KJC,
+        "AJC": AJC,
+        "TOE": TOE,
     }
 
 

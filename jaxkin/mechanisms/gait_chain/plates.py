@@ -17,6 +17,7 @@ import jax.numpy as jnp
 
 from jaxkin.mechanisms.gait_chain.design import Design, check_shape
 from jaxkin.mechanisms.gait_chain.frames import check_segments, orthonormalize
+from jaxkin.numerics import real_array
 
 __all__ = [
     "plate_to_ground",
@@ -40,12 +41,17 @@ def plate_to_ground(
         threshold: N; below it (|F_z| <= threshold) there is no contact: cop = 0, T = 0.
     Returns:
         (grf (3,), cop (3,), free_moment scalar, contact bool), {G}.
+    Raises:
+        ValueError: naming the argument: a shape other than the above, None (but R_plate), a
+        string or complex value (traced values are checked for shape and dtype only).
     """
     F_p = check_shape(F_p, (3,), "F_p")
     dt = F_p.dtype
     M_p = check_shape(M_p, (3,), "M_p", dt)
     O = check_shape(plate_origin, (3,), "plate_origin", dt)
     R = jnp.eye(3, dtype=dt) if R_plate is None else check_shape(R_plate, (3, 3), "R_plate", dt)
+    surface = check_shape(surface, (), "surface", dt)
+    threshold = check_shape(threshold, (), "threshold", dt)
     Fz = F_p[2]
     contact = jnp.abs(Fz) > threshold
     Fz_safe = jnp.where(contact, Fz, 1.0)
@@ -72,12 +78,18 @@ def plate_series_to_ground(
         (grf (T, 3), cop (T, 3), free_moment (T,), contact (T,) bool), {G}; cop = 0 and
         free_moment = 0 where the plate is not loaded (|F_z| <= threshold).
     """
-    F_p = jnp.asarray(F_p)
+    F_p = real_array(F_p, "F_p")
     if F_p.ndim != 2 or F_p.shape[1] != 3:
         raise ValueError(f"F_p must have shape (T, 3), got {F_p.shape}")
-    M_p = jnp.asarray(M_p, F_p.dtype)
+    M_p = real_array(M_p, "M_p").astype(F_p.dtype)
     if M_p.shape != F_p.shape:
         raise ValueError(f"M_p must have the shape of F_p {F_p.shape}, got {M_p.shape}")
+    # the per-sample arguments are shared by all samples: checked here, outside the vmap
+    plate_origin = check_shape(plate_origin, (3,), "plate_origin", F_p.dtype)
+    if R_plate is not None:
+        R_plate = check_shape(R_plate, (3, 3), "R_plate", F_p.dtype)
+    surface = check_shape(surface, (), "surface", F_p.dtype)
+    threshold = check_shape(threshold, (), "threshold", F_p.dtype)
     return jax.vmap(plate_to_ground, in_axes=(0, 0, None, None, None, None))(
         F_p, M_p, plate_origin, R_plate, surface, threshold
     )
@@ -87,15 +99,25 @@ def ground_to_plate(grf, cop, free_moment, plate_origin=(0.0, 0.0, 0.0), R_plate
     """Inverse of :func:`plate_to_ground` for a horizontal plate: (F_p, M_p) in plate axes.
 
     M_p = r x F_p + T z_p (spec 13.9), with r the COP relative to O_p in plate axes.
+
+    Args:
+        grf, cop: (3,) {G}; free_moment: scalar N m; plate_origin, R_plate, surface: as
+            :func:`plate_to_ground`.
+    Raises:
+        ValueError: naming the argument: a shape other than the above, None (but R_plate), a
+        string or complex value.
     """
     grf = check_shape(grf, (3,), "grf")
     dt = grf.dtype
+    cop = check_shape(cop, (3,), "cop", dt)
+    Tz = check_shape(free_moment, (), "free_moment", dt)
     O = check_shape(plate_origin, (3,), "plate_origin", dt)
     R = jnp.eye(3, dtype=dt) if R_plate is None else check_shape(R_plate, (3, 3), "R_plate", dt)
+    surface = check_shape(surface, (), "surface", dt)
     F_p = -(R.T @ grf)
-    r = R.T @ (check_shape(cop, (3,), "cop", dt) - O)
+    r = R.T @ (cop - O)
     r = r.at[2].set(surface)
-    T = -jnp.asarray(free_moment, dt) / R[2, 2]
+    T = -Tz / R[2, 2]
     M_p = jnp.cross(r, F_p) + T * jnp.array([0.0, 0.0, 1.0], dt)
     return F_p, M_p
 
@@ -115,6 +137,8 @@ def ground_wrench(design: Design, grf, cop, free_moment=0.0):
         (w (6,) [moment about the world origin; force], contact bool). Without contact
         (F_z <= threshold) w = 0; a NaN force is passed through (never masked).
     """
+    if not isinstance(design, Design):
+        raise ValueError(f"design must be a gait_chain Design, got {type(design).__name__}")
     dt = design.body_mass.dtype
     grf = check_shape(grf, (3,), "grf", dt)
     cop = check_shape(cop, (3,), "cop", dt)
@@ -128,7 +152,16 @@ def ground_wrench(design: Design, grf, cop, free_moment=0.0):
 
 
 def cop_in_foot(segments: Mapping, cop):
-    """COP in the measured foot frame, r = (G_FT R)^T (c_G - AJC) (spec 7.3 foot_fixed), (T, 3)."""
+    """COP in the measured foot frame, r = (G_FT R)^T (c_G - AJC) (spec 7.3 foot_fixed), (T, 3).
+
+    Args:
+        segments: the measured segments (see :func:`frames.check_segments`), T samples.
+        cop: (T, 3) m, {G}.
+    Raises:
+        ValueError: naming the argument: bad segments, or a cop of another shape, None, a string
+        or complex value.
+    """
     seg = check_segments(segments, need_centres=True)
     R = orthonormalize(seg["R_FT"])
-    return jnp.einsum("tji,tj->ti", R, jnp.asarray(cop) - seg["AJC"])
+    cop = check_shape(cop, seg["AJC"].shape, "cop", R.dtype)
+    return jnp.einsum("tji,tj->ti", R, cop - seg["AJC"])
