@@ -48,6 +48,11 @@ class CapacityResult(NamedTuple):
         limiting: int scalar, index of the binding actuator.
         direction: (m,) critical task direction, W-unit (e^T W e = 1).
         feasible: (N_A,) bool, statically feasible actuators (|tau_g| <= limit).
+        bounded: bool scalar, False where ``value`` is +inf by design: every actuator is feasible
+            and none binds (e.g. an all-zero G_Au or I_Au at a singular Jacobian: no task load
+            reaches any actuator).
+        binds: (N_A,) bool, False where ``per_actuator`` is +inf by design (that actuator never
+            binds: a zero row, or no finite speed bound).
     """
 
     value: jax.Array
@@ -55,6 +60,8 @@ class CapacityResult(NamedTuple):
     limiting: jax.Array
     direction: jax.Array
     feasible: jax.Array
+    bounded: jax.Array
+    binds: jax.Array
 
 
 def _w_matrix(W, m, dtype, ref=""):
@@ -125,13 +132,18 @@ def actuator_margins(tau_g, limit):
     return T_min, T_max, T_ext, feasible
 
 
-def _finish(per, T_ext, feasible, dirs, valid):
-    """Min over actuators with the binding index and its direction; zeros where invalid."""
+def _finish(per, T_ext, feasible, dirs, valid, binds):
+    """Min over actuators with the binding index and its direction; zeros where invalid.
+
+    ``binds`` (N_A,): the actuators whose ``per`` is finite by construction (the others are the
+    +inf of an actuator that never binds); the flags of :class:`CapacityResult` follow from it."""
     per = jnp.where(feasible, per, 0.0)
     n = jnp.argmin(per)
     value = jnp.where(valid, per[n], 0.0)
     per = jnp.where(valid, per, 0.0)
-    return CapacityResult(value, per, n, dirs[n], feasible)
+    binds = binds | ~feasible | ~valid  # per_actuator is 0 there
+    bounded = ~valid | jnp.any(~feasible) | jnp.any(binds)
+    return CapacityResult(value, per, n, dirs[n], feasible, bounded, binds)
 
 
 def _row_capacity(R, tau_g, limit, W, valid):
@@ -144,7 +156,7 @@ def _row_capacity(R, tau_g, limit, W, valid):
     root = safe_sqrt(den)
     per = jnp.where(pos, T_ext / jnp.where(pos, root, 1.0), jnp.inf)
     dirs = Wr / jnp.where(pos, root, 1.0)[:, None]  # W-unit critical directions
-    return _finish(per, T_ext, feasible, dirs, valid)
+    return _finish(per, T_ext, feasible, dirs, valid, pos)
 
 
 def load_capacity(G_Au, tau_g, limit, W=None, valid=True) -> CapacityResult:
@@ -265,7 +277,7 @@ def velocity_capacity(P_Auu, tau_g, limit, W=None, valid=True) -> CapacityResult
     fin = jnp.isfinite(v2)
     per = jnp.where(fin, safe_sqrt(jnp.where(fin, v2, 1.0)), jnp.inf)
     dirs = jnp.where((v2_hi <= v2_lo)[:, None], x_hi, x_lo)
-    return _finish(per, T_ext, feasible, dirs, valid)
+    return _finish(per, T_ext, feasible, dirs, valid, fin)
 
 
 def zonogon_load_capacity(G_uA, T_min, T_max, W=None, valid=True):
@@ -283,7 +295,8 @@ def zonogon_load_capacity(G_uA, T_min, T_max, W=None, valid=True):
         T_min, T_max: (N_A,) actuator ranges left after gravity (see :func:`actuator_margins`).
         W: (2, 2) SPD task weighting.
     Returns:
-        (value, normal (2,)) the inradius (N) and the unit normal of the binding facet.
+        (value, normal (2,)) the inradius (N) and the unit normal of the binding facet; value 0
+        and normal 0 where every row of G_uA is zero (Z is a point).
     """
     G_uA = real_array(G_uA, "G_uA")
     if G_uA.ndim != 2 or G_uA.shape[1] != 2 or G_uA.shape[0] == 0:
@@ -302,7 +315,10 @@ def zonogon_load_capacity(G_uA, T_min, T_max, W=None, valid=True):
     pos = den > 1e-300
     dist = jnp.where(pos, h / safe_sqrt(jnp.where(pos, den, 1.0)), jnp.inf)
     k = jnp.argmin(dist)
-    value = jnp.where(valid & jnp.all(T_min <= T_max), jnp.maximum(dist[k], 0.0), 0.0)
+    # all generators zero (e.g. G_uA = 0 at a singular posture): Z is the point {0}, radius 0
+    # (was +inf: no facet was left to bind)
+    ok = valid & jnp.all(T_min <= T_max) & jnp.any(pos)
+    value = jnp.where(ok, jnp.maximum(dist[k], 0.0), 0.0)
     nd = d[k] / jnp.where(pos[k], jnp.sqrt(jnp.where(pos[k], jnp.sum(d[k] ** 2), 1.0)), 1.0)
     return value, nd
 

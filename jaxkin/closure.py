@@ -133,14 +133,57 @@ def _check_vec(name, v, n):
     return v
 
 
-def _residual_checked(chain, q, x, params):
-    r = jnp.asarray(chain.residual(q, x, params))
-    if r.shape != (chain.n_x,):
+def _check_params(params, name="params"):
+    """``params`` is None or a pytree whose leaves are real numeric arrays, else ValueError naming
+    ``name`` (the solvers differentiate through params: a string or complex leaf has no real
+    tangent). Only dtypes are checked (tracers pass); the leaves are returned unchanged."""
+    for leaf in jax.tree_util.tree_leaves(params):
+        try:
+            real_array(leaf, name)
+        except ValueError as e:
+            raise ValueError(
+                f"{name} must be None or a pytree of real numeric arrays, got a leaf "
+                f"{type(leaf).__name__} ({e})"
+            ) from None
+    return params
+
+
+def _shapes(tree):
+    """The leaf shapes of a pytree, for messages: one leaf's shape, else a list (not rebuilt
+    with tree_map: a pytree class may validate its fields on construction)."""
+    leaves = jax.tree_util.tree_leaves(tree)
+    shapes = [tuple(jnp.shape(v)) for v in leaves]
+    return shapes[0] if len(shapes) == 1 and leaves[0] is tree else shapes
+
+
+def _residual_shape(residual, q, x, params, n, x_name="x", what="one equation per unknown"):
+    """The shape of ``residual(q, x, params)`` at trace time (no evaluation), which must be
+    ``(n,)`` (``n=None``: any 1-D shape). A call that fails (an index or shape error inside the
+    residual: a q, x or params it was not written for) or returns another shape raises ValueError
+    naming the call's arguments and their shapes."""
+    args = f"q {_shapes(q)}, {x_name} {_shapes(x)}, params {_shapes(params)}"
+    try:
+        r = jax.eval_shape(residual, q, x, params)
+    except (TypeError, IndexError, ValueError) as e:
         raise ValueError(
-            f"residual must return shape ({chain.n_x},) (one equation per dependent coordinate), "
-            f"got {r.shape}"
+            f"residual(q, {x_name}, params) fails for {args} (check the shapes of q, {x_name} and "
+            f"params): {type(e).__name__}: {str(e)[:300]}"
+        ) from e
+    shape = getattr(r, "shape", None)
+    if shape is None or len(shape) != 1 or (n is not None and shape[0] != n):
+        want = "(m,)" if n is None else f"({n},)"
+        raise ValueError(
+            f"residual must return shape {want} ({what}), got {_shapes(r)} from "
+            f"residual(q, {x_name}, params) with {args}"
         )
-    return r
+    return shape
+
+
+def _residual_checked(chain, q, x, params):
+    _residual_shape(
+        chain.residual, q, x, params, chain.n_x, what="one equation per dependent coordinate"
+    )
+    return jnp.asarray(chain.residual(q, x, params))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -241,6 +284,8 @@ def newton_solve(residual, q, x0, params, n_steps: int, damping: float = 1e-12):
     q, x0 = real_array(q, "q"), real_array(x0, "x0")
     if x0.ndim != 1 or x0.shape[0] == 0:
         raise ValueError(f"x0 must have shape (n_x,), got {x0.shape}")
+    _check_params(params)
+    _residual_shape(residual, q, x0, params, x0.shape[0], "x0")  # trace time, no evaluation
     cfg = _Newton(residual, None, None, int(n_steps), float(damping), None, 0, False, None, 2)
     return _iterate(cfg, q, x0, params)[0]
 
@@ -365,13 +410,9 @@ def newton(
             raise ValueError(f"x0 must have shape (n_x,) without a retract, got {x0.shape}")
         if not jnp.issubdtype(x0.dtype, jnp.floating):
             x0 = x0.astype(jnp.zeros(()).dtype)
-    r0 = jax.eval_shape(residual, q, x0, params)  # trace-time shape check, no evaluation
-    m = r0.shape[0] if len(r0.shape) == 1 else -1
-    n_chart = x0.shape[0] if retract is None else m
-    if len(r0.shape) != 1 or m != n_chart:
-        raise ValueError(
-            f"residual must return shape ({n_chart},) (one equation per unknown), got {r0.shape}"
-        )
+    _check_params(params)
+    # trace-time shape check, no evaluation: (n_x,) without a retract, any (m,) with one
+    _residual_shape(residual, q, x0, params, x0.shape[0] if retract is None else None, "x0")
     cfg = _Newton(
         residual,
         retract,
@@ -411,11 +452,20 @@ def solve(chain: ClosedChain, q, params=None, guess=None) -> ClosureSolution:
     if not isinstance(chain, ClosedChain):
         raise ValueError(f"chain must be a jaxkin.closure.ClosedChain, got {type(chain).__name__}")
     q = _check_vec("q", q, chain.n_q)
+    _check_params(params)
     if guess is None:
         guess = jnp.zeros(chain.n_x, q.dtype)
     guess = _check_vec("guess", guess, chain.n_x).astype(q.dtype)
     if chain.closed_form is None:
-        _residual_checked(chain, q, guess, params)  # trace-time shape check
+        _residual_shape(  # trace-time shape check, no evaluation
+            chain.residual,
+            q,
+            guess,
+            params,
+            chain.n_x,
+            "guess",
+            "one equation per dependent coordinate",
+        )
         return newton(
             chain.residual,
             q,

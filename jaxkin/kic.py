@@ -223,13 +223,13 @@ def implicit(residual, q, x, params=None):
         raise ValueError(f"q must have shape (n_q,), n_q >= 1, got {q.shape}")
     if x.ndim != 1 or x.shape[0] == 0:
         raise ValueError(f"x must have shape (n_x,), n_x >= 1, got {x.shape}")
+    _closure._check_params(params)
+    _closure._residual_shape(  # trace time, no evaluation
+        residual, q, x, params, x.shape[0], what="one equation per dependent coordinate"
+    )
     f = lambda qq, xx: residual(qq, xx, params)
     Phi_q = jax.jacfwd(f, 0)(q, x)
     Phi_x = jax.jacfwd(f, 1)(q, x)
-    if Phi_x.shape != (x.shape[0], x.shape[0]):
-        raise ValueError(
-            f"residual must return one equation per dependent coordinate, got {Phi_x.shape[0]}"
-        )
     Phi_qq = jax.jacfwd(jax.jacfwd(f, 0), 0)(q, x)  # (c, j, k)
     Phi_qx = jax.jacfwd(jax.jacfwd(f, 0), 1)(q, x)  # (c, j, m)
     Phi_xx = jax.jacfwd(jax.jacfwd(f, 1), 1)(q, x)  # (c, m, n)

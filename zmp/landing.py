@@ -1064,13 +1064,32 @@ def squat(
         ankle: (2,) the ankle's (x, z); the foot lies flat ahead of it.
     Returns:
         :class:`SquatResult`.
+    Raises:
+        ValueError: naming the argument: a design that is not a landing_body Design, a phi0
+        that is not a real (3,) array, depth / down_time / up_time not real scalars (or <= 0
+        where concrete), steps not two positive ints, an unknown zmp_mode.
     """
     if zmp_mode not in ZMP_MODES:
         raise ValueError(f"zmp_mode must be one of {ZMP_MODES}, got {zmp_mode!r}")
-    phi0 = jnp.asarray(phi0)
+    lb._check_design(design)
+    phi0 = real_array(phi0, "phi0")  # integer angles become floats (the design keeps floats)
     if phi0.shape != (3,):
         raise ValueError(f"phi0 must have shape (3,), got {phi0.shape}")
     dtype = phi0.dtype
+    for name, v in (("depth", depth), ("down_time", down_time), ("up_time", up_time)):
+        vc = concrete(real_array(v, name, ()), float)
+        if vc is not None and not vc > 0:
+            raise ValueError(f"{name} must be > 0, got {float(vc)}")
+    depth, down_time, up_time = (
+        real_array(v, "-", ()).astype(dtype) for v in (depth, down_time, up_time)
+    )
+    if (
+        not isinstance(steps, tuple | list)
+        or len(steps) != 2
+        or any(isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1 for n in steps)
+    ):
+        raise ValueError(f"steps must be 2 positive integers (n_down, n_up), got {steps!r}")
+    steps = tuple(int(n) for n in steps)
     design = design.astype(dtype)
     g, L = design.gravity, design.length
     ankle = jnp.asarray(ankle, dtype)

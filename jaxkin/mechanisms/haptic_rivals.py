@@ -181,14 +181,25 @@ def jacobian(design: Design, p, R):
 
 
 def jacobian_ik(design: Design, p, R):
-    """Rival Jacobian by forward-mode differentiation of the IK (check of :func:`jacobian`)."""
+    """Rival Jacobian by forward-mode differentiation of the IK (check of :func:`jacobian`).
+
+    Returns:
+        (J (6, 6), valid () bool), like :func:`ik`: J = d theta / d (v_P; omega) where the IK has
+        a solution (``valid``); where it has none (an unreachable pose, whose IK derivative is
+        NaN) J is zeros and ``valid`` False. The IK is then differentiated at the
+        :func:`reference_pose` instead (double ``where``), so no NaN reaches J or its gradient.
+    """
     _check_design(design)
     p, R = check_pose(p, R)
+    valid = ik_full(design, p, R).valid
+    p0, R0 = reference_pose(design, p.dtype)
+    p_s, R_s = jnp.where(valid, p, p0), jnp.where(valid, R, R0)
 
     def th(xi):
-        return ik_full(design, p + xi[:3], spatial.exp_so3(xi[3:]) @ R).theta
+        return ik_full(design, p_s + xi[:3], spatial.exp_so3(xi[3:]) @ R_s).theta
 
-    return jax.jacfwd(th)(jnp.zeros(6, p.dtype))
+    J = jax.jacfwd(th)(jnp.zeros(6, p.dtype))
+    return jnp.where(valid, J, 0.0), valid
 
 
 def feasibility(

@@ -482,7 +482,9 @@ def test_T12_rival_jacobians():
             p = p0 + jnp.asarray(rng.uniform(-0.03, 0.03, 3))
             R = ph.euler_xyz(*(rng.uniform(-15, 15, 3) * DEG))
             J = np.asarray(_rival_J(d, p, R))
-            np.testing.assert_allclose(_rival_Jik(d, p, R), J, atol=TOL_AD * np.abs(J).max())
+            J_ik, ok = _rival_Jik(d, p, R)
+            assert bool(ok)
+            np.testing.assert_allclose(J_ik, J, atol=TOL_AD * np.abs(J).max())
             J_fd = _rival_Jfd(d, p, R, jnp.eye(6) * FD_STEP)
             assert np.max(np.abs(J_fd - J)) < TOL_FD * np.abs(J).max()
 

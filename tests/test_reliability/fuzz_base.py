@@ -19,6 +19,10 @@ class Fuzz:
     heavy: bool = False  # a call compiles a loop (seconds): left to the slow campaign
     alias: tuple = ()  # (argument, name) pairs: the documented name a message uses for it
     nan_ok: tuple = ()  # output fields documented to hold NaN (e.g. "in flight")
+    # (field, flag) pairs: +-inf in output field ``field`` is accepted only where the output's
+    # boolean field ``flag`` (broadcast to it) is False, i.e. where the result itself says that
+    # the value is unbounded by design; NaN, or inf where the flag is True, still fails
+    flagged: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)

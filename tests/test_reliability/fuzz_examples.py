@@ -1057,23 +1057,26 @@ _HEAVY = (
 _NAN_OK = {
     "zmp.landing.simulate": ("grf", "cop", "x_zmp", "phi_x", "x_msp", "x_bsr", "impulse_history"),
 }
+# documented +inf with a flag (jaxkin.capacity.CapacityResult: ``value`` is +inf where
+# ``bounded`` is False, ``per_actuator[n]`` where ``binds[n]`` is False: no task load reaches an
+# actuator, e.g. the all-zero G_Au / I_Au that the int-dtype mutation rounds the example to)
+_CAP_FLAGS = (("value", "bounded"), ("per_actuator", "binds"))
+_FLAGGED = {
+    _CP + "load_capacity": _CAP_FLAGS,
+    _CP + "acceleration_capacity": _CAP_FLAGS,
+    _CP + "velocity_capacity": _CAP_FLAGS,
+}
 EXAMPLES = {
-    k: dataclasses.replace(e, heavy=k in _HEAVY, nan_ok=_NAN_OK.get(k, ()))
+    k: dataclasses.replace(
+        e, heavy=k in _HEAVY, nan_ok=_NAN_OK.get(k, ()), flagged=_FLAGGED.get(k, ())
+    )
     for k, e in EXAMPLES.items()
 }
 
 # examples whose fuzz inputs still fail (count of failing mutations in the full run of this
 # round; the library's entry checks are not written yet): listed in pending_names.PENDING, so the
-# table keeps them Pending until their functions are fixed (then delete the line here and there)
-TODO_FAILURES = {
-    "jaxkin.capacity.acceleration_capacity": 1,
-    "jaxkin.capacity.load_capacity": 1,
-    "jaxkin.capacity.zonogon_load_capacity": 1,
-    "jaxkin.closure.newton": 5,
-    "jaxkin.closure.newton_solve": 6,
-    "jaxkin.closure.solve": 4,
-    "jaxkin.kic.closure_kic": 4,
-    "jaxkin.kic.implicit": 3,
-    "jaxkin.mechanisms.haptic_rivals.jacobian_ik": 1,
-    "zmp.landing.squat": 24,
-}
+# table keeps them Pending until their functions are fixed (then delete the line here and there).
+# Empty since issue 17's third round (the 33 once listed are fuzzed: regressions in
+# test_fuzz_table.py::test_gait_dynamics_plates_events_design_name_bad_inputs and
+# ::test_squat_closure_capacity_rival_findings).
+TODO_FAILURES: dict = {}

@@ -283,8 +283,32 @@ def _alarm(signum, frame):
     raise _Timeout
 
 
+def _flagged_ok(out, flagged):
+    """(fields checked here, None or a failure) for ``Fuzz.flagged``: each field's non-finite
+    entries must be +-inf where its flag is False."""
+    fields = set()
+    for field, flag in flagged:
+        v, f = getattr(out, field, None), getattr(out, flag, None)
+        if v is None or f is None:
+            return fields, f"FAIL output has no field {field!r} or flag {flag!r}"
+        v, f = np.asarray(v), np.broadcast_to(np.asarray(f, bool), np.shape(v))
+        fields.add(field)
+        bad = ~np.isfinite(v) & ~(np.isinf(v) & ~f)
+        if np.any(bad):
+            return fields, f"FAIL non-finite {field} not flagged by {flag} for finite input"
+    return fields, None
+
+
 def classify(
-    fn, kwargs, arg, finite_input, limit_s=TIME_LIMIT_S, positional=(), alias=(), nan_ok=()
+    fn,
+    kwargs,
+    arg,
+    finite_input,
+    limit_s=TIME_LIMIT_S,
+    positional=(),
+    alias=(),
+    nan_ok=(),
+    flagged=(),
 ) -> str:
     old = signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, limit_s)
@@ -293,10 +317,11 @@ def classify(
             warnings.simplefilter("ignore")
             args = [kwargs[p] for p in positional]
             out = fn(*args, **{k: v for k, v in kwargs.items() if k not in positional})
+            flag_fields, flag_fail = _flagged_ok(out, flagged)
             leaves = [
                 np.asarray(x)
                 for path, x in jax.tree_util.tree_leaves_with_path(out)
-                if not any(f".{f}" in jax.tree_util.keystr(path) for f in nan_ok)
+                if not any(f".{f}" in jax.tree_util.keystr(path) for f in (*nan_ok, *flag_fields))
             ]
     except _Timeout:
         return f"FAIL timeout (> {limit_s} s)"
@@ -311,6 +336,9 @@ def classify(
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
     finite = all(np.all(np.isfinite(x)) for x in leaves if x.dtype.kind in "fc")
+    if flag_fail is not None and finite_input:
+        return flag_fail
+    finite = finite and flag_fail is None
     if finite:
         return "finite"
     if not finite_input:
@@ -336,7 +364,12 @@ def failure_key(key: str, arg: str, label: str) -> str:
 def fuzz_function(key: str, fn, entry: Fuzz, max_mutations: int | None = None):
     """[(argument, mutation label, outcome)] for one table entry (the example first)."""
     base = entry.example()
-    opts = {"positional": entry.positional, "alias": entry.alias, "nan_ok": entry.nan_ok}
+    opts = {
+        "positional": entry.positional,
+        "alias": entry.alias,
+        "nan_ok": entry.nan_ok,
+        "flagged": entry.flagged,
+    }
     results = [("-", "valid example", classify(fn, base, "-", True, **opts))]
     todo = []
     for arg, v in base.items():

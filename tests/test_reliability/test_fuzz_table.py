@@ -46,7 +46,13 @@ def test_valid_examples_give_finite_results():
     for key in _FAST:
         e = TABLE[key]
         out = classify(
-            _FUNCS[key], e.example(), "-", True, positional=e.positional, nan_ok=e.nan_ok
+            _FUNCS[key],
+            e.example(),
+            "-",
+            True,
+            positional=e.positional,
+            nan_ok=e.nan_ok,
+            flagged=e.flagged,
         )
         assert out == "finite", (key, out)
 
@@ -71,6 +77,7 @@ def test_bad_input_is_finite_or_named(key, data):
         positional=entry.positional,
         alias=entry.alias,
         nan_ok=entry.nan_ok,
+        flagged=entry.flagged,
     )
     if out.startswith("FAIL"):
         assert failure_key(key, arg, label) in KNOWN_FAILURES, out
@@ -625,3 +632,71 @@ def test_gait_dynamics_plates_events_design_name_bad_inputs():
     _, g2, c2, _ = events.rotate_about_z(np.pi, None, g, c)
     np.testing.assert_allclose(np.asarray(g2), [-10.0, 5.0, 600.0], rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(c2), [-0.1, -0.05, 0.0], rtol=0, atol=1e-12)
+
+
+def test_squat_closure_capacity_rival_findings():
+    """Issue 17, the rest of fuzz_examples.TODO_FAILURES (the fuzzer's label in each comment)."""
+    from jaxkin import capacity, closure, kic
+    from jaxkin.mechanisms import haptic_rivals as hr
+    from jaxkin.mechanisms import landing_body as lb
+    from zmp import landing
+
+    d = lb.Design.paper()
+    phi = np.asarray(lb.q_to_ankle_chain(np.asarray(lb.posture(d, "bent"))))
+    with pytest.raises(ValueError, match="design must be a landing_body.Design"):
+        landing.squat(None, phi)  # None: AttributeError (astype)
+    with pytest.raises(ValueError, match="depth must be a real array"):
+        landing.squat(d, phi, depth=None)  # None: TypeError (unary -)
+    with pytest.raises(ValueError, match="down_time must be > 0"):
+        landing.squat(d, phi, down_time=0)  # int dtype (0.5 -> 0): named T, not down_time
+    with pytest.raises(ValueError, match="steps must be 2 positive integers"):
+        landing.squat(d, phi, steps=(20,))  # one element short: IndexError
+    with pytest.raises(ValueError, match="phi0 must be a real array"):
+        landing.squat(d, "abc")
+
+    def res(q, x, params):
+        return jnp.stack([x[0] - params * jnp.sin(q[0]) - 0.1 * x[0] ** 3])
+
+    q, x0 = np.array([0.4]), np.zeros(1)
+    with pytest.raises(ValueError, match="params must be None or a pytree of real numeric"):
+        closure.newton(res, q, x0, "abc")  # string: TypeError inside the residual
+    with pytest.raises(ValueError, match="params must be None or a pytree of real numeric"):
+        closure.newton_solve(res, q, x0, 0.5 + 1j, 8)  # complex: named A (the step's matrix)
+    with pytest.raises(ValueError, match=r"residual must return shape \(1,\).*params \(2,\)"):
+        closure.newton_solve(res, q, x0, np.ones(2), 8)  # extra batch axis: dot_general error
+    with pytest.raises(ValueError, match=r"residual\(q, x0, params\) fails for q \(0,\)"):
+        closure.newton(res, np.zeros(0), x0, 0.5)  # empty q: IndexError inside the residual
+    chain = closure.ClosedChain(res, n_q=1, n_x=1)
+    with pytest.raises(ValueError, match="params must be None or a pytree of real numeric"):
+        closure.solve(chain, q, "abc")
+    with pytest.raises(ValueError, match=r"residual must return shape \(1,\).*params \(0,\)"):
+        kic.implicit(res, q, np.array([0.2]), np.zeros(0))  # empty: jacfwd shape error
+    x = closure.newton(res, q, x0, 0.5).x  # the checks keep valid input valid
+    np.testing.assert_allclose(float(res(q, x, 0.5)[0]), 0.0, rtol=0, atol=1e-12)
+
+    # capacity: an all-zero G_Au / I_Au (the int-dtype mutation) is +inf by design, now flagged
+    tg, lim = np.array([100.0, -50.0, 20.0, 10.0]), np.full(4, 3000.0)
+    r = capacity.load_capacity(np.zeros((2, 4)), tg, lim)
+    assert np.isposinf(float(r.value)) and not bool(r.bounded)
+    assert not np.any(np.asarray(r.binds)) and np.all(np.isposinf(np.asarray(r.per_actuator)))
+    G = np.array([[0.5, -0.2, 0.3, 0.1], [0.1, 0.4, -0.2, 0.3]])
+    r = capacity.acceleration_capacity(G.T, tg, lim)
+    assert bool(r.bounded) and np.all(np.asarray(r.binds)) and np.isfinite(float(r.value))
+    G[:, 1] = 0.0  # actuator 1 never binds: its +inf is flagged, the index stays finite
+    r = capacity.load_capacity(G, tg, lim)
+    assert bool(r.bounded) and np.asarray(r.binds).tolist() == [True, False, True, True]
+    # the zonogon of all-zero generators is the point {0}: inradius 0 (was +inf)
+    v, n = capacity.zonogon_load_capacity(np.zeros((4, 2)), -lim, lim)
+    assert float(v) == 0.0 and np.all(np.isfinite(np.asarray(n)))
+
+    # rival Jacobian by the IK at an unreachable pose (p rounded to 0): zeros and a flag, not NaN
+    dr = hr.Design()
+    p, R = hr.reference_pose(dr)
+    J0, ok0 = hr.jacobian_ik(dr, np.zeros(3), np.asarray(R))
+    assert not bool(ok0) and np.all(np.asarray(J0) == 0.0)
+    g = jax.grad(lambda z: jnp.sum(hr.jacobian_ik(dr, jnp.stack([0 * z, 0 * z, z]), R)[0]))
+    assert np.isfinite(float(g(0.0)))  # the double where keeps the NaN out of the gradient
+    J1, ok1 = hr.jacobian_ik(dr, p, R)
+    J = np.asarray(hr.jacobian(dr, p, R))
+    assert bool(ok1)
+    np.testing.assert_allclose(np.asarray(J1), J, rtol=0, atol=1e-9 * np.abs(J).max())
