@@ -434,12 +434,24 @@ def spline_evaluate(fit, x, nder: int = 2):
 
     Returns:
         tuple of nder + 1 arrays (N,) or (N, C): s, s' (unit/s), s'' (unit/s^2), ...
+    Raises:
+        ValueError: naming the argument: a fit that is not a spline_fit dict, x not a real 1-D
+        array, nder not an int in 0 .. 2m - 1.
     """
+    keys = ("coef", "knots", "tau", "t0", "T", "m")
+    what = f"the dict returned by spline_fit (keys {keys})"
+    if not isinstance(fit, dict) or "m" not in fit:
+        raise ValueError(f"fit must be {what}, got {type(fit).__name__}")
     m = fit["m"]
     degree = 2 * m - 1
-    if not 0 <= nder <= degree:
-        raise ValueError(f"nder must be in 0..{degree}, got {nder}")
-    x = jnp.asarray(x, fit["T"].dtype if hasattr(fit["T"], "dtype") else None)
+    if isinstance(nder, bool) or not isinstance(nder, int | np.integer) or not 0 <= nder <= degree:
+        raise ValueError(f"nder must be an int in 0..{degree}, got {nder!r}")
+    missing = [k for k in keys if k not in fit]
+    if missing:
+        raise ValueError(f"fit must be {what}, missing {missing}")
+    x = real_array(x, "x")
+    if hasattr(fit["T"], "dtype"):
+        x = x.astype(fit["T"].dtype)
     if x.ndim != 1:
         raise ValueError(f"x must be a 1-D array of times (s), got shape {x.shape}")
     xs = (x - fit["t0"]) / fit["T"]

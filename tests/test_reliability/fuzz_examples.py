@@ -980,6 +980,14 @@ def _opt():
     return optax.adam(0.1)
 
 
+@functools.cache
+def _spline():
+    """A cubic smoothing-spline fit of (_TS, _YS) (the dict of jaxkin.smoothing.spline_fit)."""
+    from jaxkin import smoothing
+
+    return smoothing.spline_fit(_TS, _YS, 1e-6, order=3)
+
+
 _SM2 = "jaxkin.smoothing."
 _WS = "jaxkin.workspace."
 _OP = "jaxkin.optimize."
@@ -990,6 +998,9 @@ MISC = {
     _SM2 + "smooth": Fuzz(_ex(t=_TS, y=_YS, fc_hz=6.0, order=5), only=("t", "y", "fc_hz", "order")),
     _SM2 + "smoothing_operators": Fuzz(_ex(t=_TS, fc_hz=6.0, order=3)),
     _SM2 + "spline_fit": Fuzz(_ex(t=_TS, y=_YS, p=1e-6, order=3)),
+    _SM2 + "spline_evaluate": Fuzz(
+        lambda: {"fit": _spline(), "x": np.linspace(0.1, 0.9, 7), "nder": 2}
+    ),
     _WS + "grid_axes": Fuzz(_ex(lo=-0.1, hi=0.1, h=0.05)),
     _WS + "tilt_torsion_matrix": Fuzz(_ex(phi=0.3, theta=0.4, sigma=-0.2)),
     _WS + "matrix_to_tilt_torsion": Fuzz(_ex(R=_R)),
@@ -1049,6 +1060,7 @@ _HEAVY = (
     "jaxkin.mechanisms.redundant_arm.size_actuators",
     "jaxkin.mechanisms.spherical_module.fk",
     "jaxkin.smoothing.smoothing_operators",
+    "jaxkin.smoothing.spline_evaluate",
     "zmp.landing.metrics",
     "zmp.landing.simulate",
     "zmp.landing.squat",

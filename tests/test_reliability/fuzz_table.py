@@ -203,7 +203,6 @@ _PENDING_REASONS = {
     "jaxkin.optimize.": "needs an optax optimizer and a loss; minimize is fuzzed",
     "jaxkin.workspace.": "needs a workspace function and a grid (seconds per call)",
     "jaxkin.sweep.percentiles_from_sketch": "needs a sketch from a sweep's reductions",
-    "jaxkin.smoothing.spline_evaluate": "needs a spline_fit result dict",
 }
 
 

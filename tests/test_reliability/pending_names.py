@@ -14,7 +14,6 @@ PENDING = (
     "jaxkin.optimize.augmented_lagrangian",
     "jaxkin.optimize.best_of",
     "jaxkin.optimize.multistart",
-    "jaxkin.smoothing.spline_evaluate",
     "jaxkin.sweep.percentiles_from_sketch",
     "jaxkin.workspace.constant_orientation_workspace",
     "jaxkin.workspace.orientation_workspace",

@@ -700,3 +700,23 @@ def test_squat_closure_capacity_rival_findings():
     J = np.asarray(hr.jacobian(dr, p, R))
     assert bool(ok1)
     np.testing.assert_allclose(np.asarray(J1), J, rtol=0, atol=1e-9 * np.abs(J).max())
+
+
+def test_spline_evaluate_names_bad_arguments():
+    """spline_evaluate was Pending (no example); its first fuzz run found these."""
+    from jaxkin import smoothing
+
+    t = np.linspace(0.0, 1.0, 12)
+    fit = smoothing.spline_fit(t, np.sin(t), 1e-6, order=3)
+    x = np.linspace(0.1, 0.9, 5)
+    with pytest.raises(ValueError, match="fit must be the dict returned by spline_fit"):
+        smoothing.spline_evaluate(None, x)  # TypeError: not subscriptable
+    with pytest.raises(ValueError, match="x must be a real array"):
+        smoothing.spline_evaluate(fit, "abc")  # ValueError of jnp.asarray not naming x
+    with pytest.raises(ValueError, match=r"nder must be an int in 0\.\.3"):
+        smoothing.spline_evaluate(fit, x, None)  # TypeError ('<=' with None)
+    with pytest.raises(ValueError, match=r"nder must be an int in 0\.\.3"):
+        smoothing.spline_evaluate(fit, x, np.array([2, 2]))  # ambiguous truth value
+    s, ds = smoothing.spline_evaluate(fit, x, np.int32(1))  # a numpy int is an int
+    np.testing.assert_allclose(np.asarray(s), np.sin(x), rtol=0, atol=1e-3)
+    np.testing.assert_allclose(np.asarray(ds), np.cos(x), rtol=0, atol=2e-2)
