@@ -205,7 +205,23 @@ def multistart(
 
     ``vmap`` of :func:`minimize`: one compiled loop updates every start at once, so the
     ``history`` field is (n_starts, steps). ``progress`` and ``nonfinite`` as in :func:`minimize`.
+
+    Raises:
+        ValueError: naming ``starts``: None, a leaf that is not a real array, or leaves without
+        a common leading start axis of size >= 1; as :func:`minimize` for the others.
     """
+    leaves = jax.tree_util.tree_leaves(starts)
+    if starts is None or not leaves:
+        raise ValueError(
+            f"starts must be a pytree of real arrays with a start axis, got {starts!r}"
+        )
+    starts = jax.tree_util.tree_map(lambda x: real_array(x, "starts"), starts)
+    n = {jnp.shape(x)[0] if jnp.ndim(x) else None for x in jax.tree_util.tree_leaves(starts)}
+    if len(n) != 1 or None in n or 0 in n:
+        raise ValueError(
+            "starts must have one leading start axis of size >= 1 on every leaf, got leading "
+            f"sizes {sorted(n, key=str)}"
+        )
     return jax.vmap(
         lambda p: minimize(loss_fn, p, optimizer, steps, progress=progress, nonfinite=nonfinite)
     )(starts)
@@ -213,6 +229,11 @@ def multistart(
 
 def best_of(result: OptResult):
     """(params, loss, index) of the best start of a :func:`multistart` result."""
+    if not isinstance(result, OptResult) or jnp.ndim(result.best_loss) != 1:
+        raise ValueError(
+            f"result must be a multistart OptResult (best_loss of shape (n_starts,)), got "
+            f"{type(result).__name__}"
+        )
     losses = jnp.where(jnp.isfinite(result.best_loss), result.best_loss, jnp.inf)
     k = jnp.argmin(losses)
     return jax.tree_util.tree_map(lambda x: x[k], result.best_params), losses[k], k

@@ -988,6 +988,14 @@ def _spline():
     return smoothing.spline_fit(_TS, _YS, 1e-6, order=3)
 
 
+@functools.cache
+def _multistart():
+    """A 2-start :func:`jaxkin.optimize.multistart` result (5 Adam steps on _loss)."""
+    from jaxkin import optimize
+
+    return optimize.multistart(_loss, np.stack([_V3, -_V3]), _opt(), 5)
+
+
 _SM2 = "jaxkin.smoothing."
 _WS = "jaxkin.workspace."
 _OP = "jaxkin.optimize."
@@ -1024,6 +1032,16 @@ MISC = {
         lambda: {"loss_fn": _loss, "params0": _V3, "optimizer": _opt(), "steps": 5},
         only=("params0", "steps"),
     ),
+    _OP + "multistart": Fuzz(
+        lambda: {
+            "loss_fn": _loss,
+            "starts": np.stack([_V3, -_V3]),
+            "optimizer": _opt(),
+            "steps": 5,
+        },
+        only=("starts", "steps"),
+    ),
+    _OP + "best_of": Fuzz(lambda: {"result": _multistart()}),
     "jaxkin.testing.random_rotation": Fuzz(lambda: {"rng": np.random.default_rng(0)}),
     "jaxkin.testing.random_tree": Fuzz(_ex(seed=3, nb=4, p_prismatic=0.25, chain=False)),
     "jaxkin.testing.concurrent_lapack_pairs": Fuzz(_ex(hlo_text="HloModule m\n")),

@@ -720,3 +720,25 @@ def test_spline_evaluate_names_bad_arguments():
     s, ds = smoothing.spline_evaluate(fit, x, np.int32(1))  # a numpy int is an int
     np.testing.assert_allclose(np.asarray(s), np.sin(x), rtol=0, atol=1e-3)
     np.testing.assert_allclose(np.asarray(ds), np.cos(x), rtol=0, atol=2e-2)
+
+
+def test_multistart_and_best_of_name_bad_arguments():
+    """multistart / best_of were Pending (no example); their first fuzz run found these."""
+    import optax
+
+    from jaxkin import optimize
+
+    def loss(x):
+        return jnp.sum((x - 1.0) ** 2)
+
+    with pytest.raises(ValueError, match="starts must be a pytree of real arrays"):
+        optimize.multistart(loss, None, optax.adam(0.1), 5)  # vmap's own ValueError
+    with pytest.raises(ValueError, match="starts must be a real array"):
+        optimize.multistart(loss, "abc", optax.adam(0.1), 5)  # TypeError (not a JAX type)
+    with pytest.raises(ValueError, match="starts must have one leading start axis"):
+        optimize.multistart(loss, {"a": np.zeros((2, 3)), "b": np.zeros((3, 3))}, optax.adam(0.1))
+    with pytest.raises(ValueError, match="result must be a multistart OptResult"):
+        optimize.best_of(None)  # AttributeError
+    r = optimize.multistart(loss, np.stack([np.zeros(3), np.full(3, 0.9)]), optax.adam(0.1), 5)
+    _, best, k = optimize.best_of(r)
+    assert int(k) == 1 and float(best) == float(np.min(np.asarray(r.best_loss)))
