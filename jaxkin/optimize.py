@@ -445,24 +445,55 @@ def augmented_lagrangian(
         :class:`ALResult`.
 
     Raises:
-        ValueError: outer or inner < 1, mu0 <= 0, mu_growth < 1, c not 1-D.
+        ValueError: naming the argument: outer or inner not an int >= 1, mu0 or mu_max not a
+        positive scalar, mu_growth not a scalar >= 1, tol or gtol not a scalar >= 0 (the values
+        are checked where concrete), params0 None or not a pytree of real arrays, a fun that
+        fails on params0 or does not return (f (), c (m,)), lam0 not (m,).
 
     References:
         Nocedal and Wright (2006), section 17.4 and framework 17.3.
     """
-    if int(outer) < 1 or int(inner) < 1:
-        raise ValueError(f"outer and inner must be >= 1, got outer={outer}, inner={inner}")
-    if not mu0 > 0:
-        raise ValueError(f"mu0 must be positive, got {mu0}")
-    if not mu_growth >= 1:
-        raise ValueError(f"mu_growth must be >= 1, got {mu_growth}")
-    shapes = jax.eval_shape(fun, params0)
-    if len(shapes) != 2 or len(shapes[1].shape) != 1:
-        raise ValueError("fun must return (f (), c (m,)) with a 1-D constraint array c")
+    for name, n in (("outer", outer), ("inner", inner)):
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {n!r}")
+    mu0, mu_max = _positive("mu0", mu0), _positive("mu_max", mu_max)
+    mu_growth, tol, gtol = (
+        real_array(v, k, ()) for k, v in (("mu_growth", mu_growth), ("tol", tol), ("gtol", gtol))
+    )
+    for name, v, lo in (("mu_growth", mu_growth, 1.0), ("tol", tol, 0.0), ("gtol", gtol, 0.0)):
+        vc = concrete(v, float)
+        if vc is not None and not vc >= lo:  # NaN fails too
+            raise ValueError(f"{name} must be >= {lo:g}, got {float(vc)!r}")
+    if params0 is None or not jax.tree_util.tree_leaves(params0):
+        raise ValueError(f"params0 must be a pytree of real arrays, got {params0!r}")
+    params0 = jax.tree_util.tree_map(lambda x: real_array(x, "params0"), params0)
+    shape_of = jax.tree_util.tree_map(lambda x: tuple(x.shape), params0)
+    try:
+        shapes = jax.eval_shape(fun, params0)  # trace time, no evaluation
+    except (TypeError, IndexError, ValueError) as e:
+        raise ValueError(
+            f"fun(params0) fails for params0 of shape {shape_of} (check params0): "
+            f"{type(e).__name__}: {str(e)[:300]}"
+        ) from e
+    if (
+        not isinstance(shapes, tuple | list)
+        or len(shapes) != 2
+        or len(getattr(shapes[1], "shape", ())) != 1
+    ):
+        raise ValueError(
+            "fun must return (f (), c (m,)) with a 1-D constraint array c, got "
+            f"{jax.tree_util.tree_map(lambda x: x.shape, shapes)} for params0 of shape {shape_of}"
+        )
     dt = hist_dtype(params0)
     m = shapes[1].shape[0]
-    lam = jnp.zeros((m,), dt) if lam0 is None else jnp.asarray(lam0, dt)
-    mu = jnp.asarray(mu0, dt)
+    if lam0 is None:
+        lam = jnp.zeros((m,), dt)
+    else:
+        lam = real_array(lam0, "lam0").astype(dt)
+        if lam.shape != (m,):
+            raise ValueError(f"lam0 must have shape ({m},) (one per constraint), got {lam.shape}")
+    mu = mu0.astype(dt)
+    mu_growth, mu_max, tol, gtol = (v.astype(dt) for v in (mu_growth, mu_max, tol, gtol))
 
     if nonfinite not in NONFINITE:
         raise ValueError(f"nonfinite must be one of {NONFINITE}, got {nonfinite!r}")

@@ -988,6 +988,13 @@ def _spline():
     return smoothing.spline_fit(_TS, _YS, 1e-6, order=3)
 
 
+def _al_fun(x):
+    """min |x - 1|^2 subject to x_0 <= 0.5 (for jaxkin.optimize.augmented_lagrangian)."""
+    import jax.numpy as jnp
+
+    return jnp.sum((x - 1.0) ** 2), jnp.stack([x[0] - 0.5])
+
+
 @functools.cache
 def _multistart():
     """A 2-start :func:`jaxkin.optimize.multistart` result (5 Adam steps on _loss)."""
@@ -1042,6 +1049,21 @@ MISC = {
         only=("starts", "steps"),
     ),
     _OP + "best_of": Fuzz(lambda: {"result": _multistart()}),
+    _OP + "augmented_lagrangian": Fuzz(
+        lambda: {
+            "fun": _al_fun,
+            "params0": _V3,
+            "optimizer": _opt(),
+            "outer": 2,
+            "inner": 5,
+            "mu0": 10.0,
+            "mu_growth": 4.0,
+            "mu_max": 1e6,
+            "tol": 1e-3,
+            "gtol": 1e-2,
+        },
+        only=("params0", "outer", "inner", "mu0", "mu_growth", "mu_max", "tol", "gtol"),
+    ),
     "jaxkin.testing.random_rotation": Fuzz(lambda: {"rng": np.random.default_rng(0)}),
     "jaxkin.testing.random_tree": Fuzz(_ex(seed=3, nb=4, p_prismatic=0.25, chain=False)),
     "jaxkin.testing.concurrent_lapack_pairs": Fuzz(_ex(hlo_text="HloModule m\n")),

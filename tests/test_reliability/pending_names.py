@@ -11,7 +11,6 @@ PENDING = (
     "jaxkin.data_paths.external_dir",
     "jaxkin.mechanisms.gait_chain.clinical.gait_from_c3d",
     "jaxkin.mechanisms.gait_chain.markers.read_subject_toml",
-    "jaxkin.optimize.augmented_lagrangian",
     "jaxkin.sweep.percentiles_from_sketch",
     "jaxkin.workspace.constant_orientation_workspace",
     "jaxkin.workspace.orientation_workspace",

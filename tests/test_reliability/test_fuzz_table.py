@@ -742,3 +742,34 @@ def test_multistart_and_best_of_name_bad_arguments():
     r = optimize.multistart(loss, np.stack([np.zeros(3), np.full(3, 0.9)]), optax.adam(0.1), 5)
     _, best, k = optimize.best_of(r)
     assert int(k) == 1 and float(best) == float(np.min(np.asarray(r.best_loss)))
+
+
+def test_augmented_lagrangian_names_bad_arguments():
+    """augmented_lagrangian was Pending (no example); its first fuzz run found these (39)."""
+    import optax
+
+    from jaxkin import optimize
+
+    def fun(x):
+        return jnp.sum((x - 1.0) ** 2), jnp.stack([x[0] - 0.5])
+
+    x0, opt = np.array([0.3, -0.2, 0.5]), optax.adam(0.1)
+    with pytest.raises(ValueError, match="outer must be an int >= 1"):
+        optimize.augmented_lagrangian(fun, x0, opt, outer=None)  # TypeError of int()
+    with pytest.raises(ValueError, match="inner must be an int >= 1"):
+        optimize.augmented_lagrangian(fun, x0, opt, inner=np.inf)  # OverflowError
+    with pytest.raises(ValueError, match="mu_max must be a real array"):
+        optimize.augmented_lagrangian(fun, x0, opt, mu_max="abc")  # TypeError (minimum)
+    with pytest.raises(ValueError, match="mu_growth must be a real array"):
+        optimize.augmented_lagrangian(fun, x0, opt, mu_growth=np.ones(2))  # truth value
+    with pytest.raises(ValueError, match="tol must be a real array"):
+        optimize.augmented_lagrangian(fun, x0, opt, tol=None)  # TypeError in the scan
+    with pytest.raises(ValueError, match="params0 must be a pytree of real arrays"):
+        optimize.augmented_lagrangian(fun, None, opt)
+    with pytest.raises(ValueError, match=r"fun\(params0\) fails for params0 of shape \(0,\)"):
+        optimize.augmented_lagrangian(fun, np.zeros(0), opt)  # IndexError inside fun
+    with pytest.raises(ValueError, match="lam0 must have shape"):
+        optimize.augmented_lagrangian(fun, x0, opt, lam0=np.zeros(2))
+    # int params0 (was OverflowError: an int loss history cannot hold inf) now runs as floats
+    r = optimize.augmented_lagrangian(fun, np.zeros(3, np.int32), opt, outer=2, inner=5)
+    assert np.all(np.isfinite(np.asarray(r.params)))
