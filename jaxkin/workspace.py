@@ -172,11 +172,28 @@ def constant_orientation_workspace(
 
     Returns:
         COWResult (volume = N_feasible h^3).
+    Raises:
+        ValueError: naming the argument: fn not callable, R not a real (3, 3) array, h not a
+        finite number > 0, box not a finite (3, 2) array with lo <= hi, enlarge not an int >= 0,
+        chunk not an int >= 1.
     """
-    R = np.eye(3) if R is None else np.asarray(R, float)
-    box = np.asarray(box, float)
-    if box.shape != (3, 2):
-        raise ValueError(f"box must be ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)), got {box.shape}")
+    if not callable(fn):
+        raise ValueError(f"fn must be a callable fn(p, R, *args) -> bool, got {type(fn).__name__}")
+    R = np.eye(3) if R is None else np.asarray(real_array(R, "R", (3, 3)), float)
+    h = _finite_number(h, "h")
+    if not h > 0:
+        raise ValueError(f"h (grid spacing, m) must be positive, got {h!r}")
+    box = np.asarray(real_array(box, "box"), float)
+    if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 1] < box[:, 0]):
+        raise ValueError(
+            "box must be finite ((x_lo, x_hi), (y_lo, y_hi), (z_lo, z_hi)) with lo <= hi, got "
+            f"{box.tolist() if box.size < 16 else box.shape}"
+        )
+    if isinstance(enlarge, bool) or not isinstance(enlarge, int | np.integer) or enlarge < 0:
+        raise ValueError(f"enlarge must be an int >= 0, got {enlarge!r}")
+    if isinstance(chunk, bool) or not isinstance(chunk, int | np.integer) or chunk < 1:
+        raise ValueError(f"chunk must be a positive int, got {chunk!r}")
+    chunk = int(chunk)
     for _ in range(enlarge + 1):
         xs, ys, zs = (grid_axes(lo, hi, h) for lo, hi in box)
         X, Y, Z = np.meshgrid(xs, ys, zs, indexing="ij")
@@ -199,7 +216,13 @@ def projection_measures(cow: COWResult) -> dict:
     Returns:
         dict ``area_m2``, ``x_extent_m``, ``y_extent_m`` (node span + h), ``disc_diameter_m``
         (largest disc centred on the base axis inside the projection, to grid resolution).
+    Raises:
+        ValueError: ``cow`` is not a :class:`COWResult`.
     """
+    if not isinstance(cow, COWResult):
+        raise ValueError(
+            f"cow must be a COWResult of constant_orientation_workspace, got {type(cow).__name__}"
+        )
     proj = cow.mask.any(axis=2)
     h = cow.h
     if not proj.any():
@@ -330,13 +353,28 @@ def orientation_workspace(
 
     Samples phi in [-pi, pi) by phi_step, theta in [0, theta_max] by theta_step and sigma in
     [-pi, pi) by sigma_step (rad), and evaluates ``fn(p, R, *args)``.
+
+    Raises:
+        ValueError: naming the argument: fn not callable, p not a real (3,) array, a step not a
+        finite number > 0, theta_max not a finite number >= 0, chunk not an int >= 1.
     """
+    if not callable(fn):
+        raise ValueError(f"fn must be a callable fn(p, R, *args) -> bool, got {type(fn).__name__}")
+    steps = {}
     for name, v in (("phi_step", phi_step), ("theta_step", theta_step), ("sigma_step", sigma_step)):
-        if not v > 0:
+        steps[name] = _finite_number(v, name)
+        if not steps[name] > 0:
             raise ValueError(f"{name} must be positive (rad), got {v!r}")
-    p = np.asarray(p, float)
+    phi_step, theta_step, sigma_step = steps.values()
+    theta_max = _finite_number(theta_max, "theta_max")
+    if not theta_max >= 0:
+        raise ValueError(f"theta_max must be >= 0 (rad), got {theta_max!r}")
+    p = np.asarray(real_array(p, "p"), float)
     if p.shape != (3,):
         raise ValueError(f"p must have shape (3,), got {p.shape}")
+    if isinstance(chunk, bool) or not isinstance(chunk, int | np.integer) or chunk < 1:
+        raise ValueError(f"chunk must be a positive int, got {chunk!r}")
+    chunk = int(chunk)
     phis = -np.pi + phi_step * np.arange(int(np.ceil(2 * np.pi / phi_step - 1e-9)))
     thetas = grid_axes(0.0, theta_max, theta_step)
     sigmas = -np.pi + sigma_step * np.arange(int(np.ceil(2 * np.pi / sigma_step - 1e-9)))

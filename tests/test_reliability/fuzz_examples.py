@@ -995,6 +995,17 @@ def _al_fun(x):
     return jnp.sum((x - 1.0) ** 2), jnp.stack([x[0] - 0.5])
 
 
+_BOX = ((-0.3, 0.3), (-0.3, 0.3), (-0.3, 0.3))
+
+
+@functools.cache
+def _cow():
+    """The constant-orientation workspace of _pose_fn (a ball of radius 0.2) on a 5 cm grid."""
+    from jaxkin import workspace
+
+    return workspace.constant_orientation_workspace(_pose_fn, h=0.05, box=_BOX, enlarge=0)
+
+
 @functools.cache
 def _multistart():
     """A 2-start :func:`jaxkin.optimize.multistart` result (5 Adam steps on _loss)."""
@@ -1028,6 +1039,23 @@ MISC = {
     _WS + "evaluate": Fuzz(
         _ex(fn=_pose_fn, P=np.array([[0.1, 0.0, 0.0], [0.3, 0.0, 0.0]]), R=np.eye(3), chunk=4),
         positional=("fn", "P", "R"),
+    ),
+    _WS + "constant_orientation_workspace": Fuzz(
+        lambda: {"fn": _pose_fn, "R": np.eye(3), "h": 0.05, "box": _BOX, "enlarge": 1, "chunk": 64},
+        only=("R", "h", "box", "enlarge", "chunk"),
+    ),
+    _WS + "projection_measures": Fuzz(lambda: {"cow": _cow()}),
+    _WS + "orientation_workspace": Fuzz(
+        lambda: {
+            "fn": _pose_fn,
+            "p": np.array([0.1, 0.0, 0.05]),
+            "phi_step": 1.0,
+            "theta_step": 0.5,
+            "sigma_step": 1.0,
+            "theta_max": 1.0,
+            "chunk": 64,
+        },
+        only=("p", "phi_step", "theta_step", "sigma_step", "theta_max", "chunk"),
     ),
     _OP + "box": Fuzz(_ex(u=_V3, lo=-1.0, hi=2.0)),
     _OP + "unbox": Fuzz(_ex(x=np.array([0.1, 0.5, 1.5]), lo=-1.0, hi=2.0)),

@@ -12,7 +12,4 @@ PENDING = (
     "jaxkin.mechanisms.gait_chain.clinical.gait_from_c3d",
     "jaxkin.mechanisms.gait_chain.markers.read_subject_toml",
     "jaxkin.sweep.percentiles_from_sketch",
-    "jaxkin.workspace.constant_orientation_workspace",
-    "jaxkin.workspace.orientation_workspace",
-    "jaxkin.workspace.projection_measures",
 )

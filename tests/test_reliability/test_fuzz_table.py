@@ -773,3 +773,33 @@ def test_augmented_lagrangian_names_bad_arguments():
     # int params0 (was OverflowError: an int loss history cannot hold inf) now runs as floats
     r = optimize.augmented_lagrangian(fun, np.zeros(3, np.int32), opt, outer=2, inner=5)
     assert np.all(np.isfinite(np.asarray(r.params)))
+
+
+def test_workspace_sweeps_name_bad_arguments():
+    """The workspace sweeps were Pending (no example); their first fuzz run found 38 failures."""
+    from jaxkin import workspace
+
+    def fn(p, R):
+        return jnp.sum(p * p) < 0.045  # a ball of radius 0.212: nodes up to 0.2 inside
+
+    box = ((-0.3, 0.3), (-0.3, 0.3), (-0.3, 0.3))
+    cow = workspace.constant_orientation_workspace
+    with pytest.raises(ValueError, match="enlarge must be an int >= 0"):
+        cow(fn, h=0.05, box=box, enlarge=None)  # TypeError (None + 1)
+    with pytest.raises(ValueError, match="box must be finite"):
+        cow(fn, h=0.05, box=np.full((3, 2), np.nan))  # named lo (grid_axes' argument)
+    with pytest.raises(ValueError, match="R must be a real array"):
+        cow(fn, R="abc", h=0.05, box=box)
+    ow = workspace.orientation_workspace
+    p = np.array([0.1, 0.0, 0.05])
+    with pytest.raises(ValueError, match="phi_step must be a finite number"):
+        ow(fn, p, phi_step=np.inf)  # was "P is empty"
+    with pytest.raises(ValueError, match="theta_step must be a real array"):
+        ow(fn, p, theta_step=None)  # TypeError ('>' with None)
+    with pytest.raises(ValueError, match="theta_max must be a finite number"):
+        ow(fn, p, theta_max=np.nan)  # named hi (grid_axes' argument)
+    with pytest.raises(ValueError, match="cow must be a COWResult"):
+        workspace.projection_measures(None)  # AttributeError
+    res = cow(fn, h=0.05, box=box, enlarge=0)
+    m = workspace.projection_measures(res)  # on a 5 cm grid
+    assert m["x_extent_m"] == pytest.approx(0.45, abs=1e-12)  # nodes -0.2 .. 0.2, plus h
