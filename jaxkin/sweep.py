@@ -332,13 +332,44 @@ def percentiles_from_sketch(sketch, shape, lo, hi, percentiles, rel_accuracy) ->
     the order statistic of rank round(p/100 (n - 1)), clamped to the exact [lo, hi].
 
     Returns (len(percentiles), *shape); NaN where no finite value was seen.
+
+    Raises:
+        ValueError: naming the argument: a sketch that is not three equal-length 1-D integer
+        arrays (element, code, count) or their (3, K) stack, a shape that is not a tuple of ints >= 0, lo / hi that
+        are not real arrays broadcasting to it, percentiles / rel_accuracy as :func:`run`.
     """
+    from jaxkin.numerics import real_array
+
+    percentiles, rel_accuracy = _check_percentiles(percentiles, rel_accuracy)
+    if not isinstance(shape, tuple | list) or not all(
+        isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 0 for n in shape
+    ):
+        raise ValueError(f"shape must be a tuple of ints >= 0 (the output's shape), got {shape!r}")
+    shape = tuple(int(n) for n in shape)
+    bounds = {}
+    for name, v in (("lo", lo), ("hi", hi)):
+        v = np.asarray(real_array(v, name), np.float64)
+        try:
+            bounds[name] = np.broadcast_to(v, shape).reshape(-1)
+        except ValueError:
+            raise ValueError(f"{name} must broadcast to shape {shape}, got {v.shape}") from None
+    lo_f, hi_f = bounds["lo"], bounds["hi"]
+    parts = None
+    if isinstance(sketch, np.ndarray) and sketch.ndim == 2 and sketch.shape[0] == 3:
+        parts = list(sketch)  # the (3, K) array a sweep's reductions store
+    elif isinstance(sketch, tuple | list) and len(sketch) == 3:
+        parts = [np.asarray(x) for x in sketch]
+    if parts is None or any(
+        x.ndim != 1 or x.dtype.kind not in "iu" or x.shape != parts[0].shape for x in parts
+    ):
+        raise ValueError(
+            "sketch must be (element, code, count): three 1-D integer arrays of equal length "
+            f"or their (3, K) stack, got {type(sketch).__name__}"
+        )
+    elem, code, cnt = parts
     gamma = _sketch_gamma(rel_accuracy)
     size = int(np.prod(shape, dtype=np.int64))
-    lo_f = np.broadcast_to(np.asarray(lo, np.float64), shape).reshape(-1)
-    hi_f = np.broadcast_to(np.asarray(hi, np.float64), shape).reshape(-1)
     out = np.full((len(percentiles), size), np.nan)
-    elem, code, cnt = sketch
     for j in range(size):
         sel = elem == j
         c, n = code[sel], cnt[sel]
@@ -599,11 +630,21 @@ def _check_arguments(chunk, percentiles, rel_accuracy):
     """Raise ``ValueError`` naming the parameter for a bad chunk, percentile or accuracy."""
     if not isinstance(chunk, int) or chunk < 1:
         raise ValueError(f"chunk must be a positive integer, got {chunk!r}")
-    if not 2e-4 <= float(rel_accuracy) <= 0.5:
+    _check_percentiles(percentiles, rel_accuracy)
+
+
+def _check_percentiles(percentiles, rel_accuracy):
+    """``percentiles`` as a tuple of floats in [0, 100] and ``rel_accuracy`` as a float in
+    [2e-4, 0.5], else ``ValueError`` naming the parameter (None, strings, arrays included)."""
+    from jaxkin.numerics import real_array
+
+    ra = float(np.asarray(real_array(rel_accuracy, "rel_accuracy", ())))
+    if not 2e-4 <= ra <= 0.5:
         raise ValueError(f"rel_accuracy must lie in [2e-4, 0.5], got {rel_accuracy}")
-    for p in percentiles:
-        if not 0 <= p <= 100:
-            raise ValueError(f"percentiles must lie in [0, 100], got {p}")
+    pc = np.asarray(real_array(percentiles, "percentiles"), float)
+    if pc.ndim != 1 or not np.all((pc >= 0) & (pc <= 100)):
+        raise ValueError(f"percentiles must be a sequence of values in [0, 100], got {percentiles}")
+    return tuple(pc.tolist()), ra
 
 
 @dataclasses.dataclass(frozen=True)

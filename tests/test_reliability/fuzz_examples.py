@@ -995,6 +995,14 @@ def _al_fun(x):
     return jnp.sum((x - 1.0) ** 2), jnp.stack([x[0] - 0.5])
 
 
+def _sketch():
+    """A sweep sketch (element, code, count) of the values (1, 2 | 3, 4) for two elements."""
+    from jaxkin import sweep
+
+    code = sweep._sketch_codes(np.array([1.0, 2.0, 3.0, 4.0]), sweep._sketch_gamma(0.01))
+    return (np.array([0, 0, 1, 1]), code, np.ones(4, np.int64))
+
+
 _BOX = ((-0.3, 0.3), (-0.3, 0.3), (-0.3, 0.3))
 
 
@@ -1056,6 +1064,16 @@ MISC = {
             "chunk": 64,
         },
         only=("p", "phi_step", "theta_step", "sigma_step", "theta_max", "chunk"),
+    ),
+    "jaxkin.sweep.percentiles_from_sketch": Fuzz(
+        lambda: {
+            "sketch": _sketch(),
+            "shape": (2,),
+            "lo": np.array([1.0, 3.0]),
+            "hi": np.array([2.0, 4.0]),
+            "percentiles": (50.0, 100.0),
+            "rel_accuracy": 0.01,
+        }
     ),
     _OP + "box": Fuzz(_ex(u=_V3, lo=-1.0, hi=2.0)),
     _OP + "unbox": Fuzz(_ex(x=np.array([0.1, 0.5, 1.5]), lo=-1.0, hi=2.0)),

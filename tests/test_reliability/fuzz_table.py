@@ -200,7 +200,6 @@ _PENDING_REASONS = {
     "jaxkin.mechanisms.gait_chain.clinical.gait_from_c3d": "needs a C3D trial (reader_fuzz.py "
     "damages the files themselves)",
     "jaxkin.mechanisms.gait_chain.markers.read_subject_toml": "needs a TOML file",
-    "jaxkin.sweep.percentiles_from_sketch": "needs a sketch from a sweep's reductions",
 }
 
 

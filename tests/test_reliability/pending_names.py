@@ -11,5 +11,4 @@ PENDING = (
     "jaxkin.data_paths.external_dir",
     "jaxkin.mechanisms.gait_chain.clinical.gait_from_c3d",
     "jaxkin.mechanisms.gait_chain.markers.read_subject_toml",
-    "jaxkin.sweep.percentiles_from_sketch",
 )

@@ -803,3 +803,30 @@ def test_workspace_sweeps_name_bad_arguments():
     res = cow(fn, h=0.05, box=box, enlarge=0)
     m = workspace.projection_measures(res)  # on a 5 cm grid
     assert m["x_extent_m"] == pytest.approx(0.45, abs=1e-12)  # nodes -0.2 .. 0.2, plus h
+
+
+def test_percentiles_from_sketch_names_bad_arguments():
+    """percentiles_from_sketch was Pending (no example); its first fuzz run found 26 failures."""
+    from jaxkin import sweep
+
+    vals = np.array([1.0, 2.0, 3.0, 4.0])
+    code = sweep._sketch_codes(vals, sweep._sketch_gamma(0.01))
+    sk = (np.array([0, 0, 1, 1]), code, np.ones(4, np.int64))
+    lo, hi = np.array([1.0, 3.0]), np.array([2.0, 4.0])
+    f = sweep.percentiles_from_sketch
+    with pytest.raises(ValueError, match=r"sketch must be \(element, code, count\)"):
+        f(None, (2,), lo, hi, (50.0,), 0.01)  # TypeError: cannot unpack
+    with pytest.raises(ValueError, match=r"sketch must be \(element, code, count\)"):
+        f(tuple(x.astype(complex) for x in sk), (2,), lo, hi, (50.0,), 0.01)  # was NaN
+    with pytest.raises(ValueError, match="shape must be a tuple of ints"):
+        f(sk, None, lo, hi, (50.0,), 0.01)  # TypeError of int()
+    with pytest.raises(ValueError, match=r"hi must broadcast to shape \(2,\)"):
+        f(sk, (2,), lo, np.zeros(0), (50.0,), 0.01)
+    with pytest.raises(ValueError, match=r"percentiles must be a sequence of values in \[0, 100\]"):
+        f(sk, (2,), lo, hi, (np.nan,), 0.01)  # ValueError of int(NaN) not naming percentiles
+    with pytest.raises(ValueError, match="rel_accuracy must be a real array"):
+        f(sk, (2,), lo, hi, (50.0,), None)  # TypeError (1 + None)
+    # the (3, K) stack a sweep stores and the tuple give the same, within rel_accuracy
+    P = f(np.stack(sk), (2,), lo, hi, (0.0, 100.0), 0.01)
+    np.testing.assert_allclose(P, [[1.0, 3.0], [2.0, 4.0]], rtol=0.01)
+    np.testing.assert_array_equal(P, f(sk, (2,), lo, hi, (0.0, 100.0), 0.01))
