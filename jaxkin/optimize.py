@@ -205,7 +205,23 @@ def multistart(
 
     ``vmap`` of :func:`minimize`: one compiled loop updates every start at once, so the
     ``history`` field is (n_starts, steps). ``progress`` and ``nonfinite`` as in :func:`minimize`.
+
+    Raises:
+        ValueError: naming ``starts``: None, a leaf that is not a real array, or leaves without
+        a common leading start axis of size >= 1; as :func:`minimize` for the others.
     """
+    leaves = jax.tree_util.tree_leaves(starts)
+    if starts is None or not leaves:
+        raise ValueError(
+            f"starts must be a pytree of real arrays with a start axis, got {starts!r}"
+        )
+    starts = jax.tree_util.tree_map(lambda x: real_array(x, "starts"), starts)
+    n = {jnp.shape(x)[0] if jnp.ndim(x) else None for x in jax.tree_util.tree_leaves(starts)}
+    if len(n) != 1 or None in n or 0 in n:
+        raise ValueError(
+            "starts must have one leading start axis of size >= 1 on every leaf, got leading "
+            f"sizes {sorted(n, key=str)}"
+        )
     return jax.vmap(
         lambda p: minimize(loss_fn, p, optimizer, steps, progress=progress, nonfinite=nonfinite)
     )(starts)
@@ -213,6 +229,11 @@ def multistart(
 
 def best_of(result: OptResult):
     """(params, loss, index) of the best start of a :func:`multistart` result."""
+    if not isinstance(result, OptResult) or jnp.ndim(result.best_loss) != 1:
+        raise ValueError(
+            f"result must be a multistart OptResult (best_loss of shape (n_starts,)), got "
+            f"{type(result).__name__}"
+        )
     losses = jnp.where(jnp.isfinite(result.best_loss), result.best_loss, jnp.inf)
     k = jnp.argmin(losses)
     return jax.tree_util.tree_map(lambda x: x[k], result.best_params), losses[k], k
@@ -424,24 +445,55 @@ def augmented_lagrangian(
         :class:`ALResult`.
 
     Raises:
-        ValueError: outer or inner < 1, mu0 <= 0, mu_growth < 1, c not 1-D.
+        ValueError: naming the argument: outer or inner not an int >= 1, mu0 or mu_max not a
+        positive scalar, mu_growth not a scalar >= 1, tol or gtol not a scalar >= 0 (the values
+        are checked where concrete), params0 None or not a pytree of real arrays, a fun that
+        fails on params0 or does not return (f (), c (m,)), lam0 not (m,).
 
     References:
         Nocedal and Wright (2006), section 17.4 and framework 17.3.
     """
-    if int(outer) < 1 or int(inner) < 1:
-        raise ValueError(f"outer and inner must be >= 1, got outer={outer}, inner={inner}")
-    if not mu0 > 0:
-        raise ValueError(f"mu0 must be positive, got {mu0}")
-    if not mu_growth >= 1:
-        raise ValueError(f"mu_growth must be >= 1, got {mu_growth}")
-    shapes = jax.eval_shape(fun, params0)
-    if len(shapes) != 2 or len(shapes[1].shape) != 1:
-        raise ValueError("fun must return (f (), c (m,)) with a 1-D constraint array c")
+    for name, n in (("outer", outer), ("inner", inner)):
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"{name} must be an int >= 1, got {n!r}")
+    mu0, mu_max = _positive("mu0", mu0), _positive("mu_max", mu_max)
+    mu_growth, tol, gtol = (
+        real_array(v, k, ()) for k, v in (("mu_growth", mu_growth), ("tol", tol), ("gtol", gtol))
+    )
+    for name, v, lo in (("mu_growth", mu_growth, 1.0), ("tol", tol, 0.0), ("gtol", gtol, 0.0)):
+        vc = concrete(v, float)
+        if vc is not None and not vc >= lo:  # NaN fails too
+            raise ValueError(f"{name} must be >= {lo:g}, got {float(vc)!r}")
+    if params0 is None or not jax.tree_util.tree_leaves(params0):
+        raise ValueError(f"params0 must be a pytree of real arrays, got {params0!r}")
+    params0 = jax.tree_util.tree_map(lambda x: real_array(x, "params0"), params0)
+    shape_of = jax.tree_util.tree_map(lambda x: tuple(x.shape), params0)
+    try:
+        shapes = jax.eval_shape(fun, params0)  # trace time, no evaluation
+    except (TypeError, IndexError, ValueError) as e:
+        raise ValueError(
+            f"fun(params0) fails for params0 of shape {shape_of} (check params0): "
+            f"{type(e).__name__}: {str(e)[:300]}"
+        ) from e
+    if (
+        not isinstance(shapes, tuple | list)
+        or len(shapes) != 2
+        or len(getattr(shapes[1], "shape", ())) != 1
+    ):
+        raise ValueError(
+            "fun must return (f (), c (m,)) with a 1-D constraint array c, got "
+            f"{jax.tree_util.tree_map(lambda x: x.shape, shapes)} for params0 of shape {shape_of}"
+        )
     dt = hist_dtype(params0)
     m = shapes[1].shape[0]
-    lam = jnp.zeros((m,), dt) if lam0 is None else jnp.asarray(lam0, dt)
-    mu = jnp.asarray(mu0, dt)
+    if lam0 is None:
+        lam = jnp.zeros((m,), dt)
+    else:
+        lam = real_array(lam0, "lam0").astype(dt)
+        if lam.shape != (m,):
+            raise ValueError(f"lam0 must have shape ({m},) (one per constraint), got {lam.shape}")
+    mu = mu0.astype(dt)
+    mu_growth, mu_max, tol, gtol = (v.astype(dt) for v in (mu_growth, mu_max, tol, gtol))
 
     if nonfinite not in NONFINITE:
         raise ValueError(f"nonfinite must be one of {NONFINITE}, got {nonfinite!r}")

@@ -980,6 +980,48 @@ def _opt():
     return optax.adam(0.1)
 
 
+@functools.cache
+def _spline():
+    """A cubic smoothing-spline fit of (_TS, _YS) (the dict of jaxkin.smoothing.spline_fit)."""
+    from jaxkin import smoothing
+
+    return smoothing.spline_fit(_TS, _YS, 1e-6, order=3)
+
+
+def _al_fun(x):
+    """min |x - 1|^2 subject to x_0 <= 0.5 (for jaxkin.optimize.augmented_lagrangian)."""
+    import jax.numpy as jnp
+
+    return jnp.sum((x - 1.0) ** 2), jnp.stack([x[0] - 0.5])
+
+
+def _sketch():
+    """A sweep sketch (element, code, count) of the values (1, 2 | 3, 4) for two elements."""
+    from jaxkin import sweep
+
+    code = sweep._sketch_codes(np.array([1.0, 2.0, 3.0, 4.0]), sweep._sketch_gamma(0.01))
+    return (np.array([0, 0, 1, 1]), code, np.ones(4, np.int64))
+
+
+_BOX = ((-0.3, 0.3), (-0.3, 0.3), (-0.3, 0.3))
+
+
+@functools.cache
+def _cow():
+    """The constant-orientation workspace of _pose_fn (a ball of radius 0.2) on a 5 cm grid."""
+    from jaxkin import workspace
+
+    return workspace.constant_orientation_workspace(_pose_fn, h=0.05, box=_BOX, enlarge=0)
+
+
+@functools.cache
+def _multistart():
+    """A 2-start :func:`jaxkin.optimize.multistart` result (5 Adam steps on _loss)."""
+    from jaxkin import optimize
+
+    return optimize.multistart(_loss, np.stack([_V3, -_V3]), _opt(), 5)
+
+
 _SM2 = "jaxkin.smoothing."
 _WS = "jaxkin.workspace."
 _OP = "jaxkin.optimize."
@@ -990,6 +1032,9 @@ MISC = {
     _SM2 + "smooth": Fuzz(_ex(t=_TS, y=_YS, fc_hz=6.0, order=5), only=("t", "y", "fc_hz", "order")),
     _SM2 + "smoothing_operators": Fuzz(_ex(t=_TS, fc_hz=6.0, order=3)),
     _SM2 + "spline_fit": Fuzz(_ex(t=_TS, y=_YS, p=1e-6, order=3)),
+    _SM2 + "spline_evaluate": Fuzz(
+        lambda: {"fit": _spline(), "x": np.linspace(0.1, 0.9, 7), "nder": 2}
+    ),
     _WS + "grid_axes": Fuzz(_ex(lo=-0.1, hi=0.1, h=0.05)),
     _WS + "tilt_torsion_matrix": Fuzz(_ex(phi=0.3, theta=0.4, sigma=-0.2)),
     _WS + "matrix_to_tilt_torsion": Fuzz(_ex(R=_R)),
@@ -1003,6 +1048,33 @@ MISC = {
         _ex(fn=_pose_fn, P=np.array([[0.1, 0.0, 0.0], [0.3, 0.0, 0.0]]), R=np.eye(3), chunk=4),
         positional=("fn", "P", "R"),
     ),
+    _WS + "constant_orientation_workspace": Fuzz(
+        lambda: {"fn": _pose_fn, "R": np.eye(3), "h": 0.05, "box": _BOX, "enlarge": 1, "chunk": 64},
+        only=("R", "h", "box", "enlarge", "chunk"),
+    ),
+    _WS + "projection_measures": Fuzz(lambda: {"cow": _cow()}),
+    _WS + "orientation_workspace": Fuzz(
+        lambda: {
+            "fn": _pose_fn,
+            "p": np.array([0.1, 0.0, 0.05]),
+            "phi_step": 1.0,
+            "theta_step": 0.5,
+            "sigma_step": 1.0,
+            "theta_max": 1.0,
+            "chunk": 64,
+        },
+        only=("p", "phi_step", "theta_step", "sigma_step", "theta_max", "chunk"),
+    ),
+    "jaxkin.sweep.percentiles_from_sketch": Fuzz(
+        lambda: {
+            "sketch": _sketch(),
+            "shape": (2,),
+            "lo": np.array([1.0, 3.0]),
+            "hi": np.array([2.0, 4.0]),
+            "percentiles": (50.0, 100.0),
+            "rel_accuracy": 0.01,
+        }
+    ),
     _OP + "box": Fuzz(_ex(u=_V3, lo=-1.0, hi=2.0)),
     _OP + "unbox": Fuzz(_ex(x=np.array([0.1, 0.5, 1.5]), lo=-1.0, hi=2.0)),
     _OP + "hinge_penalty": Fuzz(_ex(x=_V3, bound=0.1, weight=2.0, upper=True)),
@@ -1012,6 +1084,31 @@ MISC = {
     _OP + "minimize": Fuzz(
         lambda: {"loss_fn": _loss, "params0": _V3, "optimizer": _opt(), "steps": 5},
         only=("params0", "steps"),
+    ),
+    _OP + "multistart": Fuzz(
+        lambda: {
+            "loss_fn": _loss,
+            "starts": np.stack([_V3, -_V3]),
+            "optimizer": _opt(),
+            "steps": 5,
+        },
+        only=("starts", "steps"),
+    ),
+    _OP + "best_of": Fuzz(lambda: {"result": _multistart()}),
+    _OP + "augmented_lagrangian": Fuzz(
+        lambda: {
+            "fun": _al_fun,
+            "params0": _V3,
+            "optimizer": _opt(),
+            "outer": 2,
+            "inner": 5,
+            "mu0": 10.0,
+            "mu_growth": 4.0,
+            "mu_max": 1e6,
+            "tol": 1e-3,
+            "gtol": 1e-2,
+        },
+        only=("params0", "outer", "inner", "mu0", "mu_growth", "mu_max", "tol", "gtol"),
     ),
     "jaxkin.testing.random_rotation": Fuzz(lambda: {"rng": np.random.default_rng(0)}),
     "jaxkin.testing.random_tree": Fuzz(_ex(seed=3, nb=4, p_prismatic=0.25, chain=False)),
@@ -1049,6 +1146,7 @@ _HEAVY = (
     "jaxkin.mechanisms.redundant_arm.size_actuators",
     "jaxkin.mechanisms.spherical_module.fk",
     "jaxkin.smoothing.smoothing_operators",
+    "jaxkin.smoothing.spline_evaluate",
     "zmp.landing.metrics",
     "zmp.landing.simulate",
     "zmp.landing.squat",
@@ -1057,46 +1155,26 @@ _HEAVY = (
 _NAN_OK = {
     "zmp.landing.simulate": ("grf", "cop", "x_zmp", "phi_x", "x_msp", "x_bsr", "impulse_history"),
 }
+# documented +inf with a flag (jaxkin.capacity.CapacityResult: ``value`` is +inf where
+# ``bounded`` is False, ``per_actuator[n]`` where ``binds[n]`` is False: no task load reaches an
+# actuator, e.g. the all-zero G_Au / I_Au that the int-dtype mutation rounds the example to)
+_CAP_FLAGS = (("value", "bounded"), ("per_actuator", "binds"))
+_FLAGGED = {
+    _CP + "load_capacity": _CAP_FLAGS,
+    _CP + "acceleration_capacity": _CAP_FLAGS,
+    _CP + "velocity_capacity": _CAP_FLAGS,
+}
 EXAMPLES = {
-    k: dataclasses.replace(e, heavy=k in _HEAVY, nan_ok=_NAN_OK.get(k, ()))
+    k: dataclasses.replace(
+        e, heavy=k in _HEAVY, nan_ok=_NAN_OK.get(k, ()), flagged=_FLAGGED.get(k, ())
+    )
     for k, e in EXAMPLES.items()
 }
 
 # examples whose fuzz inputs still fail (count of failing mutations in the full run of this
 # round; the library's entry checks are not written yet): listed in pending_names.PENDING, so the
-# table keeps them Pending until their functions are fixed (then delete the line here and there)
-TODO_FAILURES = {
-    "jaxkin.capacity.acceleration_capacity": 1,
-    "jaxkin.capacity.load_capacity": 1,
-    "jaxkin.capacity.zonogon_load_capacity": 1,
-    "jaxkin.closure.newton": 5,
-    "jaxkin.closure.newton_solve": 6,
-    "jaxkin.closure.solve": 4,
-    "jaxkin.kic.closure_kic": 4,
-    "jaxkin.kic.implicit": 3,
-    "jaxkin.mechanisms.gait_chain.design.check_shape": 2,
-    "jaxkin.mechanisms.gait_chain.design.design_from_geometry": 4,
-    "jaxkin.mechanisms.gait_chain.design.design_from_segment_params": 17,
-    "jaxkin.mechanisms.gait_chain.design.mirror_y": 3,
-    "jaxkin.mechanisms.gait_chain.dynamics.anatomical": 2,
-    "jaxkin.mechanisms.gait_chain.dynamics.chain_frames": 3,
-    "jaxkin.mechanisms.gait_chain.dynamics.inverse_dynamics": 13,
-    "jaxkin.mechanisms.gait_chain.dynamics.inverse_dynamics_sample": 13,
-    "jaxkin.mechanisms.gait_chain.dynamics.inverse_dynamics_tree_sample": 13,
-    "jaxkin.mechanisms.gait_chain.dynamics.joint_loads": 20,
-    "jaxkin.mechanisms.gait_chain.dynamics.joint_loads_sample": 13,
-    "jaxkin.mechanisms.gait_chain.dynamics.mirror_state": 14,
-    "jaxkin.mechanisms.gait_chain.events.gait_events": 5,
-    "jaxkin.mechanisms.gait_chain.events.normalize_cycle": 17,
-    "jaxkin.mechanisms.gait_chain.events.rotate_about_z": 10,
-    "jaxkin.mechanisms.gait_chain.events.zeni_events": 3,
-    "jaxkin.mechanisms.gait_chain.frames.design_from_static": 5,
-    "jaxkin.mechanisms.gait_chain.frames.segments_from_landmarks": 29,
-    "jaxkin.mechanisms.gait_chain.plates.cop_in_foot": 5,
-    "jaxkin.mechanisms.gait_chain.plates.ground_to_plate": 14,
-    "jaxkin.mechanisms.gait_chain.plates.ground_wrench": 7,
-    "jaxkin.mechanisms.gait_chain.plates.plate_series_to_ground": 8,
-    "jaxkin.mechanisms.gait_chain.plates.plate_to_ground": 15,
-    "jaxkin.mechanisms.haptic_rivals.jacobian_ik": 1,
-    "zmp.landing.squat": 24,
-}
+# table keeps them Pending until their functions are fixed (then delete the line here and there).
+# Empty since issue 17's third round (the 33 once listed are fuzzed: regressions in
+# test_fuzz_table.py::test_gait_dynamics_plates_events_design_name_bad_inputs and
+# ::test_squat_closure_capacity_rival_findings).
+TODO_FAILURES: dict = {}

@@ -46,7 +46,13 @@ def test_valid_examples_give_finite_results():
     for key in _FAST:
         e = TABLE[key]
         out = classify(
-            _FUNCS[key], e.example(), "-", True, positional=e.positional, nan_ok=e.nan_ok
+            _FUNCS[key],
+            e.example(),
+            "-",
+            True,
+            positional=e.positional,
+            nan_ok=e.nan_ok,
+            flagged=e.flagged,
         )
         assert out == "finite", (key, out)
 
@@ -71,6 +77,7 @@ def test_bad_input_is_finite_or_named(key, data):
         positional=entry.positional,
         alias=entry.alias,
         nan_ok=entry.nan_ok,
+        flagged=entry.flagged,
     )
     if out.startswith("FAIL"):
         assert failure_key(key, arg, label) in KNOWN_FAILURES, out
@@ -549,3 +556,277 @@ def test_gait_and_spline_degenerate_inputs():
     seg = {k: np.eye(3) for k in ("R_UB", "R_TH", "R_SH", "R_FT")} | {"O_UB": np.zeros(3)}
     with pytest.raises(ValueError, match="batched must be True or False"):
         frames.check_segments(seg, batched=None)
+
+
+def test_gait_dynamics_plates_events_design_name_bad_inputs():
+    """Issue 17, the gait_chain entries once in fuzz_examples.TODO_FAILURES: each input below
+    failed (the fuzzer's label and the old error in the comment); now a ValueError names it."""
+    from jaxkin.mechanisms.gait_chain import design as gd
+    from jaxkin.mechanisms.gait_chain import dynamics as gy
+    from jaxkin.mechanisms.gait_chain import events, frames, plates
+
+    d = gd.design_from_geometry()
+    with pytest.raises(ValueError, match="x must be a real array"):
+        gd.check_shape("abc", (3,), "x")  # string: TypeError of jnp.asarray
+    with pytest.raises(ValueError, match=r"v must be a point or vector of shape \(\.\.\., 3\)"):
+        gd.mirror_y(np.zeros(2))  # one element short: TypeError (mul)
+    with pytest.raises(ValueError, match="height must be a real array"):
+        gd.design_from_geometry(height=None)  # ValueError of jnp.array not naming height
+    seg_args = dict(
+        masses=np.array([7.0, 3.2, 1.0]),
+        com_fracs=np.array([0.43, 0.43, 0.5]),
+        inertias=np.array([0.1, 0.04, 0.004]),
+        p_knee=np.array([0.0, 0.0, -0.4]),
+        p_ankle=np.array([0.0, 0.0, -0.4]),
+        p_toe=np.array([0.15, 0.0, -0.05]),
+    )
+    with pytest.raises(ValueError, match="masses must be > 0"):
+        gd.design_from_segment_params(**{**seg_args, "masses": -seg_args["masses"]})  # NaN rho
+    with pytest.raises(ValueError, match="inertias must be >= 0"):
+        gd.design_from_segment_params(**{**seg_args, "inertias": -seg_args["inertias"] - 1})
+    with pytest.raises(ValueError, match="p_knee must be a nonzero"):  # int dtype: rounds to 0
+        gd.design_from_segment_params(**{**seg_args, "p_knee": np.zeros(3, np.int32)})
+    with pytest.raises(ValueError, match="p_toe must be a real array"):
+        gd.design_from_segment_params(**{**seg_args, "p_toe": None})  # was NaN (norm of None)
+    with pytest.raises(ValueError, match=r"body_mass must have shape \(\)"):
+        gd.design_from_segment_params(**seg_args, body_mass=np.ones(2))  # TypeError of float()
+    q = np.array([0.1, 0.0, 0.9, 0.05, -0.02, 0.1, 0.3, 0.05, -0.1, -0.5, 0, 0, 0.2, 0.05, 0.1])
+    g, c = np.array([10.0, -5.0, 600.0]), np.array([0.1, 0.05, 0.0])
+    with pytest.raises(ValueError, match="qd must be a real array"):
+        gy.inverse_dynamics_sample(d, q, "abc", q, g, c)  # string: TypeError of jnp.asarray
+    with pytest.raises(ValueError, match="x must be a real array"):
+        gy.anatomical(None)
+    with pytest.raises(ValueError, match="grf must have a last axis of 3"):
+        gy.mirror_state(q, g[:2], c, 0.1)  # TypeError (mul)
+    qs = np.stack([q] * 4)
+    with pytest.raises(ValueError, match=r"cop must have shape \(4, 3\)"):
+        gy.joint_loads(d, qs, qs, qs, np.stack([g] * 4), np.zeros((4, 2)))  # error inside vmap
+    with pytest.raises(ValueError, match="design must be a gait_chain Design"):
+        gy.inverse_dynamics(None, qs, qs, qs, np.stack([g] * 4), np.stack([c] * 4))
+    with pytest.raises(ValueError, match=r"surface must have shape \(\)"):
+        plates.plate_to_ground(-g, np.zeros(3), surface=np.zeros(2))  # stack error
+    with pytest.raises(ValueError, match="threshold must be a real array"):
+        plates.plate_series_to_ground(-np.stack([g] * 3), np.zeros((3, 3)), threshold=None)
+    with pytest.raises(ValueError, match=r"free_moment must have shape \(\)"):
+        plates.ground_to_plate(g, c, np.zeros(2))  # TypeError (mul)
+    with pytest.raises(ValueError, match="design must be a gait_chain Design"):
+        plates.ground_wrench(None, g, c)  # AttributeError
+    with pytest.raises(ValueError, match="n must be an int >= 2"):
+        events.normalize_cycle(np.linspace(0, 1, 5), np.ones(5), 0.1, 0.9, n=np.nan)
+    with pytest.raises(ValueError, match="t_start must be a real array"):
+        events.normalize_cycle(np.linspace(0, 1, 5), np.ones(5), None, 0.9)  # TypeError float()
+    with pytest.raises(ValueError, match="threshold must be a real array"):
+        events.gait_events(np.linspace(0, 1, 5), np.ones(5), threshold="abc")  # UFuncTypeError
+    with pytest.raises(ValueError, match="toe_x must be a real array"):
+        events.zeni_events(np.linspace(0, 1, 5), np.ones(5), "abc", np.ones(5))
+    with pytest.raises(ValueError, match=r"grf must have shape \(\.\.\., 3\)"):
+        events.rotate_about_z(np.pi, None, np.zeros((4, 2)))  # dot_general TypeError
+    with pytest.raises(ValueError, match="angle must be a real array"):
+        events.rotate_about_z(np.ones(2))  # concatenate TypeError
+    P = np.tile([0.0, 0.1, 0.9], (4, 1))
+    with pytest.raises(ValueError, match="KJC must be a real array"):  # was named D
+        frames.segments_from_landmarks(P, np.stack([np.eye(3)] * 4), P, None, P, P, P)
+    with pytest.raises(ValueError, match="TOE must have the shape of O_UB"):
+        frames.segments_from_landmarks(P, np.stack([np.eye(3)] * 4), P, P, P, P[None], P)
+    # the checks keep valid input valid: a turn by pi about z maps (x, y, z) -> (-x, -y, z)
+    _, g2, c2, _ = events.rotate_about_z(np.pi, None, g, c)
+    np.testing.assert_allclose(np.asarray(g2), [-10.0, 5.0, 600.0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(c2), [-0.1, -0.05, 0.0], rtol=0, atol=1e-12)
+
+
+def test_squat_closure_capacity_rival_findings():
+    """Issue 17, the rest of fuzz_examples.TODO_FAILURES (the fuzzer's label in each comment)."""
+    from jaxkin import capacity, closure, kic
+    from jaxkin.mechanisms import haptic_rivals as hr
+    from jaxkin.mechanisms import landing_body as lb
+    from zmp import landing
+
+    d = lb.Design.paper()
+    phi = np.asarray(lb.q_to_ankle_chain(np.asarray(lb.posture(d, "bent"))))
+    with pytest.raises(ValueError, match="design must be a landing_body.Design"):
+        landing.squat(None, phi)  # None: AttributeError (astype)
+    with pytest.raises(ValueError, match="depth must be a real array"):
+        landing.squat(d, phi, depth=None)  # None: TypeError (unary -)
+    with pytest.raises(ValueError, match="down_time must be > 0"):
+        landing.squat(d, phi, down_time=0)  # int dtype (0.5 -> 0): named T, not down_time
+    with pytest.raises(ValueError, match="steps must be 2 positive integers"):
+        landing.squat(d, phi, steps=(20,))  # one element short: IndexError
+    with pytest.raises(ValueError, match="phi0 must be a real array"):
+        landing.squat(d, "abc")
+
+    def res(q, x, params):
+        return jnp.stack([x[0] - params * jnp.sin(q[0]) - 0.1 * x[0] ** 3])
+
+    q, x0 = np.array([0.4]), np.zeros(1)
+    with pytest.raises(ValueError, match="params must be None or a pytree of real numeric"):
+        closure.newton(res, q, x0, "abc")  # string: TypeError inside the residual
+    with pytest.raises(ValueError, match="params must be None or a pytree of real numeric"):
+        closure.newton_solve(res, q, x0, 0.5 + 1j, 8)  # complex: named A (the step's matrix)
+    with pytest.raises(ValueError, match=r"residual must return shape \(1,\).*params \(2,\)"):
+        closure.newton_solve(res, q, x0, np.ones(2), 8)  # extra batch axis: dot_general error
+    with pytest.raises(ValueError, match=r"residual\(q, x0, params\) fails for q \(0,\)"):
+        closure.newton(res, np.zeros(0), x0, 0.5)  # empty q: IndexError inside the residual
+    chain = closure.ClosedChain(res, n_q=1, n_x=1)
+    with pytest.raises(ValueError, match="params must be None or a pytree of real numeric"):
+        closure.solve(chain, q, "abc")
+    with pytest.raises(ValueError, match=r"residual must return shape \(1,\).*params \(0,\)"):
+        kic.implicit(res, q, np.array([0.2]), np.zeros(0))  # empty: jacfwd shape error
+    x = closure.newton(res, q, x0, 0.5).x  # the checks keep valid input valid
+    np.testing.assert_allclose(float(res(q, x, 0.5)[0]), 0.0, rtol=0, atol=1e-12)
+
+    # capacity: an all-zero G_Au / I_Au (the int-dtype mutation) is +inf by design, now flagged
+    tg, lim = np.array([100.0, -50.0, 20.0, 10.0]), np.full(4, 3000.0)
+    r = capacity.load_capacity(np.zeros((2, 4)), tg, lim)
+    assert np.isposinf(float(r.value)) and not bool(r.bounded)
+    assert not np.any(np.asarray(r.binds)) and np.all(np.isposinf(np.asarray(r.per_actuator)))
+    G = np.array([[0.5, -0.2, 0.3, 0.1], [0.1, 0.4, -0.2, 0.3]])
+    r = capacity.acceleration_capacity(G.T, tg, lim)
+    assert bool(r.bounded) and np.all(np.asarray(r.binds)) and np.isfinite(float(r.value))
+    G[:, 1] = 0.0  # actuator 1 never binds: its +inf is flagged, the index stays finite
+    r = capacity.load_capacity(G, tg, lim)
+    assert bool(r.bounded) and np.asarray(r.binds).tolist() == [True, False, True, True]
+    # the zonogon of all-zero generators is the point {0}: inradius 0 (was +inf)
+    v, n = capacity.zonogon_load_capacity(np.zeros((4, 2)), -lim, lim)
+    assert float(v) == 0.0 and np.all(np.isfinite(np.asarray(n)))
+
+    # rival Jacobian by the IK at an unreachable pose (p rounded to 0): zeros and a flag, not NaN
+    dr = hr.Design()
+    p, R = hr.reference_pose(dr)
+    J0, ok0 = hr.jacobian_ik(dr, np.zeros(3), np.asarray(R))
+    assert not bool(ok0) and np.all(np.asarray(J0) == 0.0)
+    g = jax.grad(lambda z: jnp.sum(hr.jacobian_ik(dr, jnp.stack([0 * z, 0 * z, z]), R)[0]))
+    assert np.isfinite(float(g(0.0)))  # the double where keeps the NaN out of the gradient
+    J1, ok1 = hr.jacobian_ik(dr, p, R)
+    J = np.asarray(hr.jacobian(dr, p, R))
+    assert bool(ok1)
+    np.testing.assert_allclose(np.asarray(J1), J, rtol=0, atol=1e-9 * np.abs(J).max())
+
+
+def test_spline_evaluate_names_bad_arguments():
+    """spline_evaluate was Pending (no example); its first fuzz run found these."""
+    from jaxkin import smoothing
+
+    t = np.linspace(0.0, 1.0, 12)
+    fit = smoothing.spline_fit(t, np.sin(t), 1e-6, order=3)
+    x = np.linspace(0.1, 0.9, 5)
+    with pytest.raises(ValueError, match="fit must be the dict returned by spline_fit"):
+        smoothing.spline_evaluate(None, x)  # TypeError: not subscriptable
+    with pytest.raises(ValueError, match="x must be a real array"):
+        smoothing.spline_evaluate(fit, "abc")  # ValueError of jnp.asarray not naming x
+    with pytest.raises(ValueError, match=r"nder must be an int in 0\.\.3"):
+        smoothing.spline_evaluate(fit, x, None)  # TypeError ('<=' with None)
+    with pytest.raises(ValueError, match=r"nder must be an int in 0\.\.3"):
+        smoothing.spline_evaluate(fit, x, np.array([2, 2]))  # ambiguous truth value
+    s, ds = smoothing.spline_evaluate(fit, x, np.int32(1))  # a numpy int is an int
+    np.testing.assert_allclose(np.asarray(s), np.sin(x), rtol=0, atol=1e-3)
+    np.testing.assert_allclose(np.asarray(ds), np.cos(x), rtol=0, atol=2e-2)
+
+
+def test_multistart_and_best_of_name_bad_arguments():
+    """multistart / best_of were Pending (no example); their first fuzz run found these."""
+    import optax
+
+    from jaxkin import optimize
+
+    def loss(x):
+        return jnp.sum((x - 1.0) ** 2)
+
+    with pytest.raises(ValueError, match="starts must be a pytree of real arrays"):
+        optimize.multistart(loss, None, optax.adam(0.1), 5)  # vmap's own ValueError
+    with pytest.raises(ValueError, match="starts must be a real array"):
+        optimize.multistart(loss, "abc", optax.adam(0.1), 5)  # TypeError (not a JAX type)
+    with pytest.raises(ValueError, match="starts must have one leading start axis"):
+        optimize.multistart(loss, {"a": np.zeros((2, 3)), "b": np.zeros((3, 3))}, optax.adam(0.1))
+    with pytest.raises(ValueError, match="result must be a multistart OptResult"):
+        optimize.best_of(None)  # AttributeError
+    r = optimize.multistart(loss, np.stack([np.zeros(3), np.full(3, 0.9)]), optax.adam(0.1), 5)
+    _, best, k = optimize.best_of(r)
+    assert int(k) == 1 and float(best) == float(np.min(np.asarray(r.best_loss)))
+
+
+def test_augmented_lagrangian_names_bad_arguments():
+    """augmented_lagrangian was Pending (no example); its first fuzz run found these (39)."""
+    import optax
+
+    from jaxkin import optimize
+
+    def fun(x):
+        return jnp.sum((x - 1.0) ** 2), jnp.stack([x[0] - 0.5])
+
+    x0, opt = np.array([0.3, -0.2, 0.5]), optax.adam(0.1)
+    with pytest.raises(ValueError, match="outer must be an int >= 1"):
+        optimize.augmented_lagrangian(fun, x0, opt, outer=None)  # TypeError of int()
+    with pytest.raises(ValueError, match="inner must be an int >= 1"):
+        optimize.augmented_lagrangian(fun, x0, opt, inner=np.inf)  # OverflowError
+    with pytest.raises(ValueError, match="mu_max must be a real array"):
+        optimize.augmented_lagrangian(fun, x0, opt, mu_max="abc")  # TypeError (minimum)
+    with pytest.raises(ValueError, match="mu_growth must be a real array"):
+        optimize.augmented_lagrangian(fun, x0, opt, mu_growth=np.ones(2))  # truth value
+    with pytest.raises(ValueError, match="tol must be a real array"):
+        optimize.augmented_lagrangian(fun, x0, opt, tol=None)  # TypeError in the scan
+    with pytest.raises(ValueError, match="params0 must be a pytree of real arrays"):
+        optimize.augmented_lagrangian(fun, None, opt)
+    with pytest.raises(ValueError, match=r"fun\(params0\) fails for params0 of shape \(0,\)"):
+        optimize.augmented_lagrangian(fun, np.zeros(0), opt)  # IndexError inside fun
+    with pytest.raises(ValueError, match="lam0 must have shape"):
+        optimize.augmented_lagrangian(fun, x0, opt, lam0=np.zeros(2))
+    # int params0 (was OverflowError: an int loss history cannot hold inf) now runs as floats
+    r = optimize.augmented_lagrangian(fun, np.zeros(3, np.int32), opt, outer=2, inner=5)
+    assert np.all(np.isfinite(np.asarray(r.params)))
+
+
+def test_workspace_sweeps_name_bad_arguments():
+    """The workspace sweeps were Pending (no example); their first fuzz run found 38 failures."""
+    from jaxkin import workspace
+
+    def fn(p, R):
+        return jnp.sum(p * p) < 0.045  # a ball of radius 0.212: nodes up to 0.2 inside
+
+    box = ((-0.3, 0.3), (-0.3, 0.3), (-0.3, 0.3))
+    cow = workspace.constant_orientation_workspace
+    with pytest.raises(ValueError, match="enlarge must be an int >= 0"):
+        cow(fn, h=0.05, box=box, enlarge=None)  # TypeError (None + 1)
+    with pytest.raises(ValueError, match="box must be finite"):
+        cow(fn, h=0.05, box=np.full((3, 2), np.nan))  # named lo (grid_axes' argument)
+    with pytest.raises(ValueError, match="R must be a real array"):
+        cow(fn, R="abc", h=0.05, box=box)
+    ow = workspace.orientation_workspace
+    p = np.array([0.1, 0.0, 0.05])
+    with pytest.raises(ValueError, match="phi_step must be a finite number"):
+        ow(fn, p, phi_step=np.inf)  # was "P is empty"
+    with pytest.raises(ValueError, match="theta_step must be a real array"):
+        ow(fn, p, theta_step=None)  # TypeError ('>' with None)
+    with pytest.raises(ValueError, match="theta_max must be a finite number"):
+        ow(fn, p, theta_max=np.nan)  # named hi (grid_axes' argument)
+    with pytest.raises(ValueError, match="cow must be a COWResult"):
+        workspace.projection_measures(None)  # AttributeError
+    res = cow(fn, h=0.05, box=box, enlarge=0)
+    m = workspace.projection_measures(res)  # on a 5 cm grid
+    assert m["x_extent_m"] == pytest.approx(0.45, abs=1e-12)  # nodes -0.2 .. 0.2, plus h
+
+
+def test_percentiles_from_sketch_names_bad_arguments():
+    """percentiles_from_sketch was Pending (no example); its first fuzz run found 26 failures."""
+    from jaxkin import sweep
+
+    vals = np.array([1.0, 2.0, 3.0, 4.0])
+    code = sweep._sketch_codes(vals, sweep._sketch_gamma(0.01))
+    sk = (np.array([0, 0, 1, 1]), code, np.ones(4, np.int64))
+    lo, hi = np.array([1.0, 3.0]), np.array([2.0, 4.0])
+    f = sweep.percentiles_from_sketch
+    with pytest.raises(ValueError, match=r"sketch must be \(element, code, count\)"):
+        f(None, (2,), lo, hi, (50.0,), 0.01)  # TypeError: cannot unpack
+    with pytest.raises(ValueError, match=r"sketch must be \(element, code, count\)"):
+        f(tuple(x.astype(complex) for x in sk), (2,), lo, hi, (50.0,), 0.01)  # was NaN
+    with pytest.raises(ValueError, match="shape must be a tuple of ints"):
+        f(sk, None, lo, hi, (50.0,), 0.01)  # TypeError of int()
+    with pytest.raises(ValueError, match=r"hi must broadcast to shape \(2,\)"):
+        f(sk, (2,), lo, np.zeros(0), (50.0,), 0.01)
+    with pytest.raises(ValueError, match=r"percentiles must be a sequence of values in \[0, 100\]"):
+        f(sk, (2,), lo, hi, (np.nan,), 0.01)  # ValueError of int(NaN) not naming percentiles
+    with pytest.raises(ValueError, match="rel_accuracy must be a real array"):
+        f(sk, (2,), lo, hi, (50.0,), None)  # TypeError (1 + None)
+    # the (3, K) stack a sweep stores and the tuple give the same, within rel_accuracy
+    P = f(np.stack(sk), (2,), lo, hi, (0.0, 100.0), 0.01)
+    np.testing.assert_allclose(P, [[1.0, 3.0], [2.0, 4.0]], rtol=0.01)
+    np.testing.assert_array_equal(P, f(sk, (2,), lo, hi, (0.0, 100.0), 0.01))
