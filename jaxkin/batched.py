@@ -312,6 +312,22 @@ def _ranges(nb: int, group: int):
     return [tuple(range(i, min(nb, i + group))) for i in range(0, nb, group)]
 
 
+def _column_setup(model: Model, stage, group):
+    """What both column kernels start from: (run, body constants, stage ranges, kinds, q and v
+    slices, revolute bodies, ball/free bodies)."""
+    nb, kinds = model.nb, model.kinds
+    return (
+        stage or _direct,
+        _body_constants(model),
+        _ranges(nb, group or nb),
+        kinds,
+        model.q_slice,
+        model.v_slice,
+        [i for i in range(nb) if kinds[i] == "revolute"],
+        [i for i in range(nb) if kinds[i] in ("ball", "free")],
+    )
+
+
 def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | None = None):
     """Inverse dynamics on columns: the same torques as :func:`jaxkin.rnea`, structure folded.
 
@@ -350,13 +366,7 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
         J. J. Craig, Introduction to Robotics (2005), eqs. (6.45)-(6.55).
     """
     nb = model.nb
-    run = stage or _direct
-    K = _body_constants(model)
-    ranges = _ranges(nb, group or nb)
-    kinds = model.kinds
-    qs, vs = model.q_slice, model.v_slice
-    revolute = [i for i in range(nb) if kinds[i] == "revolute"]
-    multi = [i for i in range(nb) if kinds[i] in ("ball", "free")]
+    run, K, ranges, kinds, qs, vs, revolute, multi = _column_setup(model, stage, group)
     with_f = f_ext is not None
 
     def q_of(i):  # the coordinates one body's joint transform needs besides cos/sin and Rq
@@ -675,13 +685,7 @@ def mass_matrix_columns(model: Model, q, stage=None, group: int | None = None):
         R. Featherstone, Rigid Body Dynamics Algorithms (2008), sec. 6.2 (CRBA).
     """
     nb, nv = model.nb, model.nv
-    run = stage or _direct
-    K = _body_constants(model)
-    ranges = _ranges(nb, group or nb)
-    kinds = model.kinds
-    qs, vs = model.q_slice, model.v_slice
-    revolute = [i for i in range(nb) if kinds[i] == "revolute"]
-    multi = [i for i in range(nb) if kinds[i] in ("ball", "free")]
+    run, K, ranges, kinds, qs, vs, revolute, multi = _column_setup(model, stage, group)
     translated = [i for i in range(nb) if kinds[i] in ("prismatic", "free")]
 
     def q_of(i):

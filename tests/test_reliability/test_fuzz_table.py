@@ -573,13 +573,9 @@ def test_gait_dynamics_plates_events_design_name_bad_inputs():
     with pytest.raises(ValueError, match="height must be a real array"):
         gd.design_from_geometry(height=None)  # ValueError of jnp.array not naming height
     seg_args = dict(
-        masses=np.array([7.0, 3.2, 1.0]),
-        com_fracs=np.array([0.43, 0.43, 0.5]),
-        inertias=np.array([0.1, 0.04, 0.004]),
-        p_knee=np.array([0.0, 0.0, -0.4]),
-        p_ankle=np.array([0.0, 0.0, -0.4]),
-        p_toe=np.array([0.15, 0.0, -0.05]),
+        EXAMPLES["jaxkin.mechanisms.gait_chain.design.design_from_segment_params"].example()
     )
+    seg_args.pop("body_mass")
     with pytest.raises(ValueError, match="masses must be > 0"):
         gd.design_from_segment_params(**{**seg_args, "masses": -seg_args["masses"]})  # NaN rho
     with pytest.raises(ValueError, match="inertias must be >= 0"):
