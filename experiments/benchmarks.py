@@ -411,6 +411,16 @@ def _gait_flops(b: _Bench):
     cnt = batched.rnea_flop_count(model)
     s["rnea_gait.flops_per_state_hand"] = cnt["flops"]
     s["rnea_gait.sincos_per_state_hand"] = cnt["sincos"]
+    # the hand count leaves sin/cos out; with batched.FAST_SINCOS they are arithmetic that XLA
+    # counts: XLA's own count of one numerics.sincos, per element
+    if batched.FAST_SINCOS:
+        from jaxkin.numerics import sincos
+
+        n_el = 1024
+        c = jax.jit(sincos).lower(jnp.zeros(n_el)).compile()
+        s["rnea_gait.flops_per_sincos_xla"] = _cost_flops(c, n_el)
+    else:
+        s["rnea_gait.flops_per_sincos_xla"] = 0.0
     if b.cfg.flops_unmaterialised:
         C = b.cfg.chunk
         zc = jnp.zeros((nb, C))
@@ -959,9 +969,13 @@ def _notes(out: Path, s: dict, notes: list[str], cfg: Config, nb: int):
     if hand and xla:
         unmat = s.get("rnea_gait.flops_per_state_xla_unmaterialised")
         unmat = "not measured in this run" if unmat is None else f"{unmat:.0f}"
+        n_sc = s.get("rnea_gait.sincos_per_state_hand", 0)
+        per_sc = s.get("rnea_gait.flops_per_sincos_xla", 0.0) or 0.0
+        emitted = hand + n_sc * per_sc
         lines += [
-            f"XLA's flops per state of the fast RNEA: {xla:.0f} against {hand} emitted "
-            f"({xla / hand:.2f}x; without the materialised stages: {unmat}; the textbook "
+            f"XLA's flops per state of the fast RNEA: {xla:.0f} against {emitted:.0f} emitted "
+            f"({hand} by the hand count, plus {n_sc} sin/cos pairs of {per_sc:.0f} flops each; "
+            f"{xla / emitted:.2f}x; without the materialised stages: {unmat}; the textbook "
             f"`jk.rnea` emits {s['rnea_gait.flops_per_state_hand_textbook']:.0f}).",
             "",
         ]

@@ -93,11 +93,17 @@ def test_benchmarks_smoke(tmp_path):
     assert s["rnea_gait.max_abs_diff_parallel_vs_loop"] < TOL_TORQUE_ABS
     assert s["rnea_gait.model"] == "gait_chain.build(Design.paper())"
     # the materialised kernel stays within 2x of the arithmetic it emits (XLA:CPU duplicated
-    # it ~10x without the stages), and the folded hand count is far below the textbook's
+    # it ~10x without the stages), and the folded hand count is far below the textbook's; the
+    # emitted arithmetic includes the sin/cos polynomials (batched.FAST_SINCOS), which XLA
+    # counts as flops (the hand count leaves sin/cos out)
     hand = s["rnea_gait.flops_per_state_hand"]
     assert hand < 0.5 * s["rnea_gait.flops_per_state_hand_textbook"]
-    assert hand <= s["rnea_gait.flops_per_state_xla"] < 2.0 * hand
     assert s["rnea_gait.sincos_per_state_hand"] == 12
+    per_sincos = s["rnea_gait.flops_per_sincos_xla"]
+    # one reduction, two polynomials, the quadrant selects: 116 elementwise operations by XLA
+    assert 0 <= per_sincos < 200
+    emitted = hand + 12 * per_sincos
+    assert hand <= s["rnea_gait.flops_per_state_xla"] < 2.0 * emitted
     # the mechanism pipelines ran on poses inside their workspaces
     assert 0 < s["spherical.valid_fraction"] <= 1 and 0 < s["pantograph.valid_fraction"] <= 1
     # sections the smoke table turns off: no number under their keys, a reason instead
