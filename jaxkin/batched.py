@@ -43,9 +43,9 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from jaxkin.model import Model
+from jaxkin.model import Model, check_model
 from jaxkin.numerics import concrete as _concrete
-from jaxkin.numerics import sincos
+from jaxkin.numerics import real_array, sincos
 
 __all__ = [
     "rnea",
@@ -312,6 +312,118 @@ def _ranges(nb: int, group: int):
     return [tuple(range(i, min(nb, i + group))) for i in range(0, nb, group)]
 
 
+# ----------------------------------------------------------------------------- entry checks
+# shapes, dtypes and concrete Python values only: they run at trace time, so jit and vmap keep
+# working and nothing extra compiles
+
+
+def _length(x):
+    """len(x) of a sequence or of an array's leading axis; None for anything else (no
+    conversion: a list of tracers stays one)."""
+    if x is None or isinstance(x, str | bytes):
+        return None
+    if hasattr(x, "ndim") and hasattr(x, "shape"):
+        return None if x.ndim == 0 else x.shape[0]
+    return len(x) if isinstance(x, list | tuple) else None
+
+
+def _columns(x, name: str, n: int, shape=None, what: str = "nq"):
+    """``x`` (a sequence of ``n`` columns: arrays of one common shape, or Python floats) as a
+    list; int/bool columns become floats. ValueError naming ``name`` otherwise.
+
+    ``shape``: the shape the columns must have (those of an argument checked before), or None.
+    Returns (the list, the columns' common shape or None when all are Python floats)."""
+    if _length(x) is None:
+        raise ValueError(
+            f"{name} must be a sequence of {what} = {n} arrays of one common shape, "
+            f"got {type(x).__name__}"
+        )
+    if _length(x) != n:
+        raise ValueError(
+            f"{name} must be a sequence of {what} = {n} arrays of one common shape, got {len(x)}"
+        )
+    out = []
+    for j, e in enumerate(x):
+        if not isinstance(e, float):  # a Python float is a folded constant
+            e = real_array(e, f"{name}[{j}]")
+            if shape is None:
+                shape = e.shape
+            elif e.shape != shape:
+                raise ValueError(
+                    f"{name} must hold arrays of one common shape {shape} (that of q's columns), "
+                    f"got {name}[{j}] of shape {e.shape}"
+                )
+        out.append(e)
+    return out, shape
+
+
+def _wrench_columns(f_ext, nb: int, shape):
+    """f_ext as [nb][6] columns of ``shape``; ValueError naming f_ext otherwise."""
+    want = f"a nested sequence [nb][6] = [{nb}][6] of arrays of the shape of q's columns"
+    if _length(f_ext) is None:
+        raise ValueError(f"f_ext must be None or {want}, got {type(f_ext).__name__}")
+    if _length(f_ext) != nb:
+        raise ValueError(f"f_ext must be None or {want}, got {_length(f_ext)} bodies")
+    out = []
+    for i, fi in enumerate(f_ext):
+        if _length(fi) != 6:
+            raise ValueError(f"f_ext must be None or {want}; f_ext[{i}] has no 6 entries")
+        out.append(_columns(fi, f"f_ext[{i}]", 6, shape, "6")[0])
+    return out
+
+
+def _check_stage_group(stage, group):
+    if stage is not None and not callable(stage):
+        raise ValueError(f"stage must be None or a callable stage(fn, inputs), got {stage!r}")
+    if group is not None:
+        _check_positive(group=group)
+
+
+def _check_dtype(dtype):
+    """``dtype`` as a floating numpy dtype; ValueError naming ``dtype`` otherwise."""
+    try:
+        dt = np.dtype(dtype)
+    except TypeError:
+        dt = None
+    if dt is None or not np.issubdtype(dt, np.floating):
+        raise ValueError(f"dtype must be a floating dtype (e.g. jnp.float64), got {dtype!r}")
+    return dt
+
+
+def _devices(devices):
+    """``devices`` as a list of JAX devices (default: all local ones); ValueError otherwise."""
+    if devices is None:
+        return list(jax.local_devices())
+    if isinstance(devices, jax.Device):
+        devices = [devices]
+    if isinstance(devices, str | bytes) or not hasattr(devices, "__iter__"):
+        raise ValueError(
+            f"devices must be None or a non-empty sequence of jax devices, got {devices!r}"
+        )
+    devs = list(devices)
+    if not devs or not all(isinstance(d, jax.Device) for d in devs):
+        raise ValueError(
+            f"devices must be None or a non-empty sequence of jax devices, got {devices!r}"
+        )
+    if len(set(devs)) != len(devs):
+        raise ValueError(f"devices must be distinct, got {devs}")
+    return devs
+
+
+def _batch_array(model: Model, x, name: str, width: int, what: str):
+    """``x`` as a real (N, width) batch (integer input in the model's float dtype); ValueError
+    naming ``name`` otherwise."""
+    X = real_array(x, name)
+    if X.ndim != 2 or X.shape[1] != width:
+        raise ValueError(
+            f"{name} must have shape (N, {what}) = (N, {width}) (batch first), got {X.shape}"
+        )
+    dt = jnp.asarray(x).dtype if isinstance(x, list | tuple) else jnp.result_type(x)
+    if not jnp.issubdtype(dt, jnp.floating):
+        X = X.astype(model.origin.dtype)
+    return X
+
+
 def _column_setup(model: Model, stage, group):
     """What both column kernels start from: (run, body constants, stage ranges, kinds, q and v
     slices, revolute bodies, ball/free bodies)."""
@@ -365,7 +477,14 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
     References:
         J. J. Craig, Introduction to Robotics (2005), eqs. (6.45)-(6.55).
     """
+    check_model(model)
     nb = model.nb
+    q, shape = _columns(q, "q", model.nq)
+    qd, shape = _columns(qd, "qd", model.nv, shape, "nv")
+    qdd, shape = _columns(qdd, "qdd", model.nv, shape, "nv")
+    if f_ext is not None:
+        f_ext = _wrench_columns(f_ext, nb, shape)
+    _check_stage_group(stage, group)
     run, K, ranges, kinds, qs, vs, revolute, multi = _column_setup(model, stage, group)
     with_f = f_ext is not None
 
@@ -550,6 +669,8 @@ def rnea_flop_count(model: Model, dtype=jnp.float64) -> dict:
     Returns:
         {"flops": adds + subtracts + negations + products on columns, "sincos": sin/cos pairs}.
     """
+    check_model(model)
+    dtype = _check_dtype(dtype)
     counter = _Counter()
     _COUNT.append(counter)
     try:
@@ -684,7 +805,10 @@ def mass_matrix_columns(model: Model, q, stage=None, group: int | None = None):
     References:
         R. Featherstone, Rigid Body Dynamics Algorithms (2008), sec. 6.2 (CRBA).
     """
+    check_model(model)
     nb, nv = model.nb, model.nv
+    q, _ = _columns(q, "q", model.nq)
+    _check_stage_group(stage, group)
     run, K, ranges, kinds, qs, vs, revolute, multi = _column_setup(model, stage, group)
     translated = [i for i in range(nb) if kinds[i] in ("prismatic", "free")]
 
@@ -768,6 +892,8 @@ def mass_matrix_columns(model: Model, q, stage=None, group: int | None = None):
 
 def mass_matrix_flop_count(model: Model, dtype=jnp.float64) -> dict:
     """The arithmetic :func:`mass_matrix_columns` emits per state (as :func:`rnea_flop_count`)."""
+    check_model(model)
+    dtype = _check_dtype(dtype)
     counter = _Counter()
     _COUNT.append(counter)
     try:
@@ -852,13 +978,33 @@ def _chunk_kernel(model: Model, with_fext: bool, group: int, n_sub: int):
 
 def local_mesh(devices=None):
     """A 1-D mesh ``("batch",)`` over ``devices`` (default: all local devices)."""
-    devs = list(jax.local_devices() if devices is None else devices)
+    devs = _devices(devices)
     return jax.sharding.Mesh(np.array(devs), ("batch",))
 
 
 def shard_batch(x, devices=None):
-    """Place ``x`` with its leading (batch) axis split over ``devices`` (what :func:`rnea` uses)."""
-    mesh = local_mesh(devices)
+    """Place ``x`` with its leading (batch) axis split over ``devices`` (what :func:`rnea` uses).
+
+    Raises:
+        ValueError: ``x`` not a numeric array with a leading axis whose length the number of
+            devices divides; ``devices`` not None or a non-empty sequence of jax devices.
+    """
+    devs = _devices(devices)
+    try:
+        if x is None or isinstance(x, str | bytes):
+            dt = None
+        else:
+            dt = jnp.asarray(x).dtype if isinstance(x, list | tuple) else jnp.result_type(x)
+    except (TypeError, ValueError):
+        dt = None
+    if dt is None or not (jnp.issubdtype(dt, jnp.number) or jnp.issubdtype(dt, jnp.bool_)):
+        raise ValueError(f"x must be a numeric array (batch first), got {type(x).__name__}")
+    if np.ndim(x) < 1 or np.shape(x)[0] % len(devs):
+        raise ValueError(
+            f"x must have a leading batch axis whose length the {len(devs)} device(s) divide, "
+            f"got shape {np.shape(x)}"
+        )
+    mesh = local_mesh(devs)
     spec = jax.sharding.PartitionSpec("batch")
     return jax.device_put(x, jax.sharding.NamedSharding(mesh, spec))
 
@@ -893,30 +1039,31 @@ def rnea(
     Returns:
         tau (N, nv) (+ armature * qdd when the model has one, as :func:`jaxkin.rnea`).
     Raises:
-        ValueError: shapes that do not match the model, a non-positive chunk.
+        ValueError: a model that is not a :class:`jaxkin.Model`; Q, QD, QDD or f_ext not real
+            arrays of the shapes above (integer input runs in the model's float dtype); a
+            chunk, group or n_sub that is not a positive integer; devices not None or a
+            non-empty sequence of jax devices.
     """
+    check_model(model)
     nb, nq, nv = model.nb, model.nq, model.nv
-    Q, QD, QDD = (jnp.asarray(x) for x in (Q, QD, QDD))
+    Q = _batch_array(model, Q, "Q", nq, "nq")
+    QD = _batch_array(model, QD, "QD", nv, "nv")
+    QDD = _batch_array(model, QDD, "QDD", nv, "nv")
     dtype = jnp.result_type(Q, QD, QDD)
-    for name, X, m in (("Q", Q, nq), ("QD", QD, nv), ("QDD", QDD, nv)):
-        if X.ndim != 2 or X.shape[1] != m:
-            what = "nq" if name == "Q" else "nv"
-            raise ValueError(
-                f"{name} must have shape (N, {what}) = (N, {m}) (batch first), got {X.shape}"
-            )
     n = Q.shape[0]
     if QD.shape[0] != n or QDD.shape[0] != n:
         raise ValueError(
             f"Q, QD, QDD must share the batch size, got {Q.shape, QD.shape, QDD.shape}"
         )
     if f_ext is not None:
-        f_ext = jnp.asarray(f_ext, dtype)
+        f_ext = real_array(f_ext, "f_ext").astype(dtype)
         if f_ext.shape != (n, nb, 6):
             raise ValueError(
                 f"f_ext must have shape ({n}, {nb}, 6) [moment about the world origin; force], "
                 f"got {f_ext.shape}"
             )
     _check_positive(chunk=chunk, group=group, n_sub=n_sub)
+    devices = _devices(devices)
     kernel = _chunk_kernel(model, f_ext is not None, group, n_sub)
     args = [Q, QD, QDD] + ([f_ext] if f_ext is not None else [])
 
@@ -937,7 +1084,7 @@ def _map_batch(model: Model, body, args, devices, chunk: int, n_sub: int):
     (a list of (N, ...) arrays): padded to whole chunks on every device, ``lax.map`` over each
     device's chunks, the devices by ``jax.shard_map``. Returns (N, ...)."""
     n, dtype = args[0].shape[0], args[0].dtype
-    devs = list(jax.local_devices() if devices is None else devices)
+    devs = _devices(devices)
     nd = len(devs)
     chunk = min(chunk, max(n_sub, math.ceil(n / nd)))
     chunk = math.ceil(chunk / n_sub) * n_sub  # whole sub-blocks
@@ -1006,15 +1153,13 @@ def mass_matrix(model: Model, Q, chunk: int = 1024, devices=None, group: int = 3
     Returns:
         M (N, nv, nv), symmetric (+ the armature on the diagonal when the model has one).
     Raises:
-        ValueError: Q not of shape (N, nq); a non-positive chunk, group or n_sub.
+        ValueError: a model that is not a :class:`jaxkin.Model`; Q not a real array of shape
+            (N, nq); a chunk, group or n_sub that is not a positive integer; devices not None or
+            a non-empty sequence of jax devices.
     """
-    Q = jnp.asarray(Q)
-    if Q.ndim != 2 or Q.shape[1] != model.nq:
-        raise ValueError(
-            f"Q must have shape (N, nq) = (N, {model.nq}) (batch first), got {Q.shape}"
-        )
+    check_model(model)
+    Q = _batch_array(model, Q, "Q", model.nq, "nq")
     _check_positive(chunk=chunk, group=group, n_sub=n_sub)
-    if not jnp.issubdtype(Q.dtype, jnp.floating):
-        Q = Q.astype(model.origin.dtype)
+    devices = _devices(devices)
     kernel = _mass_kernel(model, group, n_sub)
     return _map_batch(model, lambda c: kernel(c[0]), [Q], devices, chunk, n_sub)

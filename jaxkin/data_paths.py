@@ -29,7 +29,11 @@ def external_dir(*parts: str, must_exist: bool = True) -> Path:
     Raises:
         FileNotFoundError: ``must_exist`` and the path is missing (the message names the path and
             where the root came from).
+        ValueError: a part that is not a str or path-like.
     """
+    for i, part in enumerate(parts):
+        if not isinstance(part, str | os.PathLike):
+            raise ValueError(f"parts[{i}] must be a str or path-like, got {part!r}")
     env = os.environ.get("JAXKIN_EXTERNAL_DATA")
     root = Path(env) if env else PACKAGE_DATA
     p = root.joinpath(*parts)

@@ -23,6 +23,9 @@ class Fuzz:
     # boolean field ``flag`` (broadcast to it) is False, i.e. where the result itself says that
     # the value is unbounded by design; NaN, or inf where the flag is True, still fails
     flagged: tuple = ()
+    # documented error classes besides ValueError (e.g. a reader's FileNotFoundError for a path
+    # to no file): accepted under the same rule, a message naming the argument (or its alias)
+    raises: tuple = ()
 
 
 @dataclasses.dataclass(frozen=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+from pathlib import Path
 
 import numpy as np
 
@@ -1115,6 +1116,81 @@ MISC = {
     "jaxkin.testing.concurrent_lapack_pairs": Fuzz(_ex(hlo_text="HloModule m\n")),
     "jaxkin.io.markers.gaps": Fuzz(_ex(mask=np.array([False, True, True, False, True]))),
 }
+# ----------------------------------------------------------------------------- batched kernels
+# the 3-body chain, 3 states (chunk 2: the batch is padded to whole chunks), so that each call
+# compiles only small scans
+_QB = np.stack([_Q3 + 0.1 * k for k in range(3)])  # (N, nq) = (3, 3)
+_QDB = np.stack([_QD3 - 0.2 * k for k in range(3)])
+_QDDB = np.stack([_QDD3 + 0.3 * k for k in range(3)])
+_FB = np.stack([_F3 * (1.0 + k) for k in range(3)])  # (N, nb, 6)
+_BT = "jaxkin.batched."
+
+
+def _devices():
+    import jax
+
+    return jax.local_devices()
+
+
+BATCHED = {
+    _BT + "rnea": Fuzz(
+        _c3(Q=_QB, QD=_QDB, QDD=_QDDB, f_ext=_FB, chunk=2, devices=None, group=1, n_sub=2)
+    ),
+    _BT + "rnea_columns": Fuzz(
+        # columns: (nq, N) rows, f_ext [nb][6] of (N,) columns
+        _c3(q=_QB.T, qd=_QDB.T, qdd=_QDDB.T, f_ext=_FB.transpose(1, 2, 0), stage=None, group=1)
+    ),
+    _BT + "rnea_flop_count": Fuzz(_c3(dtype="float64")),
+    _BT + "mass_matrix": Fuzz(_c3(Q=_QB, chunk=2, devices=None, group=3, n_sub=2)),
+    _BT + "mass_matrix_columns": Fuzz(_c3(q=_QB.T, stage=None, group=3)),
+    _BT + "mass_matrix_flop_count": Fuzz(_c3(dtype="float64")),
+    _BT + "local_mesh": Fuzz(lambda: {"devices": _devices()}),
+    # 4 states: a leading axis that 1, 2 or 4 devices divide
+    _BT + "shard_batch": Fuzz(lambda: {"x": np.concatenate([_QB, _QB[:1]]), "devices": _devices()}),
+}
+
+# ----------------------------------------------------------------------------- files and paths
+_SUBJECT_TOML = Path(__file__).resolve().parent / "data" / "subject.toml"
+
+
+def _sample03():
+    from jaxkin.data_paths import external_dir
+
+    return str(external_dir("gait_c3d_samples", "c3dorg_sample03_gait-raw.c3d"))
+
+
+FILES = {
+    # *parts: two positional parts; a missing path is the documented FileNotFoundError, whose
+    # message names the path it built ("reference data <path> not found")
+    "jaxkin.data_paths.external_dir": Fuzz(
+        _ex(**{"parts[0]": "gait_c3d_samples", "parts[1]": "bmc_Gait.c3d", "must_exist": True}),
+        positional=("parts[0]", "parts[1]"),
+        alias=(("parts[0]", "reference data"), ("parts[1]", "reference data")),
+        raises=(FileNotFoundError,),
+    ),
+    _GC + "markers.read_subject_toml": Fuzz(
+        lambda: {"path": str(_SUBJECT_TOML)},
+        alias=(("path", "subject file"),),
+        raises=(FileNotFoundError,),
+    ),
+    # the smallest sample trial (its moment channels hold N mm, see test_gait_c3d.py); the mass
+    # is given, so that moment_unit=None (the file's own label, Nm: COPs off the plates, no
+    # single-support frame to weigh the subject on) is a valid call too
+    _GC + "clinical.gait_from_c3d": Fuzz(
+        lambda: {
+            "c3d": _sample03(),
+            "subject": {"mass_kg": 70.0},
+            "marker_names": None,
+            "hjc": "davis",
+            "fc_hz": 6.0,
+            "order": 5,
+            "moment_frame": "distal",
+            "threshold": 20.0,
+            "moment_unit": "Nmm",
+        },
+        raises=(FileNotFoundError,),
+    ),
+}
 EXAMPLES = {
     **CORE,
     **SPHERICAL,
@@ -1128,6 +1204,8 @@ EXAMPLES = {
     **KIC,
     **GAIT,
     **MISC,
+    **BATCHED,
+    **FILES,
 }
 
 # a valid call of these takes > 2 s here (it compiles a solver loop or a long scan): fuzzed by the
@@ -1135,6 +1213,7 @@ EXAMPLES = {
 _HEAVY = (
     "jaxkin.kic.closure_kic",
     "jaxkin.kic.power_from_rnea",
+    "jaxkin.mechanisms.gait_chain.clinical.gait_from_c3d",
     "jaxkin.mechanisms.gait_chain.dynamics.inverse_dynamics",
     "jaxkin.mechanisms.gait_chain.frames.smooth",
     "jaxkin.mechanisms.pantograph_haptic.fk",

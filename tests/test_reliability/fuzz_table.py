@@ -8,7 +8,8 @@ An entry is one of
 - :class:`Covered`: checked elsewhere under the same rules (file readers, sweeps, ...);
 - :class:`Pending`: listed, not fuzzed yet (the reason says what an example needs).
 
-Outcome classes: ``finite`` (returned finite values), ``ValueError naming the argument``,
+Outcome classes: ``finite`` (returned finite values), ``ValueError naming the argument`` (or
+another documented class of the entry's ``raises``, e.g. ``FileNotFoundError``),
 ``non-finite in, non-finite out`` (NaN/inf given, NaN/inf returned: allowed, counted), and
 failures: any other exception (TypeError/IndexError from inside JAX...), a ValueError that does
 not name the argument, NaN/inf returned for finite input, a timeout. ``KNOWN_FAILURES`` lists the
@@ -193,15 +194,9 @@ _PENDING_NAMES = {
 }
 
 
-# what the remaining examples need, where the generic reason above does not say it
-_PENDING_REASONS = {
-    "jaxkin.batched.": "multi-device batching (jaxkin/batched.py is another helper's file this "
-    "round): needs batched (N, nq) states and a device list",
-    "jaxkin.data_paths.external_dir": "a path helper (no array input): needs the data folder",
-    "jaxkin.mechanisms.gait_chain.clinical.gait_from_c3d": "needs a C3D trial (reader_fuzz.py "
-    "damages the files themselves)",
-    "jaxkin.mechanisms.gait_chain.markers.read_subject_toml": "needs a TOML file",
-}
+# what the remaining examples need, where the generic reason above does not say it (a name
+# listed in pending_names.PENDING with a reason of its own: none at present)
+_PENDING_REASONS: dict = {}
 
 
 def pending(names) -> dict:
@@ -306,6 +301,7 @@ def classify(
     alias=(),
     nan_ok=(),
     flagged=(),
+    raises=(),
 ) -> str:
     old = signal.signal(signal.SIGALRM, _alarm)
     signal.setitimer(signal.ITIMER_REAL, limit_s)
@@ -322,11 +318,11 @@ def classify(
             ]
     except _Timeout:
         return f"FAIL timeout (> {limit_s} s)"
-    except ValueError as e:
-        msg = str(e)
+    except (ValueError, *raises) as e:
+        msg, cls = str(e), type(e).__name__
         if arg in msg or any(a == arg and nm in msg for a, nm in alias):
-            return "ValueError naming the argument"
-        return f"FAIL ValueError not naming {arg!r}: {msg[:200]}"
+            return f"{'ValueError' if isinstance(e, ValueError) else cls} naming the argument"
+        return f"FAIL {cls} not naming {arg!r}: {msg[:200]}"
     except Exception as e:  # noqa: BLE001 - every other class is a failure
         return f"FAIL {type(e).__name__}: {str(e)[:200]}"
     finally:
@@ -366,6 +362,7 @@ def fuzz_function(key: str, fn, entry: Fuzz, max_mutations: int | None = None):
         "alias": entry.alias,
         "nan_ok": entry.nan_ok,
         "flagged": entry.flagged,
+        "raises": entry.raises,
     }
     results = [("-", "valid example", classify(fn, base, "-", True, **opts))]
     todo = []

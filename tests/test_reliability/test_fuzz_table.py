@@ -53,6 +53,7 @@ def test_valid_examples_give_finite_results():
             positional=e.positional,
             nan_ok=e.nan_ok,
             flagged=e.flagged,
+            raises=e.raises,
         )
         assert out == "finite", (key, out)
 
@@ -78,6 +79,7 @@ def test_bad_input_is_finite_or_named(key, data):
         alias=entry.alias,
         nan_ok=entry.nan_ok,
         flagged=entry.flagged,
+        raises=entry.raises,
     )
     if out.startswith("FAIL"):
         assert failure_key(key, arg, label) in KNOWN_FAILURES, out
@@ -826,3 +828,116 @@ def test_percentiles_from_sketch_names_bad_arguments():
     P = f(np.stack(sk), (2,), lo, hi, (0.0, 100.0), 0.01)
     np.testing.assert_allclose(P, [[1.0, 3.0], [2.0, 4.0]], rtol=0.01)
     np.testing.assert_array_equal(P, f(sk, (2,), lo, hi, (0.0, 100.0), 0.01))
+
+
+def test_batched_kernels_name_bad_arguments():
+    """jaxkin.batched was Pending (no example); its first fuzz run found 60 failures."""
+    import jaxkin as jk
+    from jaxkin import batched
+
+    from .fuzz_examples import _FB, _QB, _QDB, _QDDB, chain3
+
+    m = chain3()
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        batched.rnea(None, _QB, _QDB, _QDDB)  # AttributeError ('NoneType' has no attribute 'nb')
+    with pytest.raises(ValueError, match="Q must be a real array"):
+        batched.rnea(m, None, _QDB, _QDDB)  # jnp.asarray's ValueError, not naming Q
+    with pytest.raises(ValueError, match="QD must be a real array"):
+        batched.rnea(m, _QB, _QDB + 1j, _QDDB)  # named x (numerics.sincos's argument)
+    with pytest.raises(ValueError, match="QDD must be a real array"):
+        batched.rnea(m, _QB, _QDB, "abc")  # TypeError (not a valid JAX type)
+    with pytest.raises(ValueError, match="f_ext must be a real array"):
+        batched.rnea(m, _QB, _QDB, _QDDB, "abc")  # float('abc'), not naming f_ext
+    with pytest.raises(ValueError, match="Q must be a real array"):
+        batched.mass_matrix(m, "abc")  # TypeError
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        batched.mass_matrix(None, _QB)
+    with pytest.raises(ValueError, match="devices must be None or a non-empty sequence"):
+        batched.mass_matrix(m, _QB, devices=[])
+    q, qd, qdd, fe = _QB.T, _QDB.T, _QDDB.T, _FB.transpose(1, 2, 0)
+    with pytest.raises(ValueError, match=r"q must be a sequence of nq = 3 arrays.*got 2"):
+        batched.rnea_columns(m, np.stack([q, q]), qd, qdd)  # IndexError
+    with pytest.raises(ValueError, match="qd must be a sequence of nv = 3 arrays"):
+        batched.rnea_columns(m, q, None, qdd)  # TypeError (not subscriptable)
+    with pytest.raises(ValueError, match=r"qdd must hold arrays of one common shape \(3,\)"):
+        batched.rnea_columns(m, q, qd, qdd[:, :2])  # TypeError (mul of (2,) and (3,))
+    with pytest.raises(ValueError, match=r"q\[0\] must be a real array"):
+        batched.rnea_columns(m, q + 1j, qd, qdd)  # named x (numerics.sincos's argument)
+    with pytest.raises(ValueError, match=r"f_ext must be None or a nested sequence \[nb\]\[6\]"):
+        batched.rnea_columns(m, q, qd, qdd, np.stack([fe, fe]))  # IndexError
+    with pytest.raises(ValueError, match="group must be a positive integer"):
+        batched.rnea_columns(m, q, qd, qdd, group="abc")  # TypeError of range()
+    with pytest.raises(ValueError, match="stage must be None or a callable"):
+        batched.rnea_columns(m, q, qd, qdd, stage=3)
+    with pytest.raises(ValueError, match="q must be a sequence of nq = 3 arrays"):
+        batched.mass_matrix_columns(m, np.zeros(0))  # IndexError
+    with pytest.raises(ValueError, match="model must be a jaxkin.Model"):
+        batched.rnea_flop_count(None)  # AttributeError
+    with pytest.raises(ValueError, match="dtype must be a floating dtype"):
+        batched.rnea_flop_count(m, "no_such_option")  # TypeError (data type not understood)
+    with pytest.raises(ValueError, match="dtype must be a floating dtype"):
+        batched.mass_matrix_flop_count(m, 3)  # TypeError (cannot interpret '3')
+    with pytest.raises(ValueError, match="x must be a numeric array"):
+        batched.shard_batch("abc")  # TypeError (not a valid JAX type)
+    with pytest.raises(ValueError, match="devices must be None or a non-empty sequence"):
+        batched.local_mesh(3)  # TypeError ('int' object is not iterable)
+    # the checks keep valid input valid: under jit, against vmap(jk.rnea) / vmap(jk.mass_matrix)
+    tau = jax.jit(lambda Q: batched.rnea(m, Q, _QDB, _QDDB, _FB, chunk=2))(_QB)
+    ref = jax.vmap(lambda a, b, c, f: jk.rnea(m, a, b, c, f))(_QB, _QDB, _QDDB, _FB)
+    np.testing.assert_allclose(tau, ref, rtol=1e-12, atol=1e-12)
+    M = batched.mass_matrix(m, _QB, chunk=2)
+    np.testing.assert_allclose(M, jax.vmap(lambda a: jk.mass_matrix(m, a))(_QB), atol=1e-12)
+    # integer states run in the model's float dtype (as mass_matrix did before)
+    Qi = np.round(_QB).astype(np.int32)
+    tau_i = batched.rnea(m, Qi, 0 * Qi, 0 * Qi)
+    assert tau_i.dtype == m.origin.dtype
+    zero = np.zeros_like(_QB)
+    np.testing.assert_allclose(tau_i, batched.rnea(m, Qi.astype(float), zero, zero), atol=0)
+    assert batched.rnea_flop_count(m) == batched.rnea_flop_count(m, "float64")
+
+
+def test_path_and_file_entries_name_bad_arguments(monkeypatch, tmp_path):
+    """external_dir, read_subject_toml, gait_from_c3d were Pending; their first fuzz run found
+    24 failures (TypeError of Path(None), comparisons of None, jit's unhashable static order)."""
+    from jaxkin import data_paths
+    from jaxkin.mechanisms.gait_chain import markers
+    from jaxkin.mechanisms.gait_chain.clinical import gait_from_c3d
+
+    from .fuzz_examples import _SUBJECT_TOML, _sample03
+
+    with pytest.raises(ValueError, match=r"parts\[1\] must be a str or path-like"):
+        data_paths.external_dir("gait_c3d_samples", None)  # TypeError
+    with pytest.raises(FileNotFoundError, match="reference data .*no_such_file"):
+        data_paths.external_dir("no_such_file")
+    # $JAXKIN_EXTERNAL_DATA: another root of the same layout
+    monkeypatch.setenv("JAXKIN_EXTERNAL_DATA", str(tmp_path))
+    assert data_paths.external_dir("a", "b.txt", must_exist=False) == tmp_path / "a" / "b.txt"
+    with pytest.raises(FileNotFoundError, match=r"from \$JAXKIN_EXTERNAL_DATA"):
+        data_paths.external_dir("a")
+    monkeypatch.delenv("JAXKIN_EXTERNAL_DATA")
+    assert data_paths.external_dir() == data_paths.PACKAGE_DATA
+
+    with pytest.raises(ValueError, match="path must be a path to a TOML file"):
+        markers.read_subject_toml(None)  # TypeError of Path(None)
+    with pytest.raises(FileNotFoundError, match="subject file"):
+        markers.read_subject_toml(tmp_path / "none.toml")
+    d = markers.read_subject_toml(str(_SUBJECT_TOML))
+    assert d == {"mass_kg": 72.0, "height_m": 1.78, "left_knee_width_m": 0.105}
+
+    c3d = _sample03()
+    with pytest.raises(ValueError, match="c3d must be a path to a .c3d file or a jaxkin.io"):
+        gait_from_c3d(None)  # TypeError of Path(None)
+    with pytest.raises(FileNotFoundError, match="c3d file no_such_option not found"):
+        gait_from_c3d("no_such_option")  # named "data file" (read_c3d's), not c3d
+    with pytest.raises(ValueError, match=r"fc_hz must be a positive finite number \(Hz\)"):
+        gait_from_c3d(c3d, fc_hz=None)  # TypeError ('>' with None)
+    with pytest.raises(ValueError, match="fc_hz must be a positive finite number"):
+        gait_from_c3d(c3d, fc_hz=np.ones(2))  # ambiguous truth value
+    with pytest.raises(ValueError, match=r"threshold must be a positive finite number \(N\)"):
+        gait_from_c3d(c3d, threshold=np.inf)  # named the mass estimate (no loaded frame)
+    with pytest.raises(ValueError, match="order must be an odd integer >= 3"):
+        gait_from_c3d(c3d, order=np.array(5.0))  # jit: unhashable static argument
+    with pytest.raises(ValueError, match="moment_unit must be None, 'Nm' or 'Nmm'"):
+        gait_from_c3d(c3d, moment_unit=3)  # AttributeError (int has no strip)
+    with pytest.raises(ValueError, match="subject must be None or a dict"):
+        gait_from_c3d(c3d, subject=[("mass_kg", 70.0)])

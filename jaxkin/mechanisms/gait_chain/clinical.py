@@ -28,6 +28,7 @@ angles but no moments or powers (NaN).
 from __future__ import annotations
 
 import dataclasses
+import os
 from pathlib import Path
 
 import jax.numpy as jnp
@@ -290,6 +291,19 @@ def _merge_events(plate_ev: list, marker_ev: list) -> list:
 # ----------------------------------------------------------------------------- pipeline
 
 
+def _positive_number(x, name: str, unit: str) -> float:
+    """``x`` as a positive finite float (a real number or 0-d array); ValueError naming ``name``."""
+    ok = not isinstance(x, bool | str | bytes) and x is not None and np.ndim(x) == 0
+    if ok:
+        try:
+            ok = np.isrealobj(x) and np.issubdtype(np.asarray(x).dtype, np.number)
+        except (TypeError, ValueError):
+            ok = False
+    if not ok or not (np.isfinite(x) and x > 0):
+        raise ValueError(f"{name} must be a positive finite number ({unit}), got {x!r}")
+    return float(x)
+
+
 def gait_from_c3d(
     c3d,
     subject: dict | None = None,
@@ -319,20 +333,45 @@ def gait_from_c3d(
     Returns:
         :class:`GaitResult`.
     Raises:
-        ValueError: an unknown marker name or a required marker absent from the file, a file
-            without force plates, a bad subject key or value, an unknown hjc / moment_frame, a
-            non-positive cut-off, no frame where all markers are present, no body mass and no
+        FileNotFoundError: ``c3d`` a path to no file.
+        ValueError: ``c3d`` neither a path nor a C3DData, ``subject`` / ``marker_names`` not
+            None or a dict, fc_hz / threshold not positive finite numbers, an order that is not
+            an odd integer >= 3, an unknown marker name or a required marker absent from the
+            file, a file without force plates, a bad subject key or value, an unknown hjc /
+            moment_frame / moment_unit, no frame where all markers are present, no body mass and no
             single-support frame on a plate to estimate it from.
     """
-    if hjc not in HJC_METHODS:
+    if not isinstance(hjc, str) or hjc not in HJC_METHODS:
         raise ValueError(f"hjc must be one of {HJC_METHODS}, got {hjc!r}")
-    if moment_frame not in MOMENT_FRAMES:
+    if not isinstance(moment_frame, str) or moment_frame not in MOMENT_FRAMES:
         raise ValueError(f"moment_frame must be one of {MOMENT_FRAMES}, got {moment_frame!r}")
-    if not fc_hz > 0:
-        raise ValueError(f"fc_hz must be > 0, got {fc_hz}")
-    if not threshold > 0:
-        raise ValueError(f"threshold must be > 0 N, got {threshold}")
-    data = c3d if isinstance(c3d, C3DData) else read_c3d(c3d)
+    fc_hz = _positive_number(fc_hz, "fc_hz", "Hz")
+    threshold = _positive_number(threshold, "threshold", "N")
+    if (
+        isinstance(order, bool)
+        or not isinstance(order, int | np.integer)
+        or order < 3
+        or order % 2 == 0
+    ):
+        raise ValueError(
+            f"order must be an odd integer >= 3 (5 = quintic, 3 = cubic), got {order!r}"
+        )
+    order = int(order)
+    for name, v in (("subject", subject), ("marker_names", marker_names)):
+        if v is not None and not isinstance(v, dict):
+            raise ValueError(f"{name} must be None or a dict, got {type(v).__name__}")
+    if moment_unit is not None and not isinstance(moment_unit, str):
+        raise ValueError(f"moment_unit must be None, 'Nm' or 'Nmm', got {moment_unit!r}")
+    if isinstance(c3d, C3DData):
+        data = c3d
+    else:
+        if not isinstance(c3d, str | os.PathLike):
+            raise ValueError(
+                f"c3d must be a path to a .c3d file or a jaxkin.io.C3DData, got {type(c3d).__name__}"
+            )
+        if not Path(c3d).is_file():
+            raise FileNotFoundError(f"c3d file {c3d} not found")
+        data = read_c3d(c3d)
     notes: list = []
     plates = force_plates(data, moment_unit=moment_unit)  # raises without plates
     mk = _resolve_markers(data, marker_names, notes)

@@ -37,6 +37,7 @@ References:
 from __future__ import annotations
 
 import dataclasses
+import os
 import tomllib
 from pathlib import Path
 
@@ -319,8 +320,11 @@ def read_subject_toml(path) -> dict:
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: a key that is not one of :data:`SUBJECT_KEYS`, or a value that is not a number.
+        ValueError: ``path`` not a str or path-like; not valid TOML; a key that is not one of
+            :data:`SUBJECT_KEYS`, or a value that is not a number.
     """
+    if not isinstance(path, str | os.PathLike):
+        raise ValueError(f"path must be a path to a TOML file, got {type(path).__name__}")
     p = Path(path)
     if not p.is_file():
         raise FileNotFoundError(f"subject file {p} not found")
