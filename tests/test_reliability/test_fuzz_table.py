@@ -881,6 +881,9 @@ def test_batched_kernels_name_bad_arguments():
         batched.shard_batch("abc")  # TypeError (not a valid JAX type)
     with pytest.raises(ValueError, match="devices must be None or a non-empty sequence"):
         batched.local_mesh(3)  # TypeError ('int' object is not iterable)
+    if len(jax.local_devices()) > 1:  # make's XLA_FLAGS: 2 host devices
+        with pytest.raises(ValueError, match="x must have a leading batch axis whose length"):
+            batched.shard_batch(np.zeros((2 * len(jax.local_devices()) + 1, 3)))  # device_put: no x
     # the checks keep valid input valid: under jit, against vmap(jk.rnea) / vmap(jk.mass_matrix)
     tau = jax.jit(lambda Q: batched.rnea(m, Q, _QDB, _QDDB, _FB, chunk=2))(_QB)
     ref = jax.vmap(lambda a, b, c, f: jk.rnea(m, a, b, c, f))(_QB, _QDB, _QDDB, _FB)
