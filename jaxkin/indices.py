@@ -33,7 +33,7 @@ from jaxkin.capacity import (
     velocity_capacity,
     zonogon_load_capacity,
 )
-from jaxkin.numerics import inv_small, real_array, solve_small
+from jaxkin.numerics import inv_small, real_array, solve_small, svdvals
 
 __all__ = [
     "singular_values",
@@ -84,7 +84,7 @@ def _check_n_lin(n_lin, lo: int, hi: int):
 
 def singular_values(J):
     """Singular values of J (m, k), descending."""
-    return jnp.linalg.svd(_matrix(J), compute_uv=False)
+    return svdvals(_matrix(J))
 
 
 def condition_number(J, eps: float = 1e-300):

@@ -24,6 +24,7 @@ __all__ = [
     "inv_small",
     "det_small",
     "sym3_eigvals",
+    "svdvals",
     "sincos",
 ]
 
@@ -261,6 +262,19 @@ _PIO2_F64 = (1.57079632673412561417e00, 6.07710050630396597660e-11, 2.0222662487
 _PIO2_F32 = (1.5703125, 4.837512969970703125e-4, 7.54978995489188216e-8)
 _SIN_C = tuple((-1.0) ** j / float(np.prod(np.arange(1, 2 * j + 2))) for j in range(9))
 _COS_C = tuple((-1.0) ** j / float(np.prod(np.arange(1, 2 * j + 1))) for j in range(10))
+
+
+def svdvals(A):
+    """(..., min(m, k)) singular values of A (..., m, k), descending (``jnp.linalg.svd`` without
+    U and V). A matrix with a non-finite entry gives NaN singular values without calling LAPACK
+    on it: LAPACK's scaling routine rejects an all-inf matrix and prints "On entry to DLASCL
+    parameter number 4 had an illegal value" to stdout for every such matrix of a batch."""
+    A = real_array(A, "A")
+    if A.ndim < 2 or 0 in A.shape[-2:]:
+        raise ValueError(f"A must be a (..., m, k) matrix with m, k >= 1, got shape {A.shape}")
+    ok = jnp.all(jnp.isfinite(A), axis=(-2, -1))
+    s = jnp.linalg.svd(jnp.where(ok[..., None, None], A, 0.0), compute_uv=False)
+    return jnp.where(ok[..., None], s, jnp.nan)
 
 
 def sincos(x):

@@ -37,7 +37,7 @@ from jaxkin.mechanisms.pantograph_haptic import (
     leg_angles_as_arrays,
     unit_vector,
 )
-from jaxkin.numerics import real_array, safe_sqrt
+from jaxkin.numerics import real_array, safe_sqrt, svdvals
 
 __all__ = [
     "Design",
@@ -226,7 +226,7 @@ def feasibility(
     ball = true if ball_limit is None else jnp.all(s.ball_angle <= ball_limit)
     cond = true
     if kappa_min is not None:
-        sv = jnp.linalg.svd(jacobian(design, p, R), compute_uv=False)
+        sv = svdvals(jacobian(design, p, R))
         cond = sv[-1] >= kappa_min * sv[0]
     return {
         "reach": reach,

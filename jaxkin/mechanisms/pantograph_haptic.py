@@ -33,7 +33,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import closure, spatial
-from jaxkin.numerics import concrete, det_small, real_array, safe_sqrt
+from jaxkin.numerics import concrete, det_small, real_array, safe_sqrt, svdvals
 
 __all__ = [
     "Design",
@@ -456,7 +456,7 @@ def singularity_measures(design: Design, p, R, branch: int = 0) -> dict:
     mom = jnp.cross((sol.Q - p)[:, None, :], t)
     Jx = jnp.concatenate([t, mom], axis=-1).reshape(6, 6)
     J = jacobian(design, p, R, branch)
-    sv = jnp.linalg.svd(J, compute_uv=False)
+    sv = svdvals(J)
     cosang = jnp.abs(jnp.sum(t[:, 0] * t[:, 1], axis=-1))
     sinang = spatial.safe_norm(jnp.cross(t[:, 0], t[:, 1]), axis=-1)
     return {
@@ -595,7 +595,7 @@ def feasibility(
     F7 = true
     if kappa_min is not None:
         J = jacobian(design, p, R, branch)
-        sv = jnp.linalg.svd(J, compute_uv=False)
+        sv = svdvals(J)
         F7 = sv[-1] >= kappa_min * sv[0]
     ok = F1 & F2 & F3 & F4 & F5 & F6 & F7 & sol.valid
     return {"F1": F1, "F2": F2, "F3": F3, "F4": F4, "F5": F5, "F6": F6, "F7": F7, "feasible": ok}
@@ -682,7 +682,7 @@ def feasibility_margins(
     if theta_lim is not None:
         out["F6"] = jnp.cos(theta_lim) - jnp.sum(-sol.d * sol.n, axis=-1)
     if kappa_min is not None:
-        sv = jnp.linalg.svd(jacobian(design, p, R, branch), compute_uv=False)
+        sv = svdvals(jacobian(design, p, R, branch))
         out["F7"] = jnp.reshape(sv[-1] / sv[0] - kappa_min, (1,))
     return out
 

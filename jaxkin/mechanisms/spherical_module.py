@@ -52,7 +52,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxkin import closure, spatial
-from jaxkin.numerics import concrete, guard, real_array, safe_sqrt
+from jaxkin.numerics import concrete, guard, real_array, safe_sqrt, svdvals
 
 __all__ = [
     "Design",
@@ -505,7 +505,7 @@ def singularity_measures(design, R, branch=0):
     _, _, _, A, D, rad, tiny = _kin(design, R, branch)
     G = A / guard(D, tiny)[:, None]
     _, detA = _adjugate_rows(A)
-    s = jnp.linalg.svd(G, compute_uv=False)
+    s = svdvals(G)
     smax = jnp.maximum(s[0], tiny)
     return {
         "D": D,

@@ -188,3 +188,33 @@ def test_sincos_names_bad_input(bad):
 
     with pytest.raises(ValueError, match="x must be a real array"):
         sincos(bad)
+
+
+SVD_RTOL = 1e-12  # singular values against numpy.linalg.svd (relative to the largest)
+
+
+def test_svdvals_matches_numpy_and_guards_non_finite(capfd):
+    """svdvals equals numpy's singular values; a matrix with inf/NaN gives NaN without LAPACK's
+    DLASCL message on stdout (the other matrices of the batch unchanged), and the gradient of
+    the finite matrices is NumPy's u_i v_i^T."""
+    rng = np.random.default_rng(3)
+    A = rng.normal(size=(5, 6, 6))
+    s = np.asarray(jax.jit(nu.svdvals)(A))
+    ref = np.linalg.svd(A, compute_uv=False)
+    assert np.max(np.abs(s - ref) / ref[:, :1]) <= SVD_RTOL
+    assert nu.svdvals(A[0, :2]).shape == (2,)
+    bad = A.copy()
+    bad[1] = np.inf  # an all-inf matrix makes LAPACK print (one inf entry does not)
+    bad[3, 0, 0] = np.nan
+    capfd.readouterr()
+    sb = np.asarray(jax.jit(nu.svdvals)(bad))
+    cap = capfd.readouterr()  # LAPACK's xerbla prints to stdout
+    assert "illegal value" not in cap.out + cap.err
+    assert np.all(np.isnan(sb[[1, 3]]))
+    np.testing.assert_array_equal(sb[[0, 2, 4]], s[[0, 2, 4]])
+    g = np.asarray(jax.grad(lambda a: jnp.sum(nu.svdvals(a)[:, 0]))(A))
+    u, _, vt = np.linalg.svd(A)
+    g_ref = np.einsum("bi,bj->bij", u[:, :, 0], vt[:, 0, :])
+    assert np.max(np.abs(g - g_ref)) <= 1e-10
+    with pytest.raises(ValueError, match="A must be"):
+        nu.svdvals(np.ones(3))

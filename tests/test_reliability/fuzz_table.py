@@ -94,6 +94,7 @@ TABLE: dict = {
     "jaxkin.numerics.sym3_eigvals": Fuzz(
         _ex(A=np.array([[2.0, 0.1, 0.0], [0.1, 1.0, 0.3], [0.0, 0.3, 1.5]]))
     ),
+    "jaxkin.numerics.svdvals": Fuzz(_ex(A=np.array([[2.0, 0.1, 0.0], [0.1, 1.0, 0.3]]))),
     "jaxkin.numerics.sincos": Fuzz(_ex(x=_V3)),
     # jaxkin.trajectory
     "jaxkin.trajectory.cubic": Fuzz(_ex(t=np.linspace(0, 1, 5), q0=0.0, q1=1.0, T=1.0)),
