@@ -91,6 +91,7 @@ __all__ = [
 
 ZMP_MODES = ("com_servo", "exact", "weighted")
 TOE_CONTACTS = ("frictionless", "sticking")
+FLIGHTS = ("closed_form", "integrated")
 # steps per phase (flight, toe contact, cushioning, recovery): ~1 ms for the named postures
 DEFAULT_STEPS = (450, 50, 200, 800)
 # [choice] torque limits (hip, knee, ankle), N m, both legs lumped (about twice one leg's maximum
@@ -228,6 +229,7 @@ class _Options(NamedTuple):
     drop_height: object = 1.0
     locked: object = None
     toe_contact: str = "frictionless"
+    flight: str = "closed_form"
     restitution: object = 0.0
     mu: object = 0.8
     zmp_mode: str = "com_servo"
@@ -262,6 +264,8 @@ def _options(drop_height, options) -> _Options:
         raise ValueError(f"zmp_mode must be one of {ZMP_MODES}, got {opt.zmp_mode!r}")
     if opt.toe_contact not in TOE_CONTACTS:
         raise ValueError(f"toe_contact must be one of {TOE_CONTACTS}, got {opt.toe_contact!r}")
+    if not isinstance(opt.flight, str) or opt.flight not in FLIGHTS:
+        raise ValueError(f"flight must be one of {FLIGHTS}, got {opt.flight!r}")
     if not isinstance(opt.steps, tuple | list):
         raise ValueError(
             f"steps must be 4 positive integers (flight, toe, cushion, recovery), got {opt.steps!r}"
@@ -566,6 +570,14 @@ def _setup(design, angles, opt: _Options, record: bool):
 def _flight(s: _Setup, q_touch):
     """Phase 1: free fall from rest with the posture held (actuated qdd = 0).
 
+    With ``flight`` "closed_form" (default) the fall is evaluated in closed form: from rest with
+    the posture held, every body's acceleration is gravity's (the passive accelerations are
+    (0, -g, 0) for any design, the joint torques zero), so q(t) = q0 - g t^2 / 2 e_z and
+    qd(t) = -g t e_z, the exact solution of the integrator below. The recorded torques come
+    from one RNEA per sampled state (all states at once, no time loop). "integrated" runs the
+    time loop (the passive accelerations solved from the mass matrix and the bias each step),
+    the check that the closed form holds; it costs about two thirds of a landing.
+
     Returns:
         (:class:`_State` at touchdown, the phase's records or None).
     """
@@ -574,6 +586,26 @@ def _flight(s: _Setup, q_touch):
     q0 = q_touch + jnp.zeros(6, dtype).at[1].set(h0)
     T1 = jnp.sqrt(2.0 * h0 / s.design.gravity)  # the toe falls h0 from rest
     dt1 = T1 / n1
+    z = jnp.zeros((), dtype)
+    measures = _Measures(
+        pen_tau=z,
+        peak_tau=jnp.zeros(3, dtype),
+        pen_phi=z,
+        min_phi=jnp.asarray(jnp.inf, dtype),
+        task_err=z,
+    )
+    if s.opt.flight == "closed_form":
+        a = jnp.zeros(6, dtype).at[1].set(-s.design.gravity)  # qdd of the fall
+        q1 = q_touch + jnp.zeros(6, dtype).at[1].set(h0 - 0.5 * s.design.gravity * T1**2)
+        ys = None
+        if s.record:
+            t = jnp.arange(n1, dtype=dtype) * dt1
+            q = q0 + 0.5 * t[:, None] ** 2 * a
+            qd = t[:, None] * a
+            qdd = jnp.broadcast_to(a, (n1, 6))
+            tau = jax.vmap(lambda x, v: jk.rnea(s.model6, x, v, a)[3:])(q, qd)
+            ys = dict(t=t, q=q, qd=qd, qdd=qdd, tau=tau)
+        return _State(T1, q1, a * T1, measures), ys
     # generalized accelerations of the passive coordinates from one batched RNEA:
     # columns of M_vv = rnea(q, 0, e_j) - g(q), the bias rnea(q, qd, 0)
     E = jnp.concatenate([jnp.zeros((2, 6), dtype), jnp.eye(6, dtype=dtype)[:3]], axis=0)
@@ -593,14 +625,6 @@ def _flight(s: _Setup, q_touch):
         return (q + qd * dt1 + 0.5 * qdd * dt1**2, qd + qdd * dt1), out
 
     (q1, qd1), ys = jax.lax.scan(step, (q0, jnp.zeros(6, dtype)), jnp.arange(n1, dtype=dtype))
-    z = jnp.zeros((), dtype)
-    measures = _Measures(
-        pen_tau=z,
-        peak_tau=jnp.zeros(3, dtype),
-        pen_phi=z,
-        min_phi=jnp.asarray(jnp.inf, dtype),
-        task_err=z,
-    )
     return _State(T1, q1, qd1, measures), ys
 
 
@@ -948,6 +972,8 @@ def simulate(design, posture, drop_height=1.0, **options) -> LandingResult:
         **options: keyword options, defaults in brackets:
             locked [None]: joint condition during both impacts (None/False free, True locked, or
             a (3,) hip/knee/ankle or (6,) mask); toe_contact ["frictionless"] or "sticking";
+            flight ["closed_form"] or "integrated" (phase 1 in closed form or by the time
+            loop, the check; see :func:`_flight`);
             restitution [0]; mu [0.8]; zmp_mode ["com_servo"], "exact", "weighted"; omega [4]
             rad/s (COM servo); damping [1e-3] (null-space damped inverse); task_damping [0.05]
             (damped task inverse J^+: with the exact J^+ the straight posture's near-stretched

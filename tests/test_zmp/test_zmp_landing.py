@@ -163,6 +163,36 @@ def test_float32_landing(sims):
     )
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("cond", ["free", "locked"])
+def test_closed_form_flight_equals_the_integrated_flight(sims, cond):
+    """The default flight (closed form, no time loop) against the time loop that solves the
+    passive accelerations from the mass matrix each step: the same histories and impacts."""
+    f = jax.jit(
+        jax.vmap(
+            lambda a, lk: landing.simulate(D, a, locked=lk, steps=STEPS, flight="integrated"),
+            in_axes=(0, None),
+        )
+    )
+    lk = jnp.zeros(3, bool) if cond == "free" else jnp.ones(3, bool)
+    R = jax.device_get(f(A, lk))
+    for k, name in enumerate(("straight", "bent")):
+        r_int = jax.tree_util.tree_map(lambda x, k=k: np.asarray(x)[k], R)
+        r = sims[name, cond]
+        n1 = STEPS[0]
+        for field in ("t", "q", "qd", "qdd"):
+            assert_close(getattr(r, field)[:n1], getattr(r_int, field)[:n1], atol=TOL_FLIGHT)
+        # the torques holding the posture in free fall are zero (round-off of M qdd + b)
+        assert_close(r.tau[:n1], r_int.tau[:n1], atol=TOL_FLIGHT * 1e3)
+        assert np.max(np.abs(r.tau[:n1])) < TOL_FLIGHT * 1e3
+        assert_close(r.toe.impulse, r_int.toe.impulse, atol=TOL_FLIGHT)
+        assert_close(r.heel.impulse, r_int.heel.impulse, atol=TOL_FLIGHT * 1e2)
+        # the whole landing after it (phases 2-4 amplify the round-off of the touchdown state)
+        finite = np.isfinite(r.tau) & np.isfinite(r_int.tau)
+        scale = max(1.0, float(np.max(np.abs(r.tau[finite]))))
+        assert_close(r.tau[finite], r_int.tau[finite], atol=1e-6 * scale)
+
+
 def test_bad_options_raise_naming_them():
     with pytest.raises(ValueError, match="zmp_mode"):
         landing.simulate(D, "bent", zmp_mode="pinned")
@@ -186,6 +216,8 @@ def test_bad_options_raise_naming_them():
         assert "(3,) mask over (hip, knee, ankle)" in str(e.value)
     with pytest.raises(ValueError, match="toe_contact"):
         landing.simulate(D, "bent", toe_contact="flat")
+    with pytest.raises(ValueError, match="flight must be one of"):
+        landing.simulate(D, "bent", flight="euler")
 
 
 def test_stability_index_hand_worked_cases():
