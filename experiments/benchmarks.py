@@ -51,6 +51,7 @@ TARGETS = {
     "pantograph.configs_per_s_f64": 5e5,
     "landing.postures_per_s": 100.0,  # 1000 postures in < 10 s
     "landing.grad_postures_per_s": 1000.0 / 30.0,  # gradients of 1000 postures in < 30 s
+    "landing.fwd_grad_postures_per_s": 1000.0 / 30.0,  # the same by forward mode
 }
 
 
@@ -760,6 +761,22 @@ def _landing(b: _Bench):
     s["landing.grad_postures_per_s"] = npost / t
     _spread(s, "landing.grad_postures_per_s", npost, walls)
     s["landing.grad_seconds_per_batch"] = t
+    g_rev = np.asarray(fgrad(P))
+    # the same gradient by forward mode (4 posture angles: one tangent each, no residuals stored
+    # per step), what landing_optimization uses and the README recommends for few parameters
+    ffwd = jax.jit(jax.vmap(jax.jacfwd(obj)))
+    t0 = time.perf_counter()
+    g_fwd = np.asarray(jax.block_until_ready(ffwd(P)))
+    s["landing.fwd_grad_compile_and_first_s"] = time.perf_counter() - t0
+    t, _, walls = _timed(lambda: ffwd(P), reps)
+    s["landing.fwd_grad_compile_s"] = s["landing.fwd_grad_compile_and_first_s"] - walls[0]
+    s["landing.fwd_grad_postures_per_s"] = npost / t
+    _spread(s, "landing.fwd_grad_postures_per_s", npost, walls)
+    ok = np.isfinite(g_rev).all(axis=1) & np.isfinite(g_fwd).all(axis=1)
+    scale = np.maximum(np.abs(g_rev[ok]).max(axis=1, keepdims=True), 1e-300)
+    s["landing.fwd_grad_max_rel_diff_vs_grad"] = float(
+        np.max(np.abs(g_fwd[ok] - g_rev[ok]) / scale)
+    )
     s["landing.postures"] = npost
     s["landing.steps_total"] = int(sum(steps))
     b.rows.append(("landing simulate", npost, npost / s["landing.seconds_per_batch"]))
@@ -911,6 +928,7 @@ _TABLE = (
     ("sweep.states_per_s", "sweep"),
     ("landing.postures_per_s", "landing"),
     ("landing.grad_postures_per_s", "landing"),
+    ("landing.fwd_grad_postures_per_s", "landing"),
     ("rnea_humanoid.states_per_s_jaxkin", "rnea_humanoid"),
     ("rnea_humanoid.ratio_vs_pinocchio_loop", "rnea_humanoid.pinocchio"),
     ("rnea_humanoid.ratio_vs_pinocchio_parallel", "rnea_humanoid.pinocchio"),
