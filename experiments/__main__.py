@@ -62,6 +62,14 @@ def main(argv=None) -> int:
             targets += [s for s in runner.list_studies() if s != "benchmarks"]
         else:
             targets.append(t)
+    if "benchmarks" not in targets:  # the benchmarks measure compile times: no cache there
+        folder = runner.enable_compile_cache()
+        if folder is not None:
+            print(
+                f"[experiments] JAX compile cache: {folder} (JAXKIN_JAX_CACHE=off disables it)",
+                file=sys.stderr,
+                flush=True,
+            )
     return _run_all(targets, args)
 
 

@@ -53,6 +53,44 @@ RESERVED_KEYS = ("study", "module", "smoke", "description", "expected_s", "long"
 _REGISTRY: dict[str, tuple[type, Callable]] = {}
 
 
+def compile_cache_dir() -> Path | None:
+    """The folder of JAX's persistent compilation cache for study runs (None: disabled).
+
+    ``$JAXKIN_JAX_CACHE`` if set (``off`` disables it), else ``$XDG_CACHE_HOME/jaxkin/jax``
+    (``~/.cache/jaxkin/jax``): the folder the test suite uses. Entries are keyed by the
+    computation, the JAX/XLA version and the XLA flags.
+    """
+    env = os.environ.get("JAXKIN_JAX_CACHE")
+    if env:
+        return None if env.lower() == "off" else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "jaxkin" / "jax"
+
+
+def enable_compile_cache() -> Path | None:
+    """Turn on JAX's persistent compilation cache in :func:`compile_cache_dir` for this process.
+
+    The ``run`` command calls it (an application's choice; importing jaxkin never changes JAX's
+    configuration), so a second ``make demo`` loads the compiled programs of the first instead
+    of compiling them again. Not for ``benchmarks``, whose compile times would then measure
+    cache loads. Returns the folder, or None when disabled or not writable.
+    """
+    folder = compile_cache_dir()
+    if folder is None:
+        return None
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    # cache every compilation: the studies compile many small programs
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return folder
+
+
 def study(name: str, config_cls: type):
     """Register ``run(cfg, out) -> dict`` as the study ``name`` with config dataclass ``config_cls``."""
     if not dataclasses.is_dataclass(config_cls):

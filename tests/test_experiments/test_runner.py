@@ -249,3 +249,55 @@ def test_smoke_tests_carry_a_time_limit(request):
         if "smoke" in item.name and "test_experiments" in str(item.path):
             mark = item.get_closest_marker("time_limit")
             assert mark is not None and 0 < mark.args[0] <= 900.0, item.nodeid
+
+
+def test_compile_cache_folder_from_the_environment(tmp_path, monkeypatch):
+    monkeypatch.setenv("JAXKIN_JAX_CACHE", "off")
+    assert runner.compile_cache_dir() is None and runner.enable_compile_cache() is None
+    monkeypatch.setenv("JAXKIN_JAX_CACHE", str(tmp_path / "c"))
+    assert runner.compile_cache_dir() == tmp_path / "c"
+    monkeypatch.delenv("JAXKIN_JAX_CACHE")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert runner.compile_cache_dir() == tmp_path / "xdg" / "jaxkin" / "jax"
+
+
+def test_run_fills_the_compile_cache_and_benchmarks_do_not_use_it(tmp_path):
+    """``python -m experiments run`` writes compiled programs to the cache folder; a second run
+    of the same study reads them (no new entries)."""
+    import os
+
+    cache = tmp_path / "cache"
+    env = dict(os.environ, JAXKIN_JAX_CACHE=str(cache))
+    cmd = [sys.executable, "-m", "experiments", "run", "spherical_load", "--smoke"]
+    r = subprocess.run(
+        [*cmd, "--out", str(tmp_path / "a")], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    assert f"JAX compile cache: {cache}" in r.stderr
+    first = {p.name for p in cache.iterdir()}
+    assert first, "no compiled program was cached"
+    r = subprocess.run(
+        [*cmd, "--out", str(tmp_path / "b")], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert r.returncode == 0, r.stderr
+    assert {p.name for p in cache.iterdir()} == first
+    # benchmarks: no cache (its output folder is a file, so it stops before any work)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "experiments",
+            "run",
+            "benchmarks",
+            "--smoke",
+            "--out",
+            str(blocker),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert r.returncode == 2 and "JAX compile cache" not in r.stderr
