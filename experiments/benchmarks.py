@@ -785,8 +785,7 @@ def _landing(b: _Bench):
 def _report(b: _Bench):
     """throughput.csv, methods.txt, the throughput figure and notes.md."""
     b.summary["load_avg_1min_end"] = os.getloadavg()[0]
-    # peak resident memory of this process (Linux: ru_maxrss in KiB)
-    b.summary["memory.peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
+    b.summary["memory.peak_rss_gb"] = _peak_rss_gb()
     rows = b.rows
     write_csv(
         b.out / "throughput.csv",
@@ -810,20 +809,31 @@ def run(cfg: Config, out: Path) -> dict:
 
     jax.config.update("jax_enable_x64", True)
     b = _setup(cfg, out)
-    _gait_rnea_kernels(b)
-    _gait_flops(b)
-    _gait_textbook(b)
-    _peer_pinocchio(b)
-    _peer_opensim(b)
-    _peer_mjx(b)
-    _gait_ratios(b)
-    _gait_single_and_pipeline(b)
-    _sweep(b)
-    _mechanisms(b)
-    _landing(b)
-    _humanoid(b)
+    sections = (
+        _gait_rnea_kernels,
+        _gait_flops,
+        _gait_textbook,
+        _peer_pinocchio,
+        _peer_opensim,
+        _peer_mjx,
+        _gait_ratios,
+        _gait_single_and_pipeline,
+        _sweep,
+        _mechanisms,
+        _landing,
+        _humanoid,
+    )
+    for section in sections:
+        section(b)
+        # the process's peak resident memory so far, after each section (which one sets it)
+        b.summary[f"memory.peak_rss_gb_after.{section.__name__.lstrip('_')}"] = _peak_rss_gb()
     _report(b)
     return b.summary
+
+
+def _peak_rss_gb():
+    """Peak resident memory of this process so far, GB (Linux: ru_maxrss in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
 
 
 def _humanoid(b: _Bench):

@@ -61,6 +61,8 @@ SKIPPED = {
         "landing.grad_postures_per_s",
         "landing.compile_s",
         "landing.grad_compile_s",
+        "landing.fwd_grad_postures_per_s",
+        "landing.fwd_grad_compile_s",
     ),
     "rnea_gait.states_per_s_textbook_jax": (
         "rnea_gait.states_per_s_textbook_jax",
@@ -86,6 +88,10 @@ def test_benchmarks_smoke(tmp_path):
         # the headline number is the best repeat
         assert math.isclose(s[k], hi, rel_tol=1e-12), (k, s[k], hi)
     assert s["rnea_gait.single_call_us"] > 0 and s["memory.peak_rss_gb"] > 0.1
+    # the peak memory after each section: never decreasing, the last one the run's peak
+    after = [v for k, v in s.items() if k.startswith("memory.peak_rss_gb_after.")]
+    assert len(after) == 12 and after == sorted(after) and after[0] > 0.1
+    assert after[-1] <= s["memory.peak_rss_gb"]
     # speed numbers come with correctness: the fast path against jk.rnea and Pinocchio
     assert s["rnea_gait.max_abs_diff_vs_jk_rnea"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_vs_pinocchio"] < TOL_TORQUE_ABS
