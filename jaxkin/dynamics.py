@@ -39,7 +39,7 @@ from jaxkin.kinematics import (
     multi_joint_frame,
 )
 from jaxkin.model import Model, check_model, check_q, check_v
-from jaxkin.numerics import real_array
+from jaxkin.numerics import real_array, sincos
 from jaxkin.spatial import skew
 
 __all__ = [
@@ -165,6 +165,79 @@ def _transmitted(model: Model, q, qd, qdd, f_ext):
         if k >= 0:
             f[k] = _inward_step(f[k], f[i])
     return jnp.stack(f), S, p
+
+
+def _planar_transmitted(model: Model, q, qd, qdd):
+    """The inward pass of a planar model (``Model.planar``): per body the y-moment about its
+    joint's origin and the (x, z) force its joint transmits, from scalar recursions.
+
+    Body i turns about +y by theta_i = theta_parent + sign_i q_i (the elementary rotation of the
+    generic path: a body-frame point (x, z) is at (c x + s z, -s x + c z) in the world); its
+    joint origin's acceleration is a_k + alpha_k x r + omega_k x (omega_k x r) with gravity as the
+    world's acceleration -g, as in the 3-D recursion, each cross product reduced to its x-z part.
+    One (sin, cos) per body (:func:`jaxkin.numerics.sincos`), shared with its children.
+
+    Returns:
+        (n (nb,), fx (nb,), fz (nb,)), N m and N, world frame.
+    """
+    check_model(model)
+    q = check_q(model, q)
+    qd = check_v(model, qd, "qd")
+    qdd = check_v(model, qdd, "qdd")
+    dt = jnp.result_type(q.dtype, model.origin.dtype)
+    q, qd, qdd = q.astype(dt), qd.astype(dt), qdd.astype(dt)
+    O, C = model.origin.astype(dt), model.com.astype(dt)
+    mass, Iyy = model.mass.astype(dt), model.inertia[:, 1, 1].astype(dt)
+    g = model.gravity.astype(dt)
+    nb = model.nb
+    th, cs, w, al, px, pz, ax, az = ([None] * nb for _ in range(8))
+    fx, fz, n = [None] * nb, [None] * nb, [None] * nb
+    zero = jnp.zeros((), dt)
+    for i in range(nb):
+        k = model.parents[i]
+        ox, oz = O[i, 0], O[i, 2]
+        sg = model.axis_sign[i]
+        if k < 0:
+            rx, rz = ox, oz
+            ax[i], az[i] = -g[0], -g[2]  # the world does not turn
+            px[i], pz[i] = rx, rz
+            th[i], w[i], al[i] = sg * q[i], sg * qd[i], sg * qdd[i]
+        else:
+            sk, ck = cs[k]
+            wk, alk = w[k], al[k]
+            rx, rz = ck * ox + sk * oz, ck * oz - sk * ox
+            ax[i] = ax[k] + alk * rz - wk * wk * rx
+            az[i] = az[k] - alk * rx - wk * wk * rz
+            px[i], pz[i] = px[k] + rx, pz[k] + rz
+            th[i], w[i], al[i] = th[k] + sg * q[i], wk + sg * qd[i], alk + sg * qdd[i]
+        cs[i] = sincos(th[i])
+        if model.massless[i]:
+            fx[i], fz[i], n[i] = zero, zero, zero
+            continue
+        s, c = cs[i]
+        dx = c * C[i, 0] + s * C[i, 2]  # COM from the joint origin, world
+        dz = c * C[i, 2] - s * C[i, 0]
+        Fx = mass[i] * (ax[i] + al[i] * dz - w[i] * w[i] * dx)
+        Fz = mass[i] * (az[i] - al[i] * dx - w[i] * w[i] * dz)
+        fx[i], fz[i] = Fx, Fz
+        n[i] = Iyy[i] * al[i] + dz * Fx - dx * Fz  # about the joint origin: N_c + d x F
+    for i in reversed(range(nb)):
+        k = model.parents[i]
+        if k >= 0:
+            rx, rz = px[i] - px[k], pz[i] - pz[k]
+            n[k] = n[k] + n[i] + rz * fx[i] - rx * fz[i]
+            fx[k] = fx[k] + fx[i]
+            fz[k] = fz[k] + fz[i]
+    return jnp.stack(n), jnp.stack(fx), jnp.stack(fz)
+
+
+# planar models up to this size run the scalar recursion unrolled (its straight-line code stays
+# small); larger ones, and any call with external forces, take the 3-D path
+PLANAR_MAX_BODIES = 32
+
+
+def _use_planar(model: Model, f_ext) -> bool:
+    return model.planar and f_ext is None and model.nb <= PLANAR_MAX_BODIES
 
 
 def _transmitted_scan(model: Model, q, qd, qdd, f_ext):
@@ -350,6 +423,12 @@ def rnea(model: Model, q, qd, qdd, f_ext=None):
     Returns:
         tau (nv,): joint torques (N m) / forces (N) (+ armature * qdd when the model has one).
     """
+    if _use_planar(model, f_ext):
+        n, _, _ = _planar_transmitted(model, q, qd, qdd)
+        tau = n * jnp.asarray(model.axis_sign, n.dtype)  # the axis (0, +-1, 0) . moment
+        if model.armature is not None:
+            tau = tau + model.armature.astype(tau.dtype) * jnp.asarray(qdd, tau.dtype)
+        return tau
     f, S, _ = _transmitted(model, q, qd, qdd, f_ext)
     if model.simple:
         tau = jnp.sum(S * f, axis=1)
@@ -368,6 +447,10 @@ def joint_wrenches(model: Model, q, qd, qdd, f_ext=None):
         (nb, 6) [moment; force], world coordinates, moment about each joint's origin (N m, N).
         Its projection on the joint's motion axis is the joint torque of :func:`rnea`.
     """
+    if _use_planar(model, f_ext):
+        n, fx, fz = _planar_transmitted(model, q, qd, qdd)
+        z = jnp.zeros_like(n)
+        return jnp.stack([z, n, z, fx, z, fz], axis=1)
     f, _, p = _transmitted(model, q, qd, qdd, f_ext)
     n = f[:, :3] - jnp.cross(p, f[:, 3:])
     return jnp.concatenate([n, f[:, 3:]], axis=1)

@@ -18,6 +18,11 @@ no inertia. Values given as tracers (a Model built inside ``jit``/``grad``) take
 path, so derivatives with respect to those values stay exact. Derivatives with respect to an
 axis or a rotation that was folded at build time are not propagated (they are constants of
 the topology); build from traced values when you need them.
+
+A tree declared ``planar`` (``from_tree(..., planar=True)``: revolute joints about +-y, every
+origin, COM and gravity in the x-z plane) runs ``rnea`` and ``joint_wrenches`` as a scalar
+recursion in that plane: the same numbers to round-off, without the 3-vectors and 3x3 products
+that XLA:CPU handles poorly under ``vmap``.
 """
 
 from __future__ import annotations
@@ -86,6 +91,44 @@ class Body:
     name: str = ""
 
 
+def _check_planar(joints, bodies, codes, rid, gravity):
+    """from_tree(planar=True): the static conditions always, the values where concrete."""
+    for i, (jt, bd) in enumerate(zip(joints, bodies)):
+        if jt.kind != "revolute" or codes[i] != 1:
+            raise ValueError(
+                f"planar=True needs every joint revolute about +-y (axis (0, +-1, 0), known at "
+                f"build time, exploit_structure=True); joints[{i}] is {jt.kind} with axis "
+                f"{jt.axis!r}"
+            )
+        if not rid[i]:
+            raise ValueError(
+                f"planar=True needs joints without a placement rotation; joints[{i}].rotation "
+                "is set (or exploit_structure=False)"
+            )
+        for name, v, idx in (
+            (f"joints[{i}].origin", jt.origin, (1,)),
+            (f"bodies[{i}].com", bd.com, (1,)),
+            (f"bodies[{i}].inertia", bd.inertia, "off"),
+        ):
+            c = None if v is None else concrete(v)
+            if c is None:
+                continue
+            c = np.asarray(c, float)
+            if idx == "off":
+                if c.shape == (3,):
+                    continue  # diagonal
+                bad = abs(c[0, 1]) + abs(c[1, 0]) + abs(c[1, 2]) + abs(c[2, 1]) > 0
+                what = "I_xy = I_yz = 0"
+            else:
+                bad = c[1] != 0
+                what = "y = 0"
+            if bad:
+                raise ValueError(f"planar=True needs {name} with {what}, got {c.tolist()}")
+    gc = concrete(gravity)
+    if gc is not None and np.asarray(gc, float)[1] != 0:
+        raise ValueError(f"planar=True needs gravity with g_y = 0, got {np.asarray(gc).tolist()}")
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Model:
@@ -96,7 +139,8 @@ class Model:
     rotor inertia per velocity coordinate, kg m^2 or kg, added to the mass matrix's diagonal
     and to the torques as armature * qdd, as MuJoCo's ``dof_armature``).
     Static: ``parents``, ``kinds``, ``axis_code`` (0/1/2 = x/y/z, -1 generic), ``axis_sign``,
-    ``rot_identity``, ``massless``, ``names``.
+    ``rot_identity``, ``massless``, ``names``, ``planar`` (the model moves in the x-z plane:
+    :meth:`from_tree`'s ``planar``).
 
     Body i's coordinates are ``q[q_slice[i][0]:q_slice[i][1]]`` and its velocities
     ``v[v_slice[i][0]:v_slice[i][1]]`` (contiguous, in body order, as MuJoCo's qpos/qvel); a
@@ -118,6 +162,7 @@ class Model:
     rot_identity: tuple = dataclasses.field(metadata=dict(static=True), default=())
     massless: tuple = dataclasses.field(metadata=dict(static=True), default=())
     names: tuple = dataclasses.field(metadata=dict(static=True), default=())
+    planar: bool = dataclasses.field(metadata=dict(static=True), default=False)
 
     @property
     def nb(self) -> int:
@@ -183,6 +228,7 @@ class Model:
         dtype=None,
         exploit_structure: bool = True,
         armature=None,
+        planar: bool = False,
     ) -> Model:
         """Build a Model from joints and bodies (body i moves with joint i).
 
@@ -195,6 +241,13 @@ class Model:
                 build time (see the module docstring).
             armature: None or (nv,) rotor inertias (kg m^2 or kg) per velocity coordinate,
                 added to the mass matrix's diagonal (MuJoCo's ``dof_armature``).
+            planar: declare that the tree moves in the x-z plane: every joint revolute about
+                +-y with no placement rotation, every origin and COM with y = 0, every
+                inertia with I_xy = I_yz = 0, gravity with g_y = 0. ``rnea`` and
+                ``joint_wrenches`` then run the planar recursion (scalars per body instead of
+                3-vectors and 3x3 matrices; the same numbers to round-off, several times
+                faster under ``vmap``). The conditions are checked on concrete values; values
+                given as tracers (a model built inside ``jit``) are taken as declared.
         Raises:
             ValueError: mismatched lengths, a bad parent index, an unknown joint kind, a
                 non-unit axis, a negative mass, a non-symmetric or non-PSD inertia, bad shapes.
@@ -305,6 +358,10 @@ class Model:
         g = jnp.asarray(gravity, dtype=dtype)
         if g.shape != (3,):
             raise ValueError(f"gravity must have shape (3,), got {g.shape}")
+        if not isinstance(planar, bool | np.bool_):
+            raise ValueError(f"planar must be True or False, got {planar!r}")
+        if planar:
+            _check_planar(joints, bodies, codes, rid, gravity)
         nv = sum(JOINT_NV[k] for k in kinds)
         arm = None
         if armature is not None:
@@ -332,6 +389,7 @@ class Model:
             rot_identity=tuple(rid),
             massless=tuple(massless),
             names=tuple(names),
+            planar=bool(planar),
         )
 
     @staticmethod

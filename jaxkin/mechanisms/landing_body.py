@@ -211,7 +211,11 @@ def toe_chain(design: Design, toe=(0.0, 0.0)) -> jk.Model:
     ]
     bodies = [_link_body(design, k, True) for k in (3, 2, 1, 0)]
     return jk.Model.from_tree(
-        joints, bodies, gravity=_gravity(design), dtype=jnp.asarray(design.length).dtype
+        joints,
+        bodies,
+        gravity=_gravity(design),
+        dtype=jnp.asarray(design.length).dtype,
+        planar=True,
     )
 
 
@@ -236,7 +240,11 @@ def ankle_chain(design: Design, ankle=(0.0, 0.0)) -> jk.Model:
     ]
     bodies = [_link_body(design, k, True) for k in (2, 1, 0)]
     return jk.Model.from_tree(
-        joints, bodies, gravity=_gravity(design), dtype=jnp.asarray(design.length).dtype
+        joints,
+        bodies,
+        gravity=_gravity(design),
+        dtype=jnp.asarray(design.length).dtype,
+        planar=True,
     )
 
 
