@@ -237,6 +237,7 @@ PLANAR_MAX_BODIES = 32
 
 
 def _use_planar(model: Model, f_ext) -> bool:
+    check_model(model)  # a ValueError naming ``model`` before its attributes are read
     return model.planar and f_ext is None and model.nb <= PLANAR_MAX_BODIES
 
 

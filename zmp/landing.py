@@ -99,6 +99,7 @@ DEFAULT_STEPS = (450, 50, 200, 800)
 DEFAULT_TORQUE_LIMITS = (500.0, 500.0, 400.0)
 _V_FLOOR = 0.05  # m/s, floor of |v0z| in T3 = 2 d / |v0z|
 _RATE_FLOOR = 0.5  # rad/s, floor of the foot's rolling rate in T2 = beta0 / rate
+_BETA_MIN = 1e-9  # rad: a foot pitched less than this at touchdown lands flat (no phase-2 roll)
 
 
 class ImpactReport(NamedTuple):
@@ -655,13 +656,18 @@ def _toe_contact(s: _Setup, st: _State):
     phid2 = jax.jvp(lb.q_to_toe_chain, (st.q,), (st.qd,))[1]
     beta0 = jnp.pi - phi2[0]
     betad0 = -phid2[0]
+    # a foot that touches down flat (beta0 ~ 0: toe and heel at once) has no roll: phase 2
+    # lasts 0 s (toe_time None) and its steps count no torque peak
+    rolls = beta0 > _BETA_MIN
+    beta0_s = jnp.where(rolls, beta0, 1.0)
     if o.toe_time is None:
         rate = jnp.maximum(-betad0, _RATE_FLOOR)
-        T2 = beta0 / rate
+        T2 = jnp.where(rolls, beta0_s / rate, 0.0)
         betad1 = -rate
     else:
         T2 = jnp.asarray(o.toe_time, dtype)
         betad1 = betad0
+    T2_s = jnp.where(T2 > 0, T2, 1.0)  # the cubic's duration (0 s: any finite plan, dt = 0)
     dt2 = T2 / n2
     e_foot = jnp.zeros(4, dtype).at[0].set(1.0)
     u2_0 = _positions(chain, phi2)[0:2]
@@ -671,7 +677,7 @@ def _toe_contact(s: _Setup, st: _State):
         phi, phid, pen_tau, peak_tau = carry
         t = i * dt2
         pos, J, h = _kinematics(chain, phi, phid)
-        _, _, bdd = _cubic(beta0, betad0, 0.0, betad1, T2, t)
+        _, _, bdd = _cubic(beta0, betad0, 0.0, betad1, T2_s, t)
         task_J = jnp.concatenate([J[0:2], e_foot[None]], axis=0)
         task_h = jnp.concatenate([h[0:2], jnp.zeros(1, dtype)])
         # top point at its post-impact velocity (task feedback on that line); phi1 = pi - beta
@@ -680,7 +686,7 @@ def _toe_contact(s: _Setup, st: _State):
         udd = jnp.concatenate([u_fb, -bdd[None]])
         # support region: the contacting length s(t) = l_ft (1 - beta / beta0) from the toe
         beta = jnp.pi - phi[0]
-        sup = jnp.maximum(L[3] * (1.0 - beta / beta0), o.support_floor)
+        sup = jnp.maximum(L[3] * (1.0 - jnp.where(rolls, beta / beta0_s, 0.0)), o.support_floor)
         x_msp = toe_xz[0] - 0.5 * sup
         x_bsr = 0.5 * sup
         r = _step_dynamics(s.res, chain, phi, phid, task_J, task_h, udd, x_msp, None, (pos, J, h))
@@ -688,7 +694,7 @@ def _toe_contact(s: _Setup, st: _State):
         tc = r.tau_chain
         tau = jnp.stack([-tc[3], -tc[2], -tc[1]])
         pen_tau = pen_tau + jnp.sum(jax.nn.relu(jnp.abs(tau) / s.tau_lim - 1.0) ** 2) * dt2
-        peak_tau = jnp.maximum(peak_tau, jnp.abs(tau))
+        peak_tau = jnp.maximum(peak_tau, jnp.where(T2 > 0, jnp.abs(tau), 0.0))
         out = None
         if s.record:
             q, qd, qdd = _floating_state(chain, phi, phid, phidd)

@@ -193,6 +193,22 @@ def test_closed_form_flight_equals_the_integrated_flight(sims, cond):
         assert_close(r.tau[finite], r_int.tau[finite], atol=1e-6 * scale)
 
 
+@pytest.mark.slow
+def test_flat_foot_touchdown_has_no_roll_and_stays_finite():
+    """Foot pitch 0 at touchdown (toe and heel at once): phase 2 lasts 0 s and counts no torque
+    peak; the landing is finite and continuous with slightly pitched feet (found by the fuzz
+    table's integer angles, which gave NaN through 0 / 0 in the roll's plan)."""
+    opts = dict(steps=(20, 5, 10, 20))
+    f = jax.jit(jax.vmap(lambda a: landing.metrics(D, a, 0.5, **opts)))
+    A4 = jnp.array([[0.3, 0.7, 1.1, 0.0], [0.3, 0.7, 1.1, 1e-12], [0.3, 0.7, 1.1, 1e-6]])
+    m = jax.device_get(f(A4))
+    assert np.all(m["finite"])
+    assert m["durations"][0, 1] == 0.0 and m["durations"][1, 1] == 0.0
+    assert 0.0 < m["durations"][2, 1] < 1e-6
+    for k in ("toe_impulse", "heel_impulse", "penalty_tau"):
+        assert_close(m[k][0], m[k][2], rtol=1e-3, what=k)
+
+
 def test_bad_options_raise_naming_them():
     with pytest.raises(ValueError, match="zmp_mode"):
         landing.simulate(D, "bent", zmp_mode="pinned")
