@@ -85,9 +85,11 @@ def enable_compile_cache() -> Path | None:
     import jax
 
     jax.config.update("jax_compilation_cache_dir", str(folder))
-    # cache every compilation: the studies compile many small programs
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    # only programs that took >= 1 s to compile (JAX's default): with every small program
+    # written, a first make demo's compile-bound studies ran 20-40 % slower than without a
+    # cache (2026-12-24: rnea_validation 128 -> 184 s, redundant_arm 316 -> 392 s, most likely
+    # the writes), for little gain on a second run
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     return folder
 
 

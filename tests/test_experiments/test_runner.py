@@ -268,7 +268,7 @@ def test_run_fills_the_compile_cache_and_benchmarks_do_not_use_it(tmp_path):
 
     cache = tmp_path / "cache"
     env = dict(os.environ, JAXKIN_JAX_CACHE=str(cache))
-    cmd = [sys.executable, "-m", "experiments", "run", "spherical_load", "--smoke"]
+    cmd = [sys.executable, "-m", "experiments", "run", "landing_impulses", "--smoke"]
     r = subprocess.run(
         [*cmd, "--out", str(tmp_path / "a")], capture_output=True, text=True, env=env, timeout=300
     )
