@@ -180,8 +180,7 @@ def _planar_transmitted(model: Model, q, qd, qdd):
     Returns:
         (n (nb,), fx (nb,), fz (nb,)), N m and N, world frame.
     """
-    check_model(model)
-    q = check_q(model, q)
+    q = check_q(model, q)  # the model was checked by _use_planar
     qd = check_v(model, qd, "qd")
     qdd = check_v(model, qdd, "qdd")
     dt = jnp.result_type(q.dtype, model.origin.dtype)
@@ -427,14 +426,12 @@ def rnea(model: Model, q, qd, qdd, f_ext=None):
     if _use_planar(model, f_ext):
         n, _, _ = _planar_transmitted(model, q, qd, qdd)
         tau = n * jnp.asarray(model.axis_sign, n.dtype)  # the axis (0, +-1, 0) . moment
-        if model.armature is not None:
-            tau = tau + model.armature.astype(tau.dtype) * jnp.asarray(qdd, tau.dtype)
-        return tau
-    f, S, _ = _transmitted(model, q, qd, qdd, f_ext)
-    if model.simple:
-        tau = jnp.sum(S * f, axis=1)
     else:
-        tau = jnp.concatenate([S[i].T @ f[i] for i in range(model.nb)])
+        f, S, _ = _transmitted(model, q, qd, qdd, f_ext)
+        if model.simple:
+            tau = jnp.sum(S * f, axis=1)
+        else:
+            tau = jnp.concatenate([S[i].T @ f[i] for i in range(model.nb)])
     if model.armature is not None:
         tau = tau + model.armature.astype(tau.dtype) * jnp.asarray(qdd, tau.dtype)
     return tau

@@ -8,24 +8,17 @@ JAX/XLA version and the XLA flags, so a stale entry is never used for another se
 """
 
 import os
-from pathlib import Path
 
 import jax
 import numpy as np
 import pytest
 
+from experiments.runner import compile_cache_dir
+
 jax.config.update("jax_enable_x64", True)
 
 
-def _cache_dir() -> Path | None:
-    env = os.environ.get("JAXKIN_JAX_CACHE")
-    if env:
-        return None if env.lower() == "off" else Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "jaxkin" / "jax"
-
-
-_CACHE = _cache_dir()
+_CACHE = compile_cache_dir()  # the folder rules the study runner uses too
 if _CACHE is not None:
     _CACHE.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(_CACHE))
