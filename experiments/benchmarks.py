@@ -44,6 +44,7 @@ from experiments.runner import figure, study, write_csv
 PEAK = {"arith_limit_states_per_s": 3e7}  # PERFORMANCE.md: ~850 flops + 12 sin/cos per state
 TARGETS = {
     "rnea_gait.states_per_s_f64": 4e6,
+    "rnea_gait.states_per_s_vmap_jk_rnea": 2e6,
     "rnea_gait.ratio_vs_pinocchio_loop": 20.0,
     "rnea_gait.ratio_vs_pinocchio_parallel": 6.0,
     "rnea_gait.ratio_vs_mjx": 40.0,
@@ -442,21 +443,40 @@ def _gait_flops(b: _Bench):
 
 
 def _gait_textbook(b: _Bench):
-    """The textbook ``jit(vmap(jk.rnea))`` on the main batch."""
+    """``jit(vmap(jk.rnea))`` on the main batch: as a user gets it (the batching rule routes it
+    to the batched kernel) and the textbook generic batching of the one-state recursion
+    (``jaxkin.dynamics.ROUTE_VMAP = False``)."""
     import jax
     import jax.numpy as jnp
 
     import jaxkin as jk
+    from jaxkin import dynamics
 
     if not b.cfg.textbook:
         b.skip("rnea_gait.states_per_s_textbook_jax", "config textbook = false")
         return
     n = b.cfg.batch
     args = [jnp.asarray(x[:n]) for x in (b.Q, b.QD, b.QDD)]
-    tb = jax.jit(jax.vmap(lambda x, y, z: jk.rnea(b.model, x, y, z))).lower(*args).compile()
-    b.summary["rnea_gait.flops_per_state_xla_textbook"] = _cost_flops(tb, n)
+    s = b.summary
+    old = dynamics.ROUTE_VMAP
+    try:
+        dynamics.ROUTE_VMAP = False
+        tb = jax.jit(jax.vmap(lambda x, y, z: jk.rnea(b.model, x, y, z))).lower(*args).compile()
+    finally:
+        dynamics.ROUTE_VMAP = old
+    s["rnea_gait.flops_per_state_xla_textbook"] = _cost_flops(tb, n)
     t = _best_time(lambda: tb(*args), b.cfg.repeats)
-    b.summary["rnea_gait.states_per_s_textbook_jax"] = n / t
+    s["rnea_gait.states_per_s_textbook_jax"] = n / t
+    b.rows.append(("jit(vmap(jk.rnea)) generic", n, n / t))
+    f = jax.jit(jax.vmap(lambda x, y, z: jk.rnea(b.model, x, y, z)))
+    s["rnea_gait.vmap_compile_s"] = _first_minus_second(f, *args)
+    t, _, walls = _timed(lambda: f(*args), b.cfg.repeats)
+    s["rnea_gait.states_per_s_vmap_jk_rnea"] = n / t
+    _spread(s, "rnea_gait.states_per_s_vmap_jk_rnea", n, walls)
+    s["rnea_gait.vmap_routed"] = bool(n >= dynamics.ROUTE_MIN_BATCH and dynamics.ROUTE_VMAP)
+    s["rnea_gait.max_abs_diff_vmap_vs_generic"] = float(
+        np.abs(np.asarray(f(*args))[: b.k] - np.asarray(tb(*args))[: b.k]).max()
+    )
     b.rows.append(("jit(vmap(jk.rnea))", n, n / t))
 
 
@@ -919,6 +939,8 @@ _TABLE = (
     ("rnea_gait.states_per_s_f32", None),
     ("rnea_gait.states_per_cpu_s_f64", None),
     ("rnea_gait.states_per_s_textbook_jax", "rnea_gait.states_per_s_textbook_jax"),
+    ("rnea_gait.states_per_s_vmap_jk_rnea", "rnea_gait.states_per_s_textbook_jax"),
+    ("rnea_gait.vmap_compile_s", "rnea_gait.states_per_s_textbook_jax"),
     ("rnea_gait.states_per_s_pinocchio_loop", "rnea_gait.pinocchio"),
     ("rnea_gait.states_per_s_pinocchio_parallel", "rnea_gait.pinocchio"),
     ("rnea_gait.states_per_s_mjx", "rnea_gait.mjx"),

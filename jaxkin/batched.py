@@ -51,6 +51,7 @@ __all__ = [
     "rnea",
     "rnea_columns",
     "rnea_flop_count",
+    "joint_wrenches",
     "mass_matrix",
     "mass_matrix_columns",
     "mass_matrix_flop_count",
@@ -440,7 +441,16 @@ def _column_setup(model: Model, stage, group):
     )
 
 
-def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | None = None):
+def rnea_columns(
+    model: Model,
+    q,
+    qd,
+    qdd,
+    f_ext=None,
+    stage=None,
+    group: int | None = None,
+    wrenches: bool = False,
+):
     """Inverse dynamics on columns: the same torques as :func:`jaxkin.rnea`, structure folded.
 
     Craig's iteration in body frames. Outward, for body i with parent k, relative rotation
@@ -471,9 +481,12 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
             pass; :func:`rnea` passes one that materialises the outputs (see
             :func:`_stage_loop`). Default: call ``fn`` directly.
         group: bodies per stage (default: all in one).
+        wrenches: return each joint's full reaction wrench instead of the torques (see Returns).
     Returns:
         list of nv arrays (or Python floats where a torque folds to a constant): tau per
-        velocity coordinate.
+        velocity coordinate. With ``wrenches``: 6 nb columns, per body [n; f] of
+        :func:`jaxkin.joint_wrenches` (world frame, moment about the joint's origin, which is
+        the body origin: R_i N_i, R_i f_i, no armature).
     References:
         J. J. Craig, Introduction to Robotics (2005), eqs. (6.45)-(6.55).
     """
@@ -487,6 +500,7 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
     _check_stage_group(stage, group)
     run, K, ranges, kinds, qs, vs, revolute, multi = _column_setup(model, stage, group)
     with_f = f_ext is not None
+    pose = with_f or wrenches  # the bodies' world rotations and origins ride along
 
     def q_of(i):  # the coordinates one body's joint transform needs besides cos/sin and Rq
         a, b = qs[i]
@@ -537,7 +551,7 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
                     R_k, p_k = _EYE3, _ZERO3
                 else:
                     w_k, wd_k, a_k = st[k][:3]
-                    R_k, p_k = st[k][3:] if with_f else (None, None)
+                    R_k, p_k = st[k][3:] if pose else (None, None)
                 ax = K["axis"][i]
                 E, P = _joint_transform(
                     model, K, i, inp["cs"].get(i), inp["q"].get(i), inp["rq"].get(i)
@@ -567,7 +581,7 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
                     w_i = _vadd(w_in, qd_i)
                     wd_i = _vadd(_vadd(wd_in, _cross(w_in, qd_i)), qdd_i)
                 s_i = (w_i, wd_i, a_i)
-                if with_f:
+                if pose:
                     R_i = E if k < 0 else _matmul(R_k, E)
                     p_i = P if k < 0 else _vadd(p_k, _matvec(R_k, P))
                     s_i = s_i + (R_i, p_i)
@@ -617,6 +631,7 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
             "cs": {i: CS[i] for i in rng_ if i in CS},
             "rq": {i: RQ[i] for i in rng_ if i in RQ},
             "q": {i: q_of(i) for i in rng_ if i in translated},
+            "R": {i: state[i][3] for i in rng_} if wrenches else {},
         }
 
         def inward(inp, rng_=rng_, outside=outside):
@@ -630,7 +645,10 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
                 F_i, N_i = acc[i]
                 ax = K["axis"][i]
                 kind = kinds[i]
-                if kind == "revolute":
+                if wrenches:
+                    R_i = inp["R"][i]
+                    t_out[i] = _matvec(R_i, N_i) + _matvec(R_i, F_i)
+                elif kind == "revolute":
                     t_out[i] = (_dot(ax, N_i),)
                 elif kind == "prismatic":
                     t_out[i] = (_dot(ax, F_i),)
@@ -657,6 +675,8 @@ def rnea_columns(model: Model, q, qd, qdd, f_ext=None, stage=None, group: int | 
         tau.update(t_out)
         pend.update(up)
     out = [t for i in range(nb) for t in tau[i]]
+    if wrenches:
+        return out
     arm = K["armature"]
     if arm is not None:  # rotor inertia: + armature * qdd (MuJoCo's dof_armature)
         out = [_add(t, _mul(arm[j], qdd[j])) for j, t in enumerate(out)]
@@ -958,7 +978,7 @@ def _stage_loop(n_sub: int):
     return stage
 
 
-def _chunk_kernel(model: Model, with_fext: bool, group: int, n_sub: int):
+def _chunk_kernel(model: Model, with_fext: bool, group: int, n_sub: int, wrenches=False):
     nb = model.nb
     stage = _stage_loop(n_sub) if n_sub > 1 else None
 
@@ -969,9 +989,10 @@ def _chunk_kernel(model: Model, with_fext: bool, group: int, n_sub: int):
         if with_fext:
             Ft = jnp.transpose(Fc, (1, 2, 0))  # (nb, 6, chunk)
             fe = [[Ft[i, j] for j in range(6)] for i in range(nb)]
-        tau = rnea_columns(model, q, qd, qdd, fe, stage=stage, group=group)
+        tau = rnea_columns(model, q, qd, qdd, fe, stage=stage, group=group, wrenches=wrenches)
         tau = [jnp.broadcast_to(jnp.asarray(t, Qc.dtype), Qc.shape[:1]) for t in tau]
-        return jnp.stack(tau, axis=1)  # (chunk, nv)
+        out = jnp.stack(tau, axis=1)  # (chunk, nv), or (chunk, 6 nb) wrenches
+        return out.reshape(Qc.shape[0], nb, 6) if wrenches else out
 
     return kernel
 
@@ -1044,6 +1065,34 @@ def rnea(
             chunk, group or n_sub that is not a positive integer; devices not None or a
             non-empty sequence of jax devices.
     """
+    return _inverse(model, Q, QD, QDD, f_ext, chunk, devices, group, n_sub, False)
+
+
+def joint_wrenches(
+    model: Model,
+    Q,
+    QD,
+    QDD,
+    f_ext=None,
+    chunk: int = 1024,
+    devices=None,
+    group: int = 1,
+    n_sub: int = 2,
+):
+    """Batched joint reaction wrenches: ``jax.vmap(jaxkin.joint_wrenches)`` to round-off.
+
+    The inward pass of :func:`rnea` keeps each joint's whole wrench instead of its projection.
+
+    Args: as :func:`rnea`.
+    Returns:
+        (N, nb, 6) [moment about each joint's origin; force], world coordinates (N m, N).
+    Raises:
+        ValueError: as :func:`rnea`.
+    """
+    return _inverse(model, Q, QD, QDD, f_ext, chunk, devices, group, n_sub, True)
+
+
+def _inverse(model, Q, QD, QDD, f_ext, chunk, devices, group, n_sub, wrenches):
     check_model(model)
     nb, nq, nv = model.nb, model.nq, model.nv
     Q = _batch_array(model, Q, "Q", nq, "nq")
@@ -1064,7 +1113,7 @@ def rnea(
             )
     _check_positive(chunk=chunk, group=group, n_sub=n_sub)
     devices = _devices(devices)
-    kernel = _chunk_kernel(model, f_ext is not None, group, n_sub)
+    kernel = _chunk_kernel(model, f_ext is not None, group, n_sub, wrenches)
     args = [Q, QD, QDD] + ([f_ext] if f_ext is not None else [])
 
     def body(c):

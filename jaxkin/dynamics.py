@@ -28,6 +28,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
 
+from jaxkin import batched
 from jaxkin.kinematics import (
     body_frames,
     body_motion,
@@ -410,8 +411,123 @@ def _crm(V, M):
     return jnp.concatenate([jnp.cross(w, M[:3]), jnp.cross(w, M[3:]) + jnp.cross(v, M[:3])])
 
 
+# ----------------------------------------------------------------------------- vmap routing
+# jax.vmap batches the one-state recursions above op by op: every 3-vector and 3x3 product
+# becomes a small batched op, which XLA:CPU runs at ~1/20 of the rate of the column kernels of
+# jaxkin.batched (gait chain, float64: 7.5e4 vs 1.5e6 states/s per core). rnea, joint_wrenches
+# and mass_matrix therefore carry a batching rule (jax.custom_batching.custom_vmap) that hands a vmapped call to
+# the batched kernel, and a JVP (jax.custom_jvp) that differentiates the one-state recursion, so
+# jvp, grad and their vmaps take the reference path (custom_vmap has no reverse mode).
+# Routing needs a concrete model (its numbers fold into the kernel); a traced model (a design
+# being optimised, a model passed into jit) takes the generic batching, as before.
+
+ROUTE_VMAP = True
+"""Route ``jax.vmap`` of :func:`rnea`, :func:`joint_wrenches` and :func:`mass_matrix` (concrete
+model, a batch of at least :data:`ROUTE_MIN_BATCH`) to :mod:`jaxkin.batched`. Read at trace time;
+False restores the generic batching (tests and benchmarks compare the two)."""
+
+ROUTE_MIN_BATCH = 16384
+"""The smallest vmapped batch that is routed. The column kernel takes seconds to compile (gait
+chain rnea ~5 s, the dm-control humanoid's mass matrix ~13-30 s, against 1-4 s for the generic
+batching) and saves ~13 us per gait state, so a smaller batch evaluated once is faster the
+generic way; a jitted function called many times gains at any size (lower this)."""
+
+
+def _kernel_devices():
+    """All local devices at the top level; one inside shard_map (its mesh is already in use)."""
+    devs = jax.local_devices()
+    if len(devs) > 1 and not jax.sharding.get_abstract_mesh().empty:
+        devs = devs[:1]
+    return devs
+
+
+def _routable(model, *args) -> bool:
+    """A concrete model, and arguments JAX can trace (anything else goes to the one-state
+    function, whose entry checks name it)."""
+    check_model(model)
+    if not ROUTE_VMAP:
+        return False
+    if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(model)):
+        return False
+    return all(_jax_value(x) for x in jax.tree_util.tree_leaves(args))
+
+
+def _jax_value(x) -> bool:
+    if isinstance(x, jax.Array):
+        return True
+    if isinstance(x, np.ndarray | np.generic):
+        return x.dtype.kind in "biufc"
+    return isinstance(x, bool | int | float | complex)
+
+
+def _vmap_routed(plain, fast, model):
+    """``plain(model, *args)`` (one state) whose vmap is ``fast(model, *batched)`` (batch first).
+
+    Unbatched arguments are broadcast, every array is cast to ``plain``'s output dtype (what the
+    one-state recursion computes in) and the kernel's output to it.
+    """
+
+    def one(*args):
+        return plain(model, *args)
+
+    routed = jax.custom_batching.custom_vmap(one)
+
+    @routed.def_vmap
+    def _rule(axis_size, in_batched, *args):
+        if axis_size < ROUTE_MIN_BATCH:
+            return jax.vmap(one, in_axes=_axes(in_batched))(*args), True
+        per_state = [
+            jax.tree_util.tree_map(
+                lambda x, b: jax.ShapeDtypeStruct(
+                    jnp.shape(x)[1:] if b else jnp.shape(x), jnp.result_type(x)
+                ),
+                a,
+                ab,
+            )
+            for a, ab in zip(args, in_batched)
+        ]
+        dt = jax.eval_shape(one, *per_state).dtype
+
+        def full(x, b):
+            x = jnp.asarray(x, dt)
+            return x if b else jnp.broadcast_to(x, (axis_size,) + x.shape)
+
+        batched_args = [jax.tree_util.tree_map(full, a, ab) for a, ab in zip(args, in_batched)]
+        out = fast(model, *batched_args)
+        return out.astype(dt), True
+
+    wrapped = jax.custom_jvp(routed)
+
+    @wrapped.defjvp
+    def _jvp(primals, tangents):
+        return jax.jvp(one, primals, tangents)
+
+    return wrapped
+
+
+def _axes(in_batched):
+    """vmap in_axes from custom_vmap's batched flags (batched arguments arrive batch first)."""
+    return tuple(jax.tree_util.tree_map(lambda b: 0 if b else None, ab) for ab in in_batched)
+
+
+def _rnea_batched(model, Q, QD, QDD, F=None):
+    return batched.rnea(model, Q, QD, QDD, F, devices=_kernel_devices())
+
+
+def _joint_wrenches_batched(model, Q, QD, QDD, F=None):
+    return batched.joint_wrenches(model, Q, QD, QDD, F, devices=_kernel_devices())
+
+
+def _mass_matrix_batched(model, Q):
+    return batched.mass_matrix(model, Q, devices=_kernel_devices())
+
+
 def rnea(model: Model, q, qd, qdd, f_ext=None):
     """Inverse dynamics by recursive Newton-Euler: tau = M(q) qdd + C(q, qd) qd + g(q) - J^T f_ext.
+
+    Under ``jax.vmap``, with a model whose numbers are concrete (closed over, not a traced
+    argument), the batch runs as :func:`jaxkin.batched.rnea` (see :data:`ROUTE_VMAP`): the same
+    torques to round-off, ~20x the rate of the generic batching of this recursion.
 
     Args:
         model: the tree.
@@ -423,6 +539,13 @@ def rnea(model: Model, q, qd, qdd, f_ext=None):
     Returns:
         tau (nv,): joint torques (N m) / forces (N) (+ armature * qdd when the model has one).
     """
+    if _routable(model, q, qd, qdd, f_ext):
+        return _vmap_routed(_rnea, _rnea_batched, model)(q, qd, qdd, f_ext)
+    return _rnea(model, q, qd, qdd, f_ext)
+
+
+def _rnea(model: Model, q, qd, qdd, f_ext=None):
+    """:func:`rnea` for one state (the reference recursion)."""
     if _use_planar(model, f_ext):
         n, _, _ = _planar_transmitted(model, q, qd, qdd)
         tau = n * jnp.asarray(model.axis_sign, n.dtype)  # the axis (0, +-1, 0) . moment
@@ -444,7 +567,17 @@ def joint_wrenches(model: Model, q, qd, qdd, f_ext=None):
     Returns:
         (nb, 6) [moment; force], world coordinates, moment about each joint's origin (N m, N).
         Its projection on the joint's motion axis is the joint torque of :func:`rnea`.
+
+    Under ``jax.vmap`` with a concrete model the batch runs as
+    :func:`jaxkin.batched.joint_wrenches` (as :func:`rnea`, see :data:`ROUTE_VMAP`).
     """
+    if _routable(model, q, qd, qdd, f_ext):
+        return _vmap_routed(_joint_wrenches, _joint_wrenches_batched, model)(q, qd, qdd, f_ext)
+    return _joint_wrenches(model, q, qd, qdd, f_ext)
+
+
+def _joint_wrenches(model: Model, q, qd, qdd, f_ext=None):
+    """:func:`joint_wrenches` for one state (the reference recursion)."""
     if _use_planar(model, f_ext):
         n, fx, fz = _planar_transmitted(model, q, qd, qdd)
         z = jnp.zeros_like(n)
@@ -471,7 +604,17 @@ def mass_matrix(model: Model, q):
     Returns:
         M (nv, nv), symmetric positive definite when every joint moves mass (+ the armature
         on the diagonal when the model has one).
+
+    Under ``jax.vmap`` with a concrete model the batch runs as :func:`jaxkin.batched.mass_matrix`
+    (as :func:`rnea`, see :data:`ROUTE_VMAP`).
     """
+    if _routable(model, q):
+        return _vmap_routed(_mass_matrix, _mass_matrix_batched, model)(q)
+    return _mass_matrix(model, q)
+
+
+def _mass_matrix(model: Model, q):
+    """:func:`mass_matrix` for one state (the reference CRBA)."""
     check_model(model)
     if not model.simple and model.nb > UNROLL_MAX_BODIES:
         M = _mass_matrix_scan(model, q)
