@@ -54,6 +54,18 @@ TARGETS = {
     "landing.grad_postures_per_s": 1000.0 / 30.0,  # gradients of 1000 postures in < 30 s
     "landing.fwd_grad_postures_per_s": 1000.0 / 30.0,  # the same by forward mode
 }
+# upper bounds (PERFORMANCE.md / issue 16): per-call time, compile times (s), memory (GB)
+MAX_TARGETS = {
+    "rnea_gait.single_call_us": 30.0,
+    "rnea_gait.single_call_us_batched": 30.0,
+    "rnea_gait.compile_s": 2.0,
+    "gait_pipeline.compile_s": 2.0,
+    "spherical.compile_s": 5.0,
+    "pantograph.compile_s": 5.0,
+    "landing.compile_s": 10.0,
+    "landing.grad_compile_s": 30.0,
+    "memory.peak_rss_gb": 4.0,
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -372,6 +384,7 @@ def _gait_single_and_pipeline(b: _Bench):
     import jax.numpy as jnp
 
     import jaxkin as jk
+    from jaxkin import batched
     from jaxkin.mechanisms import gait_chain
 
     s = b.summary
@@ -388,6 +401,19 @@ def _gait_single_and_pipeline(b: _Bench):
     s["rnea_gait.single_call_us.median"] = statistics.median(calls)
     if "rnea_gait.states_per_s_pinocchio_loop" in s:
         s["rnea_gait.pinocchio_single_call_us"] = 1e6 / s["rnea_gait.states_per_s_pinocchio_loop"]
+    # the one-state column kernel (jaxkin.batched.rnea with (nq,) inputs): per-call speed for a
+    # controller, at a longer compile
+    fb = jax.jit(lambda x, y, z: batched.rnea(b.model, x, y, z))
+    s["rnea_gait.single_compile_s_batched"] = _first_minus_second(fb, *one)
+    calls = []
+    for _ in range(5):
+        t = time.perf_counter()
+        for _ in range(200):
+            fb(*one).block_until_ready()
+        calls.append((time.perf_counter() - t) / 200 * 1e6)
+    s["rnea_gait.single_call_us_batched"] = min(calls)
+    s["rnea_gait.single_call_us_batched.median"] = statistics.median(calls)
+    s["rnea_gait.single_max_abs_diff_batched"] = float(np.abs(fb(*one) - f(*one)).max())
     # the pipeline over a trial of 1000 frames (constant ground reaction under the ankle)
     design = gait_chain.Design.paper()
     T = min(1000, b.Q.shape[0])
@@ -949,6 +975,13 @@ _TABLE = (
     ("rnea_gait.ratio_vs_pinocchio_loop", "rnea_gait.pinocchio"),
     ("rnea_gait.ratio_vs_pinocchio_parallel", "rnea_gait.pinocchio"),
     ("rnea_gait.ratio_vs_mjx", "rnea_gait.mjx"),
+    ("rnea_gait.single_call_us", None),
+    ("rnea_gait.single_call_us_batched", None),
+    ("rnea_gait.pinocchio_single_call_us", "rnea_gait.pinocchio"),
+    ("rnea_gait.compile_s", None),
+    ("rnea_gait.single_compile_s_batched", None),
+    ("gait_pipeline.frames_per_s", None),
+    ("gait_pipeline.compile_s", None),
     ("rnea_gait.flops_per_state_hand", None),
     ("rnea_gait.flops_per_state_xla", None),
     (
@@ -956,11 +989,17 @@ _TABLE = (
         "rnea_gait.flops_per_state_xla_unmaterialised",
     ),
     ("spherical.configs_per_s_f64", "spherical"),
+    ("spherical.compile_s", "spherical"),
     ("pantograph.configs_per_s_f64", "pantograph"),
+    ("pantograph.compile_s", "pantograph"),
     ("sweep.states_per_s", "sweep"),
     ("landing.postures_per_s", "landing"),
     ("landing.grad_postures_per_s", "landing"),
     ("landing.fwd_grad_postures_per_s", "landing"),
+    ("landing.compile_s", "landing"),
+    ("landing.grad_compile_s", "landing"),
+    ("landing.fwd_grad_compile_s", "landing"),
+    ("memory.peak_rss_gb", None),
     ("rnea_humanoid.states_per_s_jaxkin", "rnea_humanoid"),
     ("rnea_humanoid.ratio_vs_pinocchio_loop", "rnea_humanoid.pinocchio"),
     ("rnea_humanoid.ratio_vs_pinocchio_parallel", "rnea_humanoid.pinocchio"),
@@ -992,6 +1031,7 @@ def _notes(out: Path, s: dict, notes: list[str], cfg: Config, nb: int):
     ]
     for k, why in _TABLE:
         target = f">= {TARGETS[k]:.3g}" if k in TARGETS else ""
+        target = f"<= {MAX_TARGETS[k]:.3g}" if k in MAX_TARGETS else target
         lines.append(f"| `{k}` | {_cell(s, k, why)} | {target} |")
     lines += [""]
     load = max(s.get("load_avg_1min_start", 0.0), s.get("load_avg_1min_end", 0.0))
@@ -1039,6 +1079,7 @@ def _notes(out: Path, s: dict, notes: list[str], cfg: Config, nb: int):
             "",
         ]
     missed = [k for k, v in TARGETS.items() if k in s and s[k] < v]
+    missed += [k for k, v in MAX_TARGETS.items() if k in s and s[k] > v]
     if missed:
         lines += [
             "Targets not met in this run: " + ", ".join(f"`{k}`" for k in missed) + ".",

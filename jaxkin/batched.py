@@ -411,13 +411,18 @@ def _devices(devices):
     return devs
 
 
-def _batch_array(model: Model, x, name: str, width: int, what: str):
-    """``x`` as a real (N, width) batch (integer input in the model's float dtype); ValueError
-    naming ``name`` otherwise."""
+def _batch_array(model: Model, x, name: str, width: int, what: str, one: bool = False):
+    """``x`` as a real (N, width) batch, or with ``one`` a (width,) state (integer input in the
+    model's float dtype); ValueError naming ``name`` otherwise."""
     X = real_array(x, name)
-    if X.ndim != 2 or X.shape[1] != width:
+    if one and (X.ndim != 1 or X.shape[0] != width):
         raise ValueError(
-            f"{name} must have shape (N, {what}) = (N, {width}) (batch first), got {X.shape}"
+            f"{name} must have shape ({what},) = ({width},) as Q (one state), got {X.shape}"
+        )
+    if not one and (X.ndim != 2 or X.shape[1] != width):
+        raise ValueError(
+            f"{name} must have shape (N, {what}) = (N, {width}) (batch first) or ({what},) "
+            f"(one state), got {X.shape}"
         )
     dt = jnp.asarray(x).dtype if isinstance(x, list | tuple) else jnp.result_type(x)
     if not jnp.issubdtype(dt, jnp.floating):
@@ -1046,11 +1051,14 @@ def rnea(
     Args:
         model: the tree; close over it (do not pass it traced) so that its numbers fold.
         Q: (N, nq) joint positions (batch first; MuJoCo's qpos layout, quaternions (w, x, y, z)
-            for ball/free joints, nq = nb for revolute/prismatic models).
+            for ball/free joints, nq = nb for revolute/prismatic models), or (nq,): one state,
+            for a controller or an interactive tool calling a jitted function once per step
+            (the recursion on scalars, no chunks or stages: gait chain ~11 us per call against
+            ~120 us for ``jax.jit(jaxkin.rnea)``, at ~3 s of compile against ~0.6 s).
         QD, QDD: (N, nv) joint velocities and accelerations (qvel layout, see
-            :class:`jaxkin.Joint`).
+            :class:`jaxkin.Joint`); (nv,) with a one-state Q.
         f_ext: None or (N, nb, 6) external spatial forces [moment about the world origin; force],
-            world coordinates.
+            world coordinates; (nb, 6) with a one-state Q.
         chunk: states per chunk (the batch is processed ``chunk`` states at a time, batch-last
             inside; ~1000 keeps temporaries in cache).
         devices: the local devices to split the batch over (default: all; one works too).
@@ -1058,7 +1066,8 @@ def rnea(
             groups fuse more and duplicate more, see :func:`_stage_loop`).
         n_sub: sub-blocks per stage loop (>= 2 keeps the loop; 1 disables materialisation).
     Returns:
-        tau (N, nv) (+ armature * qdd when the model has one, as :func:`jaxkin.rnea`).
+        tau (N, nv) (+ armature * qdd when the model has one, as :func:`jaxkin.rnea`); (nv,)
+        for one state.
     Raises:
         ValueError: a model that is not a :class:`jaxkin.Model`; Q, QD, QDD or f_ext not real
             arrays of the shapes above (integer input runs in the model's float dtype); a
@@ -1085,7 +1094,8 @@ def joint_wrenches(
 
     Args: as :func:`rnea`.
     Returns:
-        (N, nb, 6) [moment about each joint's origin; force], world coordinates (N m, N).
+        (N, nb, 6) [moment about each joint's origin; force], world coordinates (N m, N);
+        (nb, 6) for one state.
     Raises:
         ValueError: as :func:`rnea`.
     """
@@ -1095,6 +1105,8 @@ def joint_wrenches(
 def _inverse(model, Q, QD, QDD, f_ext, chunk, devices, group, n_sub, wrenches):
     check_model(model)
     nb, nq, nv = model.nb, model.nq, model.nv
+    if np.ndim(Q) == 1:
+        return _one_state(model, Q, QD, QDD, f_ext, chunk, devices, group, n_sub, wrenches)
     Q = _batch_array(model, Q, "Q", nq, "nq")
     QD = _batch_array(model, QD, "QD", nv, "nv")
     QDD = _batch_array(model, QDD, "QDD", nv, "nv")
@@ -1120,6 +1132,32 @@ def _inverse(model, Q, QD, QDD, f_ext, chunk, devices, group, n_sub, wrenches):
         return kernel(c[0], c[1], c[2], c[3] if len(c) > 3 else None)
 
     return _map_batch(model, body, [X.astype(dtype) for X in args], devices, chunk, n_sub)
+
+
+def _one_state(model, q, qd, qdd, f_ext, chunk, devices, group, n_sub, wrenches):
+    """One state: the column recursion on scalars, without chunks, devices or stages (XLA
+    fuses it into a few kernels: gait chain ~11 us per jitted call against ~120 us for
+    ``jax.jit(jaxkin.rnea)``, but ~3 s to compile against ~0.6 s)."""
+    nb, nq, nv = model.nb, model.nq, model.nv
+    q = _batch_array(model, q, "Q", nq, "nq", one=True)
+    qd = _batch_array(model, qd, "QD", nv, "nv", one=True)
+    qdd = _batch_array(model, qdd, "QDD", nv, "nv", one=True)
+    dtype = jnp.result_type(q, qd, qdd)
+    fe = None
+    if f_ext is not None:
+        f_ext = real_array(f_ext, "f_ext").astype(dtype)
+        if f_ext.shape != (nb, 6):
+            raise ValueError(
+                f"f_ext must have shape ({nb}, 6) [moment about the world origin; force] for "
+                f"one state, got {f_ext.shape}"
+            )
+        fe = [[f_ext[i, j] for j in range(6)] for i in range(nb)]
+    _check_positive(chunk=chunk, group=group, n_sub=n_sub)
+    _devices(devices)
+    q, qd, qdd = (x.astype(dtype) for x in (q, qd, qdd))
+    cols = rnea_columns(model, list(q), list(qd), list(qdd), fe, wrenches=wrenches)
+    out = jnp.stack([jnp.broadcast_to(jnp.asarray(t, dtype), ()) for t in cols])
+    return out.reshape(nb, 6) if wrenches else out
 
 
 def _check_positive(**kw):

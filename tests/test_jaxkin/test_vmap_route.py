@@ -212,3 +212,33 @@ def test_bad_input_is_named_on_the_routed_path(route):
         jax.vmap(lambda a, b, c: jk.rnea(model, a, b, c))(Q, QD[:, :-1], QDD)
     with pytest.raises(ValueError, match="model"):
         jax.vmap(lambda a, b, c: jk.rnea("not a model", a, b, c))(Q, QD, QDD)
+
+
+def test_one_state_column_kernel():
+    """batched.rnea / joint_wrenches on one state (the scalar column recursion, what a
+    controller calls per step) equal the one-state recursion, jitted once, f64 and f32."""
+    model = _chain()
+    Q, QD, QDD = _states(model, 2, 9)
+    F = np.random.default_rng(9).normal(size=(model.nb, 6))
+    traces = []
+
+    def fast(a, b, c, e):
+        traces.append(1)
+        return batched.rnea(model, a, b, c, e), batched.joint_wrenches(model, a, b, c, e)
+
+    f = jax.jit(fast)
+    for k in range(2):
+        tau, W = f(Q[k], QD[k], QDD[k], F)
+        assert tau.shape == (model.nv,) and W.shape == (model.nb, 6)
+        _same(tau, dynamics._rnea(model, Q[k], QD[k], QDD[k], F))
+        _same(W, dynamics._joint_wrenches(model, Q[k], QD[k], QDD[k], F))
+    assert len(traces) == 1
+    m32 = model.astype(jnp.float32)
+    x32 = [x[0].astype(np.float32) for x in (Q, QD, QDD)]
+    t32 = batched.rnea(m32, *x32)
+    assert t32.dtype == jnp.float32
+    _same(t32, dynamics._rnea(m32, *x32), TOL_F32_REL)
+    with pytest.raises(ValueError, match=r"QD must have shape \(nv,\)"):
+        batched.rnea(model, Q[0], QD, QDD[0])
+    with pytest.raises(ValueError, match=r"f_ext must have shape \(4, 6\)"):
+        batched.rnea(model, Q[0], QD[0], QDD[0], F[None])

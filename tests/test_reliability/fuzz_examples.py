@@ -1136,6 +1136,9 @@ BATCHED = {
     _BT + "rnea": Fuzz(
         _c3(Q=_QB, QD=_QDB, QDD=_QDDB, f_ext=_FB, chunk=2, devices=None, group=1, n_sub=2)
     ),
+    _BT + "joint_wrenches": Fuzz(
+        _c3(Q=_QB, QD=_QDB, QDD=_QDDB, f_ext=_FB, chunk=2, devices=None, group=1, n_sub=2)
+    ),
     _BT + "rnea_columns": Fuzz(
         # columns: (nq, N) rows, f_ext [nb][6] of (N,) columns
         _c3(q=_QB.T, qd=_QDB.T, qdd=_QDDB.T, f_ext=_FB.transpose(1, 2, 0), stage=None, group=1)
