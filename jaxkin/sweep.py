@@ -256,15 +256,23 @@ def _partials(x: np.ndarray, gamma: float | None) -> dict:
     (DDSketch-style): for each element the (element, bucket code, count) triples.
     """
     x = np.asarray(x)
-    xf = x.astype(np.float64)
+    xf = np.asarray(x, np.float64)  # no copy when x is float64 already
     fin = np.isfinite(xf)
     big = np.finfo(np.float64).max
-    out = {
-        "count": fin.sum(axis=0).astype(np.int64),
-        "sum": np.where(fin, xf, 0.0).sum(axis=0),
-        "min": np.where(fin, xf, big).min(axis=0),
-        "max": np.where(fin, xf, -big).max(axis=0),
-    }
+    if fin.all():  # the common case: plain reductions, no masked temporaries
+        out = {
+            "count": np.full(xf.shape[1:], xf.shape[0], np.int64),
+            "sum": xf.sum(axis=0),
+            "min": xf.min(axis=0) if xf.shape[0] else np.full(xf.shape[1:], big),
+            "max": xf.max(axis=0) if xf.shape[0] else np.full(xf.shape[1:], -big),
+        }
+    else:
+        out = {
+            "count": fin.sum(axis=0).astype(np.int64),
+            "sum": np.where(fin, xf, 0.0).sum(axis=0),
+            "min": np.where(fin, xf, big).min(axis=0),
+            "max": np.where(fin, xf, -big).max(axis=0),
+        }
     if gamma is not None:
         flat = xf.reshape(xf.shape[0], -1)
         ff = fin.reshape(flat.shape)
