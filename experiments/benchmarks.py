@@ -92,6 +92,10 @@ class Config:
     humanoid: bool = True  # dm-control humanoid (free base, 27 dofs): experiments.bench_models
     humanoid_batch: int = 1024
     humanoid_loop_n: int = 1000
+    # throughput against model size: random chains of these many bodies (empty: skip)
+    bodies_sizes: tuple[int, ...] = (5, 10, 20, 40, 60)
+    bodies_batch: int = 32768
+    bodies_loop_n: int = 2000  # Pinocchio's Python loop on this many states
 
     def validate(self):
         for k in (
@@ -110,6 +114,8 @@ class Config:
             "landing_postures",
             "humanoid_batch",
             "humanoid_loop_n",
+            "bodies_batch",
+            "bodies_loop_n",
         ):
             if getattr(self, k) < 1:
                 raise ValueError(f"config key {k!r} must be >= 1, got {getattr(self, k)}")
@@ -120,6 +126,8 @@ class Config:
                 "config keys: 'sweep_n' >= 0 (0: no sweep) and 'sweep_chunk' >= 1 required, got "
                 f"{self.sweep_n} and {self.sweep_chunk}"
             )
+        if self.bodies_sizes and min(self.bodies_sizes) < 1:
+            raise ValueError("config key 'bodies_sizes' must be body counts >= 1 (empty: skip)")
         if min(self.landing_steps) < 1:
             raise ValueError("config key 'landing_steps' must be four positive step counts")
 
@@ -868,6 +876,7 @@ def run(cfg: Config, out: Path) -> dict:
         _mechanisms,
         _landing,
         _humanoid,
+        _bodies_scaling,
     )
     for section in sections:
         section(b)
@@ -875,6 +884,96 @@ def run(cfg: Config, out: Path) -> dict:
         b.summary[f"memory.peak_rss_gb_after.{section.__name__.lstrip('_')}"] = _peak_rss_gb()
     _report(b)
     return b.summary
+
+
+def _bodies_scaling(b: _Bench):
+    """``jaxkin.batched.rnea`` against Pinocchio's loop and ``rneaInParallel`` on random chains
+    of 5 to 60 bodies (``jaxkin.testing.random_tree``, a quarter of the joints prismatic):
+    how the cost grows with the model (``scaling_bodies.*`` keys, ``bodies_scaling.csv``,
+    ``throughput_vs_bodies.png``)."""
+    cfg, s = b.cfg, b.summary
+    if not cfg.bodies_sizes:
+        b.skip("scaling_bodies", "config bodies_sizes = []")
+        return
+    import jax
+    import jax.numpy as jnp
+
+    from jaxkin import batched
+    from jaxkin.testing import random_tree
+
+    pin = None
+    if _installed("pinocchio"):
+        import pinocchio as pin
+    n, rng = cfg.bodies_batch, np.random.default_rng(cfg.seed + 11)
+    table = {k: [] for k in ("bodies", "jaxkin", "compile_s", "pinocchio_loop", "pinocchio_par")}
+    for nb in cfg.bodies_sizes:
+        model = random_tree(1000 + nb, nb, chain=True)
+        Q = rng.uniform(-np.pi, np.pi, (n, nb))
+        QD, QDD = rng.normal(size=(n, nb)), rng.normal(size=(n, nb))
+        args = [jnp.asarray(x) for x in (Q, QD, QDD)]
+        f = jax.jit(lambda x, y, z, m=model: batched.rnea(m, x, y, z, chunk=cfg.chunk))
+        P = f"scaling_bodies.nb{nb}."
+        s[P + "compile_s"] = _first_minus_second(f, *args)
+        rate = n / _best_time(lambda: f(*args), cfg.repeats)
+        s[P + "states_per_s_jaxkin"] = rate
+        loop = par = float("nan")
+        if pin is not None:
+            pm = _pinocchio_aligned(model)
+            data = pm.createData()
+            nl = min(cfg.bodies_loop_n, n)
+            tau_pin = np.empty((nl, nb))
+            best = math.inf
+            for _ in range(max(1, cfg.repeats)):
+                t0 = time.perf_counter()
+                for i in range(nl):
+                    tau_pin[i] = pin.rnea(pm, data, Q[i], QD[i], QDD[i])
+                best = min(best, time.perf_counter() - t0)
+            loop = nl / best
+            threads = cfg.pinocchio_threads
+            pool = pin.ModelPool(pm, threads)
+            qT, vT, aT = (np.asfortranarray(x.T) for x in (Q, QD, QDD))
+            tauT = np.asfortranarray(np.zeros((nb, n)))
+            par = n / _best_time(
+                lambda: pin.rneaInParallel(threads, pool, qT, vT, aT, tauT), cfg.repeats
+            )
+            tau = np.asarray(f(*args))[:nl]
+            s[P + "max_abs_diff_vs_pinocchio"] = float(np.abs(tau - tau_pin).max())
+            s[P + "states_per_s_pinocchio_loop"] = loop
+            s[P + "states_per_s_pinocchio_parallel"] = par
+            s[P + "ratio_vs_pinocchio_loop"] = rate / loop
+            s[P + "ratio_vs_pinocchio_parallel"] = rate / par
+        for k, v in zip(table, (nb, rate, s[P + "compile_s"], loop, par)):
+            table[k].append(v)
+    write_csv(b.out / "bodies_scaling.csv", table)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.loglog(table["bodies"], table["jaxkin"], "o-", label="jaxkin.batched.rnea (f64)")
+    if pin is not None:
+        ax.loglog(table["bodies"], table["pinocchio_loop"], "s-", label="Pinocchio loop")
+        ax.loglog(
+            table["bodies"],
+            table["pinocchio_par"],
+            "^-",
+            label=f"Pinocchio rneaInParallel ({cfg.pinocchio_threads} threads)",
+        )
+    ax.set_xlabel("bodies in the chain")
+    ax.set_ylabel("states / s")
+    ax.set_title(f"RNEA throughput against model size ({n} states)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    figure(b.out / "throughput_vs_bodies.png", fig)
+    lines = [
+        f"nb {nb}: {r:.3g} states/s (compile {c:.1f} s)"
+        + (f", {r / lo:.1f}x the loop, {r / pa:.1f}x rneaInParallel" if lo == lo else "")
+        for nb, r, c, lo, pa in zip(*table.values())
+    ]
+    b.notes.append(
+        "- Random chains (`throughput_vs_bodies.png`, `bodies_scaling.csv`): " + "; ".join(lines)
+    )
 
 
 def _peak_rss_gb():

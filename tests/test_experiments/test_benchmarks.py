@@ -44,6 +44,13 @@ KEYS = (
     "spherical.compile_s",
     "pantograph.compile_s",
     "memory.peak_rss_gb",
+    # the one-state column kernel, and the random chain of the smoke's model-size table
+    "rnea_gait.single_call_us_batched",
+    "rnea_gait.single_compile_s_batched",
+    "scaling_bodies.nb5.states_per_s_jaxkin",
+    "scaling_bodies.nb5.states_per_s_pinocchio_loop",
+    "scaling_bodies.nb5.states_per_s_pinocchio_parallel",
+    "scaling_bodies.nb5.compile_s",
 )
 # throughput keys that carry the spread over the repeats
 SPREAD = (
@@ -90,13 +97,15 @@ def test_benchmarks_smoke(tmp_path):
     assert s["rnea_gait.single_call_us"] > 0 and s["memory.peak_rss_gb"] > 0.1
     # the peak memory after each section: never decreasing, the last one the run's peak
     after = [v for k, v in s.items() if k.startswith("memory.peak_rss_gb_after.")]
-    assert len(after) == 12 and after == sorted(after) and after[0] > 0.1
+    assert len(after) == 13 and after == sorted(after) and after[0] > 0.1
     assert after[-1] <= s["memory.peak_rss_gb"]
     # speed numbers come with correctness: the fast path against jk.rnea and Pinocchio
     assert s["rnea_gait.max_abs_diff_vs_jk_rnea"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_vs_pinocchio"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_vs_opensim"] < TOL_TORQUE_ABS
     assert s["rnea_gait.max_abs_diff_parallel_vs_loop"] < TOL_TORQUE_ABS
+    assert s["rnea_gait.single_max_abs_diff_batched"] < TOL_TORQUE_ABS
+    assert s["scaling_bodies.nb5.max_abs_diff_vs_pinocchio"] < TOL_TORQUE_ABS
     assert s["rnea_gait.model"] == "gait_chain.build(Design.paper())"
     # the materialised kernel stays within 2x of the arithmetic it emits (XLA:CPU duplicated
     # it ~10x without the stages), and the folded hand count is far below the textbook's; the
@@ -120,7 +129,14 @@ def test_benchmarks_smoke(tmp_path):
             assert k not in s, k
     assert not [k for k, v in s.items() if v is None], "no null numbers in the summary"
     out = tmp_path / "benchmarks"
-    for name in ("summary.json", "throughput.csv", "throughput_vs_batch.png", "notes.md"):
+    for name in (
+        "summary.json",
+        "throughput.csv",
+        "throughput_vs_batch.png",
+        "notes.md",
+        "bodies_scaling.csv",
+        "throughput_vs_bodies.png",
+    ):
         assert (out / name).exists(), name
     notes = (out / "notes.md").read_text()
     assert "as measured while this study was written" not in notes
