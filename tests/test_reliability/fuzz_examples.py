@@ -1136,8 +1136,10 @@ BATCHED = {
     _BT + "rnea": Fuzz(
         _c3(Q=_QB, QD=_QDB, QDD=_QDDB, f_ext=_FB, chunk=2, devices=None, group=1, n_sub=2)
     ),
+    # the entry checks are rnea's (one shared function): the state and force arguments only
     _BT + "joint_wrenches": Fuzz(
-        _c3(Q=_QB, QD=_QDB, QDD=_QDDB, f_ext=_FB, chunk=2, devices=None, group=1, n_sub=2)
+        _c3(Q=_QB, QD=_QDB, QDD=_QDDB, f_ext=_FB, chunk=2, devices=None, group=1, n_sub=2),
+        only=("Q", "QDD", "f_ext"),
     ),
     _BT + "rnea_columns": Fuzz(
         # columns: (nq, N) rows, f_ext [nb][6] of (N,) columns
