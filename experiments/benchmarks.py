@@ -385,6 +385,17 @@ def _gait_rnea_kernels(b: _Bench):
     s["rnea_gait.max_abs_diff_vs_jk_rnea"] = float(np.abs(b.tau_fast[:k] - ref).max())
 
 
+def _per_call_us(f, args, rounds: int = 5, calls: int = 200) -> list[float]:
+    """Microseconds per call of ``f(*args)`` with each result awaited, one figure per round."""
+    out = []
+    for _ in range(rounds):
+        t = time.perf_counter()
+        for _ in range(calls):
+            f(*args).block_until_ready()
+        out.append((time.perf_counter() - t) / calls * 1e6)
+    return out
+
+
 def _gait_single_and_pipeline(b: _Bench):
     """``jax.jit(jk.rnea)`` on one state (compile, one call with dispatch) beside Pinocchio's
     single call, and the compile of the gait pipeline (``gait_chain.inverse_dynamics``)."""
@@ -399,12 +410,7 @@ def _gait_single_and_pipeline(b: _Bench):
     f = jax.jit(lambda x, y, z: jk.rnea(b.model, x, y, z))
     one = [jnp.asarray(x[0]) for x in (b.Q, b.QD, b.QDD)]
     s["rnea_gait.compile_s"] = _first_minus_second(f, *one)
-    calls = []
-    for _ in range(5):
-        t = time.perf_counter()
-        for _ in range(200):
-            f(*one).block_until_ready()
-        calls.append((time.perf_counter() - t) / 200 * 1e6)
+    calls = _per_call_us(f, one)
     s["rnea_gait.single_call_us"] = min(calls)
     s["rnea_gait.single_call_us.median"] = statistics.median(calls)
     if "rnea_gait.states_per_s_pinocchio_loop" in s:
@@ -413,12 +419,7 @@ def _gait_single_and_pipeline(b: _Bench):
     # controller, at a longer compile
     fb = jax.jit(lambda x, y, z: batched.rnea(b.model, x, y, z))
     s["rnea_gait.single_compile_s_batched"] = _first_minus_second(fb, *one)
-    calls = []
-    for _ in range(5):
-        t = time.perf_counter()
-        for _ in range(200):
-            fb(*one).block_until_ready()
-        calls.append((time.perf_counter() - t) / 200 * 1e6)
+    calls = _per_call_us(fb, one)
     s["rnea_gait.single_call_us_batched"] = min(calls)
     s["rnea_gait.single_call_us_batched.median"] = statistics.median(calls)
     s["rnea_gait.single_max_abs_diff_batched"] = float(np.abs(fb(*one) - f(*one)).max())
@@ -514,6 +515,22 @@ def _gait_textbook(b: _Bench):
     b.rows.append(("jit(vmap(jk.rnea))", n, n / t))
 
 
+def _pinocchio_loop(pm, Q, QD, QDD, n: int, repeats: int):
+    """Pinocchio's ``rnea`` in a Python loop over the first ``n`` states: (best states/s, tau)."""
+    import pinocchio as pin
+
+    data = pm.createData()
+    qs, vs, as_ = (np.ascontiguousarray(x[:n]) for x in (Q, QD, QDD))
+    tau = np.empty((n, pm.nv))
+    best = math.inf
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        for i in range(n):
+            tau[i] = pin.rnea(pm, data, qs[i], vs[i], as_[i])
+        best = min(best, time.perf_counter() - t0)
+    return n / best, tau
+
+
 def _peer_pinocchio(b: _Bench):
     """Pinocchio's ``rnea`` in a Python loop and ``rneaInParallel`` over the batch sizes."""
     if not _installed("pinocchio"):
@@ -523,17 +540,8 @@ def _peer_pinocchio(b: _Bench):
 
     cfg, s, nb, k = b.cfg, b.summary, b.nb, b.k
     pm = _pinocchio_aligned(b.model)
-    data = pm.createData()
     nl = min(cfg.pinocchio_loop_n, b.nmax)
-    qs, vs, as_ = (np.ascontiguousarray(x[:nl]) for x in (b.Q, b.QD, b.QDD))
-    tau_pin = np.empty((nl, nb))
-    best = math.inf
-    for _ in range(max(1, cfg.repeats)):
-        t0 = time.perf_counter()
-        for i in range(nl):
-            tau_pin[i] = pin.rnea(pm, data, qs[i], vs[i], as_[i])
-        best = min(best, time.perf_counter() - t0)
-    loop_rate = nl / best
+    loop_rate, tau_pin = _pinocchio_loop(pm, b.Q, b.QD, b.QDD, nl, cfg.repeats)
     s["rnea_gait.states_per_s_pinocchio_loop"] = loop_rate
     s["rnea_gait.pinocchio_loop_n"] = nl
     s["rnea_gait.max_abs_diff_vs_pinocchio"] = float(
@@ -919,16 +927,8 @@ def _bodies_scaling(b: _Bench):
         loop = par = float("nan")
         if pin is not None:
             pm = _pinocchio_aligned(model)
-            data = pm.createData()
             nl = min(cfg.bodies_loop_n, n)
-            tau_pin = np.empty((nl, nb))
-            best = math.inf
-            for _ in range(max(1, cfg.repeats)):
-                t0 = time.perf_counter()
-                for i in range(nl):
-                    tau_pin[i] = pin.rnea(pm, data, Q[i], QD[i], QDD[i])
-                best = min(best, time.perf_counter() - t0)
-            loop = nl / best
+            loop, tau_pin = _pinocchio_loop(pm, Q, QD, QDD, nl, cfg.repeats)
             threads = cfg.pinocchio_threads
             pool = pin.ModelPool(pm, threads)
             qT, vT, aT = (np.asfortranarray(x.T) for x in (Q, QD, QDD))
