@@ -415,9 +415,10 @@ def _crm(V, M):
 # jax.vmap batches the one-state recursions above op by op: every 3-vector and 3x3 product
 # becomes a small batched op, which XLA:CPU runs at ~1/20 of the rate of the column kernels of
 # jaxkin.batched (gait chain, float64: 7.5e4 vs 1.5e6 states/s per core). rnea, joint_wrenches
-# and mass_matrix therefore carry a batching rule (jax.custom_batching.custom_vmap) that hands a vmapped call to
-# the batched kernel, and a JVP (jax.custom_jvp) that differentiates the one-state recursion, so
-# jvp, grad and their vmaps take the reference path (custom_vmap has no reverse mode).
+# and mass_matrix therefore carry a batching rule (jax.custom_batching.custom_vmap) that hands a
+# vmapped call to the batched kernel, and a JVP (jax.custom_jvp) that differentiates the
+# one-state recursion, so jvp, grad and their vmaps take the reference path (custom_vmap has no
+# reverse mode).
 # Routing needs a concrete model (its numbers fold into the kernel); a traced model (a design
 # being optimised, a model passed into jit) takes the generic batching, as before.
 
