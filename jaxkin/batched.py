@@ -1053,8 +1053,9 @@ def rnea(
         Q: (N, nq) joint positions (batch first; MuJoCo's qpos layout, quaternions (w, x, y, z)
             for ball/free joints, nq = nb for revolute/prismatic models), or (nq,): one state,
             for a controller or an interactive tool calling a jitted function once per step
-            (the recursion on scalars, no chunks or stages: gait chain ~11 us per call against
-            ~120 us for ``jax.jit(jaxkin.rnea)``, at ~3 s of compile against ~0.6 s).
+            (the recursion on scalars, no chunks or stages: gait chain 32-38 us per awaited
+            call, 9-13 us queued, against 106-146 us for ``jax.jit(jaxkin.rnea)``, at ~2 s of
+            compile against ~0.5 s).
         QD, QDD: (N, nv) joint velocities and accelerations (qvel layout, see
             :class:`jaxkin.Joint`); (nv,) with a one-state Q.
         f_ext: None or (N, nb, 6) external spatial forces [moment about the world origin; force],
@@ -1136,8 +1137,7 @@ def _inverse(model, Q, QD, QDD, f_ext, chunk, devices, group, n_sub, wrenches):
 
 def _one_state(model, q, qd, qdd, f_ext, chunk, devices, group, n_sub, wrenches):
     """One state: the column recursion on scalars, without chunks, devices or stages (XLA
-    fuses it into a few kernels: gait chain ~11 us per jitted call against ~120 us for
-    ``jax.jit(jaxkin.rnea)``, but ~3 s to compile against ~0.6 s)."""
+    fuses it into 27 kernels for the gait chain: see :func:`rnea`'s ``Q``)."""
     nb, nq, nv = model.nb, model.nq, model.nv
     q = _batch_array(model, q, "Q", nq, "nq", one=True)
     qd = _batch_array(model, qd, "QD", nv, "nv", one=True)
